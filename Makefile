@@ -1,0 +1,35 @@
+# Set-up and entry points. `make demo` and `make test` are the README's two commands.
+PY := .venv/bin/python
+VENV_STAMP := .venv/.stamp
+COLCON_STAMP := ros2_ws/install/.stamp
+ROS_SRC := $(shell find ros2_ws/src -name '*.py' -o -name 'package.xml' -o -name 'setup.cfg')
+
+.PHONY: venv demo test lint bench clean
+
+venv: $(VENV_STAMP) $(COLCON_STAMP)
+
+$(VENV_STAMP): requirements.txt constraints.txt ros2_ws/src/uav_wet/setup.py
+	python3 -m venv .venv
+	.venv/bin/pip install --quiet --disable-pip-version-check -r requirements.txt -c constraints.txt
+	.venv/bin/pip install --quiet --disable-pip-version-check --no-deps -e ros2_ws/src/uav_wet
+	touch $@
+
+# colcon builds the ament_python packages (executables land in install/<pkg>/lib/<pkg>/).
+$(COLCON_STAMP): $(VENV_STAMP) $(ROS_SRC)
+	cd ros2_ws && ../.venv/bin/colcon build --symlink-install \
+	    --event-handlers console_direct- > ../.venv/colcon.log 2>&1 \
+	    || (cat ../.venv/colcon.log; exit 1)
+	touch $@
+
+demo: venv
+	$(PY) -m uav_wet.demo --out demo_out
+
+test: venv
+	$(PY) -m ruff check .
+	$(PY) -m pytest -q
+
+bench: venv
+	$(PY) -m uav_wet.cli bench sim --json
+
+clean:
+	rm -rf .venv ros2_ws/build ros2_ws/install ros2_ws/log demo_out

@@ -1,0 +1,1 @@
+"""Learning: networks, replay buffer, MAGRL updates, and the baselines."""
