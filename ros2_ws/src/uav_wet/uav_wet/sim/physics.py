@@ -13,6 +13,18 @@ from uav_wet.params import Channel, Harvester, Propulsion
 MW_PER_W = 1000.0  # device energies are kept in mW*s (MODEL.md "Units")
 
 
+def row_sum(x: np.ndarray) -> np.ndarray:
+    """Sum over the last axis, shape ``x.shape[:-1]``; bools are counted.
+
+    A matrix-vector product with ones: for the short last axes of this model (U, I <= tens) it is
+    an order of magnitude faster than ``x.sum(axis=-1)``, which matters at 4096 environments.
+    """
+    if x.dtype == np.bool_:
+        x = x.astype(np.float32)
+    flat = x.reshape(-1, x.shape[-1])
+    return (flat @ np.ones(x.shape[-1], dtype=x.dtype)).reshape(x.shape[:-1])
+
+
 def dbm_to_w(dbm: np.ndarray | float) -> np.ndarray:
     """Power [W] from dBm."""
     return 10.0 ** ((np.asarray(dbm, dtype=np.float64) - 30.0) / 10.0)
@@ -36,6 +48,19 @@ def propulsion_power(speed: np.ndarray, prop: Propulsion) -> np.ndarray:
     return blade + parasite + induced
 
 
+def _inv_pow(inv_d2: np.ndarray, inv_d: np.ndarray, alpha: float) -> np.ndarray:
+    """d^-alpha from 1/d^2 and 1/d: products for the usual integer path-loss exponents
+    (1..8), exp/log otherwise."""
+    k = alpha
+    if k == int(k) and 1 <= k <= 8:
+        k = int(k)
+        out = inv_d if k % 2 else None
+        for _ in range(k // 2):
+            out = inv_d2 if out is None else out * inv_d2
+        return out
+    return np.exp(alpha * np.log(inv_d))
+
+
 def channel_gain(uav_xy: np.ndarray, device_xy: np.ndarray, altitude: float,
                  ch: Channel) -> np.ndarray:
     """Average air-to-ground power gain, (n, U, I), from ``uav_xy`` (n, U, 2) and
@@ -43,17 +68,26 @@ def channel_gain(uav_xy: np.ndarray, device_xy: np.ndarray, altitude: float,
 
     The elevation angle is taken in degrees, as Al-Hourani's a, b are fitted (MODEL.md).
     """
-    dx = uav_xy[:, :, None, 0] - device_xy[:, None, :, 0]
-    dy = uav_xy[:, :, None, 1] - device_xy[:, None, :, 1]
-    d2 = dx * dx + dy * dy + altitude * altitude
-    log_d2 = np.log(d2)
-    beta_deg = np.degrees(np.arcsin(altitude * np.exp(-0.5 * log_d2)))  # asin(h / d)
-    # P_LoS = 1 / (1 + a exp(-b beta + a b))
-    p_los = 1.0 / (1.0 + ch.los_a * np.exp(-ch.los_b * (beta_deg - ch.los_a)))
+    d2 = _sq_dist(uav_xy, device_xy)
+    d2 += altitude * altitude
+    inv_d2 = np.reciprocal(d2, out=d2)
+    inv_d = np.sqrt(inv_d2)
+    # P_LoS = 1 / (1 + a exp(-b beta + a b)), beta = (180 / pi) asin(h / d) in degrees
+    e = np.arcsin(altitude * inv_d)
+    e *= -ch.los_b * 180.0 / np.pi
+    e += ch.los_a * ch.los_b
+    np.exp(e, out=e)
+    e *= ch.los_a
+    e += 1.0
+    p_los = np.reciprocal(e, out=e)
+    g_los = _inv_pow(inv_d2, inv_d, ch.pathloss_exp_los)  # d^-alpha_L
+    g_nlos = _inv_pow(inv_d2, inv_d, ch.pathloss_exp_nlos)  # d^-alpha_N
     g0 = 10.0 ** (ch.ref_gain_db / 10.0)
-    g_los = np.exp(-0.5 * ch.pathloss_exp_los * log_d2)  # d^-alpha_L
-    g_nlos = np.exp(-0.5 * ch.pathloss_exp_nlos * log_d2)  # d^-alpha_N
-    return (g0 * (g_nlos + p_los * (g_los - g_nlos))).astype(uav_xy.dtype, copy=False)
+    out = g_los - g_nlos
+    out *= p_los
+    out += g_nlos
+    out *= g0
+    return out.astype(uav_xy.dtype, copy=False)
 
 
 def los_probability(distance: np.ndarray, altitude: float, ch: Channel) -> np.ndarray:
@@ -116,11 +150,26 @@ def move(uav_xy: np.ndarray, speed: np.ndarray, heading: np.ndarray, slot_length
     return target, out, flown
 
 
+def _sq_dist(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Squared horizontal distances, (n, A, B), between points ``a`` (n, A, 2) and ``b`` (n, B, 2).
+
+    Computed with the environment axis innermost, where broadcasting runs over long contiguous
+    rows (several times faster than broadcasting over the short A, B axes), then laid out
+    environment-first.
+    """
+    at = np.ascontiguousarray(a.transpose(2, 1, 0))  # (2, A, n)
+    bt = np.ascontiguousarray(b.transpose(2, 1, 0))  # (2, B, n)
+    dx = at[0][:, None, :] - bt[0][None, :, :]
+    dy = at[1][:, None, :] - bt[1][None, :, :]
+    dx *= dx
+    dy *= dy
+    dx += dy
+    return np.ascontiguousarray(dx.transpose(2, 0, 1))
+
+
 def pairwise_sq_dist(xy: np.ndarray) -> np.ndarray:
     """Squared horizontal distances between UAVs, (n, U, U) m^2, from ``xy`` (n, U, 2)."""
-    dx = xy[:, :, None, 0] - xy[:, None, :, 0]
-    dy = xy[:, :, None, 1] - xy[:, None, :, 1]
-    return dx * dx + dy * dy
+    return _sq_dist(xy, xy)
 
 
 def collisions(sq_dist: np.ndarray, d_min: float) -> np.ndarray:
@@ -131,7 +180,7 @@ def collisions(sq_dist: np.ndarray, d_min: float) -> np.ndarray:
     close = sq_dist < d_min * d_min
     u = sq_dist.shape[1]
     close[:, np.arange(u), np.arange(u)] = False
-    return close.any(axis=2)
+    return row_sum(close) > 0
 
 
 def similarity(sq_dist: np.ndarray, rho2: float) -> np.ndarray:
@@ -142,7 +191,7 @@ def similarity(sq_dist: np.ndarray, rho2: float) -> np.ndarray:
     u = sq_dist.shape[1]
     idx = np.arange(u)
     z[:, idx, idx] = 0.0
-    z[:, idx, idx] = z.sum(axis=2)
+    z[:, idx, idx] = row_sum(z)
     return z
 
 
@@ -164,7 +213,7 @@ def wet_weights(e_individual: np.ndarray, e_har: np.ndarray) -> np.ndarray:
     inv = np.zeros_like(e_har)
     np.divide(1.0, e_har, out=inv, where=e_har > 0)
     w = np.einsum('nui,ni->nu', e_individual, inv)
-    tot = w.sum(axis=1, keepdims=True)
+    tot = row_sum(w)[:, None]
     return w / np.where(tot > 0, tot, np.inf)
 
 
@@ -186,12 +235,13 @@ def charge_reward(n_u: np.ndarray, gain: np.ndarray, hoe: np.ndarray, unsatisfie
     ``unsatisfied`` (n, I) bool = membership of I_l[t].
     """
     m = unsatisfied.astype(gain.dtype)
-    count = m.sum(axis=1)
+    count = row_sum(m)
     if use_hoe:
-        num = (m * gain * hoe).sum(axis=1)
-        den = 1.0 + count * (m * hoe).sum(axis=1)
+        mh = m * hoe
+        num = row_sum(mh * gain)
+        den = 1.0 + count * row_sum(mh)
     else:
-        num = (m * gain).sum(axis=1)
+        num = row_sum(m * gain)
         den = 1.0 + count
     return n_u * (num / den)[:, None]
 
@@ -200,5 +250,5 @@ def team_or_self_penalty(pen: np.ndarray, mode: str) -> np.ndarray:
     """r_u1 of eq. (11), (n, U) from the per-UAV flag count ``pen`` (n, U) = PEN^0 + PEN^1:
     the team sum for every UAV (``'team'``, as printed) or the UAV's own flags (``'self'``)."""
     if mode == 'team':
-        return np.broadcast_to(pen.sum(axis=1, keepdims=True), pen.shape).copy()
+        return np.broadcast_to(row_sum(pen)[:, None], pen.shape).copy()
     return pen.copy()

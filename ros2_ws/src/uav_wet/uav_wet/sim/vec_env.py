@@ -122,9 +122,9 @@ class VecEnv:
         if action.shape != want:
             raise ValueError(f'action has shape {action.shape}, expected {want} '
                              '(n_envs, U, [speed, heading, wet_raw])')
-        finite = np.isfinite(action)
-        if not finite.all():
-            env, uav, _ = np.argwhere(~finite)[0]
+        # One cheap reduction first (NaN and +-inf propagate); the exact check only if it fails.
+        if not np.isfinite(action.sum()) and not np.isfinite(action).all():
+            env, uav, _ = np.argwhere(~np.isfinite(action))[0]
             raise ValueError(f'non-finite action {action[env, uav].tolist()} for environment '
                              f'{env}, UAV {uav}; actions must be finite numbers')
         nxt, res = self.model.step(self.state, action)
@@ -132,10 +132,11 @@ class VecEnv:
         thr = self.params.energy.device_threshold
         satisfied = nxt.device_battery >= thr
         self._hoe_sum += nxt.hoe
-        self._return += res.reward.mean(axis=1)
-        self._collisions += res.collision.sum(axis=1)
-        self._out += res.out_of_area.sum(axis=1)
-        newly = (self._all_sat < 0) & satisfied.all(axis=1)
+        self._return += ph.row_sum(res.reward) / self.n_uavs
+        self._collisions += ph.row_sum(res.collision).astype(np.int64)
+        self._out += ph.row_sum(res.out_of_area).astype(np.int64)
+        all_sat = ph.row_sum(satisfied) == self.n_devices
+        newly = (self._all_sat < 0) & all_sat
         self._all_sat[newly] = nxt.t[newly]
 
         done = nxt.t >= self.n_slots
@@ -150,8 +151,8 @@ class VecEnv:
             'penalty': res.penalty,
             'uav_battery': nxt.uav_battery.copy(),
             'satisfied': satisfied,
-            'h_total': np.where(satisfied, 0.0, self._hoe_sum).sum(axis=1),
-            'hoe_area': self._hoe_sum.sum(axis=1),
+            'h_total': ph.row_sum(np.where(satisfied, 0.0, self._hoe_sum)),
+            'hoe_area': ph.row_sum(self._hoe_sum),
             'episode_return': self._return.copy(),
             'collisions': self._collisions.copy(),
             'out_of_area': self._out.copy(),
