@@ -122,6 +122,15 @@ def run(args: argparse.Namespace) -> int:
     u, i, t = s.n_uavs, s.n_devices, s.n_slots
     init = _load_npz(args.init, 'INIT', {'uav_xy': (u, 2), 'device_xy': (i, 2),
                                          'device_battery': (i,)})
+    w, l_ = s.area
+    xy = init['uav_xy']
+    if (xy < 0).any() or (xy[:, 0] > w).any() or (xy[:, 1] > l_).any():
+        raise UserError(f"INIT array 'uav_xy' has a UAV outside the area [0, {w}] x [0, {l_}] m")
+    b_max = params.energy.device_battery_max
+    b = init['device_battery']
+    if (b < 0).any() or (b > b_max).any():
+        raise UserError(f"INIT array 'device_battery' must lie in [0, {b_max}] mW*s "
+                        '(energy.device_battery_max)')
     actions = _load_npz(args.actions, 'ACTIONS', {'action': (t, u, 3)})['action']
     out = replay(params, InitialCondition(init['uav_xy'], init['device_xy'],
                                           init['device_battery']), actions)
