@@ -1,8 +1,8 @@
 """``uav-wet <subcommand>``: one entry point for the project's tools.
 
 Each subcommand lives in its own module exposing ``HELP``, ``add_arguments(parser)`` and
-``run(args) -> int``. Heavy imports (torch, matplotlib, rclpy-free ROS helpers) belong inside
-``run`` so that building the parser stays fast.
+``run(args) -> int``; only the module of the subcommand being run is imported (``--help`` imports
+them all). Heavy imports (torch, matplotlib) belong inside ``run``.
 """
 from __future__ import annotations
 
@@ -20,10 +20,13 @@ SUBCOMMANDS = {
 }
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(only: str | None = None) -> argparse.ArgumentParser:
+    """The parser; with ``only``, just that subcommand's module is imported."""
     parser = argparse.ArgumentParser(prog='uav-wet', description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest='command', required=True, metavar='SUBCOMMAND')
     for name, module_name in SUBCOMMANDS.items():
+        if only is not None and name != only:
+            continue
         module = importlib.import_module(module_name)
         p = sub.add_parser(name, help=module.HELP, description=module.HELP)
         module.add_arguments(p)
@@ -32,7 +35,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
+    argv = sys.argv[1:] if argv is None else argv
+    parser = build_parser(argv[0] if argv and argv[0] in SUBCOMMANDS else None)
     args = parser.parse_args(argv)
     try:
         return int(args._run(args) or 0)
