@@ -1,0 +1,216 @@
+"""``uav-wet evaluate``: the CONTRACTS.md JSON, seeding, the baselines' promises, bad input."""
+import json
+from pathlib import Path
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from uav_wet.errors import UserError
+from uav_wet.evaluate import episode_record, evaluate, stacked_initial_conditions
+from uav_wet.params import load_params
+from uav_wet.sim import initial_condition
+
+ROOT = Path(__file__).resolve().parents[1]
+PARAMS = ROOT / 'params'
+PAPER_TEST = load_params(PARAMS / 'paper_test.yaml')
+HARD = load_params(PARAMS / 'hard.yaml')
+
+EPISODE_FIELDS = {'seed', 'h_total', 'hoe_area', 'satisfied', 'uav_battery_final', 'collisions',
+                  'out_of_area', 'slots_to_all_satisfied'}
+SUMMARY_FIELDS = {'episodes', 'all_satisfied_rate', 'h_total_mean', 'hoe_area_mean',
+                  'slots_to_all_satisfied_median', 'uav_battery_final_min',
+                  'battery_constraint_rate'}
+
+
+def cli(*args: str, cwd: Path = ROOT) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, '-m', 'uav_wet.cli', *args], cwd=cwd,
+                          capture_output=True, text=True, timeout=120)
+
+
+def test_cli_writes_the_contract_json_and_greedy_serves_paper_test(tmp_path):
+    out = tmp_path / 'sub' / 'greedy.json'
+    r = cli('evaluate', '--params', str(PARAMS / 'paper_test.yaml'), '--policy', 'greedy',
+            '--episodes', '20', '--seed', '5', '--json', str(out))
+    assert r.returncode == 0, r.stderr
+    assert 'all devices satisfied' in r.stdout
+    data = json.loads(out.read_text())
+    assert set(data) >= {'episodes', 'summary'}
+    assert set(data['summary']) == SUMMARY_FIELDS
+    assert len(data['episodes']) == 20
+    for k, ep in enumerate(data['episodes']):
+        assert set(ep) == EPISODE_FIELDS
+        assert ep['seed'] == 5 + k
+        assert len(ep['satisfied']) == 3 and len(ep['uav_battery_final']) == 2
+        assert all(ep['satisfied']) and ep['h_total'] == 0.0
+        assert isinstance(ep['slots_to_all_satisfied'], int)
+        assert min(ep['uav_battery_final']) >= PAPER_TEST.energy.uav_battery_min
+        assert ep['collisions'] == 0 and ep['out_of_area'] == 0
+    s = data['summary']
+    assert s['episodes'] == 20 and s['all_satisfied_rate'] == 1.0
+    assert s['battery_constraint_rate'] == 1.0 and s['h_total_mean'] == 0.0
+    assert s['uav_battery_final_min'] == min(min(e['uav_battery_final'])
+                                             for e in data['episodes'])
+    assert s['hoe_area_mean'] == pytest.approx(np.mean([e['hoe_area'] for e in data['episodes']]))
+    assert not list(out.parent.glob('.*.tmp'))  # atomic write leaves no temp file
+
+
+def test_summary_counts_unsatisfied_episodes_as_t_plus_1():
+    res = evaluate(HARD, 'greedy', 8, 0)
+    eps = res['episodes']
+    slots = [e['slots_to_all_satisfied'] for e in eps]
+    assert None in slots  # the hard scenario leaves devices unsatisfied
+    for e in eps:
+        assert (e['slots_to_all_satisfied'] is None) == (not all(e['satisfied']))
+        if all(e['satisfied']):
+            assert e['h_total'] == 0.0
+        else:
+            assert e['h_total'] > 0.0
+        assert e['hoe_area'] >= e['h_total']
+    t1 = HARD.scenario.n_slots + 1
+    want = np.median([t1 if v is None else v for v in slots])
+    assert res['summary']['slots_to_all_satisfied_median'] == want
+    assert res['summary']['all_satisfied_rate'] == np.mean([all(e['satisfied']) for e in eps])
+    assert res['summary']['h_total_mean'] == pytest.approx(np.mean([e['h_total'] for e in eps]))
+
+
+@pytest.mark.parametrize('policy', ['greedy', 'random', 'hover'])
+def test_same_seed_same_result(policy):
+    a = evaluate(PAPER_TEST, policy, 4, 11)
+    b = evaluate(PAPER_TEST, policy, 4, 11)
+    assert a == b
+    c = evaluate(PAPER_TEST, policy, 4, 12)
+    assert a['episodes'][1]['hoe_area'] == c['episodes'][0]['hoe_area'] or policy == 'random'
+    assert a != c
+
+
+def test_episode_k_is_seed_s_plus_k():
+    ic = stacked_initial_conditions(PAPER_TEST, 4, 3)
+    one = initial_condition(PAPER_TEST, 5)
+    for batched, single in zip(ic, one):
+        np.testing.assert_array_equal(batched[2], single)
+    batch = evaluate(PAPER_TEST, 'greedy', 4, 3)['episodes']
+    alone = evaluate(PAPER_TEST, 'greedy', 1, 5)['episodes'][0]
+    assert batch[2] == alone
+
+
+def test_record_layout_and_consistency_with_the_json():
+    res = evaluate(PAPER_TEST, 'greedy', 3, 0, record=True)
+    rec = res['record']
+    t, u, i = 100, 2, 3
+    shapes = {'uav_xy': (3, t + 1, u, 2), 'uav_battery': (3, t + 1, u),
+              'device_battery': (3, t + 1, i), 'harvested': (3, t, i), 'hoe': (3, t + 1, i),
+              'wet': (3, t, u), 'reward': (3, t, u), 'penalty': (3, t, u),
+              'device_xy': (3, i, 2)}
+    assert {k: v.shape for k, v in rec.items()} == shapes
+    ep = episode_record(rec, 1)
+    assert ep['uav_xy'].shape == (t + 1, u, 2)
+    assert ep['uav_battery'][-1].tolist() == res['episodes'][1]['uav_battery_final']
+    assert ep['hoe'][1:].sum() == res['episodes'][1]['hoe_area']
+    assert (ep['uav_battery'][0] == PAPER_TEST.energy.uav_battery_max).all()
+    np.testing.assert_array_equal(ep['device_xy'], initial_condition(PAPER_TEST, 1).device_xy)
+
+
+def test_hover_baseline_misses_devices():
+    # Hovering where it starts reaches no device in most episodes: the metrics can fail.
+    s = evaluate(PAPER_TEST, 'hover', 10, 0)['summary']
+    assert s['all_satisfied_rate'] < 0.5 and s['h_total_mean'] > 0
+
+
+def test_cli_plots(tmp_path):
+    r = cli('evaluate', '--params', str(PARAMS / 'paper_test.yaml'), '--policy', 'greedy',
+            '--episodes', '2', '--plots', str(tmp_path / 'plots'), '--json',
+            str(tmp_path / 'e.json'))
+    assert r.returncode == 0, r.stderr
+    names = sorted(p.name for p in (tmp_path / 'plots').iterdir())
+    assert names == ['device_battery.png', 'trajectories.png', 'uav_battery.png',
+                     'wet_decisions.png']
+    for n in names:
+        assert (tmp_path / 'plots' / n).read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
+    assert (tmp_path / 'e.json').exists()
+
+
+def test_python_api_rejects_bad_arguments():
+    with pytest.raises(UserError, match='episodes'):
+        evaluate(PAPER_TEST, 'greedy', 0, 0)
+    with pytest.raises(UserError, match='neither a baseline'):
+        evaluate(PAPER_TEST, 'no_such_policy', 1, 0)
+    with pytest.raises(UserError, match='act'):
+        evaluate(PAPER_TEST, object(), 1, 0)
+
+
+class _NanPolicy:
+    def reset(self, n_envs: int) -> None:
+        pass
+
+    def act(self, obs, state):
+        return np.full(obs.shape[:2] + (3,), np.nan)
+
+
+def test_non_finite_policy_actions_are_a_user_error():
+    with pytest.raises(UserError, match='non-finite'):
+        evaluate(PAPER_TEST, _NanPolicy(), 2, 0)
+
+
+PAPER_TEXT = (PARAMS / 'paper_test.yaml').read_text()
+BAD_PARAMS = {
+    'malformed_yaml': '/**:\n  ros__parameters:\n    scenario: {n_uavs: [1, 2\n',
+    'unknown_key': PAPER_TEXT.replace('n_uavs: 2 ', 'n_drones: 2 '),
+    'wrong_type': PAPER_TEXT.replace('n_slots: 100', 'n_slots: lots'),
+    'saturation_below_sensitivity': PAPER_TEXT.replace('saturation_dbm: 7.0',
+                                                       'saturation_dbm: -20.0'),
+    'min_above_max_battery': PAPER_TEXT.replace('uav_battery_min: 20000.0',
+                                                'uav_battery_min: 200000.0'),
+    'non_positive_slot_length': PAPER_TEXT.replace('slot_length: 7.0', 'slot_length: 0.0'),
+}
+BAD_NAMES = {'malformed_yaml': 'YAML', 'unknown_key': 'n_drones', 'wrong_type': 'n_slots',
+             'saturation_below_sensitivity': 'saturation_dbm',
+             'min_above_max_battery': 'uav_battery_min',
+             'non_positive_slot_length': 'slot_length'}
+
+
+def _assert_one_line_error(r: subprocess.CompletedProcess, word: str) -> None:
+    assert r.returncode != 0
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1, r.stderr
+    assert 'Traceback' not in r.stderr
+    assert word in lines[0]
+
+
+@pytest.mark.parametrize('case', sorted(BAD_PARAMS))
+def test_bad_parameter_file(tmp_path, case):
+    assert BAD_PARAMS[case] != PAPER_TEXT or case == 'malformed_yaml'
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text(BAD_PARAMS[case])
+    out = tmp_path / 'out.json'
+    r = cli('evaluate', '--params', str(bad), '--policy', 'greedy', '--episodes', '2',
+            '--json', str(out))
+    _assert_one_line_error(r, BAD_NAMES[case])
+    assert not out.exists()
+
+
+@pytest.mark.parametrize('args,word', [
+    (['--params', 'params/no_such.yaml', '--policy', 'greedy'], 'no_such.yaml'),
+    (['--params', 'params/paper_test.yaml', '--policy', 'smart'], 'smart'),
+    (['--params', 'params/paper_test.yaml', '--policy', 'greedy', '--episodes', '0'],
+     'episodes'),
+    (['--params', 'params/paper_test.yaml', '--policy', 'greedy', '--episodes', 'ten'],
+     'episodes'),
+    (['--params', 'params/paper_test.yaml', '--policy', 'greedy', '--seed', '-1'], 'seed'),
+    (['--params', 'params/paper_test.yaml', '--policy', 'pyproject.toml'], ''),
+])
+def test_bad_arguments(tmp_path, args, word):
+    out = tmp_path / 'out.json'
+    r = cli('evaluate', *args, '--json', str(out))
+    _assert_one_line_error(r, word)
+    assert not out.exists()
+
+
+def test_hard_scenario_defeats_greedy_in_most_episodes():
+    # params/hard.yaml's promise (issue 2): greedy leaves a device unsatisfied in >= half of
+    # 100 episodes, while keeping the battery constraint.
+    s = evaluate(HARD, 'greedy', 100, 0)['summary']
+    assert s['all_satisfied_rate'] <= 0.5
+    assert s['battery_constraint_rate'] == 1.0
+    assert s['h_total_mean'] > 0
