@@ -1,0 +1,21 @@
+"""`uav-wet bench sim --json` runs and reports its figures (a smoke test; speed is not asserted)."""
+import json
+import subprocess
+import sys
+
+
+def test_bench_sim_json():
+    out = subprocess.run([sys.executable, '-m', 'uav_wet.cli', 'bench', 'sim', '--json',
+                          '--seconds', '0.05', '--n-envs', '1', '8', '--loop-envs', '2'],
+                         check=True, capture_output=True, text=True).stdout
+    r = json.loads(out)
+    assert set(r['vec_env']) == {'1', '8'}
+    assert all(v['env_steps_per_s'] > 0 for v in r['vec_env'].values())
+    assert r['loop']['envs'] == 2 and r['speedup_vs_loop']['8'] > 0
+    assert r['machine']['cpus'] >= 1
+
+
+def test_bench_rejects_bad_arguments():
+    p = subprocess.run([sys.executable, '-m', 'uav_wet.cli', 'bench', 'sim', '--seconds', '0'],
+                       capture_output=True, text=True)
+    assert p.returncode == 2 and 'seconds' in p.stderr and 'Traceback' not in p.stderr
