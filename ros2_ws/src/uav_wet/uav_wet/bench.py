@@ -21,6 +21,7 @@ HELP = 'Speed benchmarks (prints figures; JSON with --json).'
 
 TARGETS = {
     'sim': 'uav_wet.bench:bench_sim',
+    'train': 'uav_wet.marl.magrl:bench_train_cli',
 }
 
 REPO = Path(__file__).resolve().parents[4]  # ros2_ws/src/uav_wet/uav_wet/bench.py

@@ -16,6 +16,7 @@ from uav_wet.errors import UserError
 SUBCOMMANDS = {
     'replay': 'uav_wet.replay',
     'evaluate': 'uav_wet.evaluate',
+    'train': 'uav_wet.marl.train',
     'bench': 'uav_wet.bench',
 }
 

@@ -1,0 +1,345 @@
+"""The MAGRL update of Algorithm 1 (paper Sec. IV-A, eqs. (14)-(19)) and its three ablations.
+
+One code path for the four methods of Sec. V-A, selected by :data:`METHODS`:
+``magrl`` (HoE reward, global critic guides the local Q-targets with epsilon = 0.8),
+``magrl-hoe`` (the reward without HoE, ``reward.use_hoe = false``), ``magrl-g`` (epsilon = 1, no
+global networks trained) and ``magrl-hoe-g`` (both).
+
+Per UAV u, on a mini-batch D_k (local networks stacked over agents, see ``networks.py``):
+  V_L0 -> E_{a'~pi}[Q_min(s, a') - alpha log pi(a'|s)]                                   (14)
+  Q_Lj -> y = eps (r_u + gamma V_L1(s')) + (1 - eps) Q_G(o, a),  j = 0, 1                 (15)
+  pi   -> minimise E[alpha log pi(f(s; noise)|s) - Q_min(s, f(s; noise))]                   (16)
+  alpha-> minimise E[-alpha (log pi + H~)], H~ = -3 = -dim(A) (MODEL.md: the paper's H~ = |s_u|
+          is positive and makes alpha diverge for a squashed 3-D action)                       (17)
+  V_L1 <- tau V_L1 + (1 - tau) V_L0, tau = 0.999 as printed (a slow target, MODEL.md)
+Central controller:
+  V_G0 -> E_{a'~pi}[Q_G(o, a')]                                                              (18)
+  Q_G  -> r_team + gamma V_G1(o'),  r_team = mean_u r_u (MODEL.md)                           (19)
+  V_G1 <- tau V_G1 + (1 - tau) V_G0
+
+Choices where the paper is silent, each a :class:`MagrlConfig` field: Q_G in (15) is evaluated
+at the stored joint action (o_k, a_k) of the same sample; the expectations over a' use one
+reparameterised sample of every actor; the targets bootstrap through truncation (the time limit)
+and stop only at termination (never, in this model). All losses of one step are formed from the
+networks as they were before the step and minimised with one backward pass (each loss reaches only
+its own network: targets are detached and the actor differentiates through the Q-networks'
+weights without training them); Algorithm 1 lists the updates one after the other, which
+differs only in that the actor and the V target then see the Q-networks one step later.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+import math
+import time
+from typing import Any
+
+import numpy as np
+import torch
+from torch import nn
+
+from uav_wet.marl.buffer import Batch
+from uav_wet.marl.networks import (
+    Actor,
+    actor_input,
+    GlobalCritic,
+    hidden_sizes,
+    ObsConfig,
+    TwinQ,
+    VNet,
+)
+
+
+@dataclass(frozen=True)
+class Method:
+    """A learning method of the paper's Sec. V-A."""
+
+    name: str
+    use_hoe: bool  # reward eq. (10) with HoE (false: eq. (19)'s re-expressed reward)
+    global_training: bool  # train Q_G / V_G and mix Q_G into the local targets (false: eps = 1)
+
+
+METHODS = {
+    'magrl': Method('magrl', True, True),
+    'magrl-hoe': Method('magrl-hoe', False, True),
+    'magrl-g': Method('magrl-g', True, False),
+    'magrl-hoe-g': Method('magrl-hoe-g', False, False),
+}
+
+
+@dataclass(frozen=True)
+class MagrlConfig:
+    """Hyperparameters of the update (paper values where it gives them)."""
+
+    gamma: float = 0.985  # discount (paper Table II)
+    epsilon: float = 0.8  # weight of the local target in y_Lj (paper Table II); 1 without Q_G
+    tau: float = 0.999  # soft-update weight of the old target (paper Table II, as printed)
+    lr: float = 2e-4  # critics' learning rate (paper Sec. V)
+    actor_lr: float = 3e-4  # Actor_L's learning rate (paper Sec. V)
+    alpha_lr: float = 2e-4  # temperature's learning rate (paper Table II)
+    init_alpha: float = 0.05  # initial temperature (paper silent)
+    target_entropy: float = -3.0  # -dim(A) (MODEL.md)
+    width: int = 256  # local networks' hidden width (paper Sec. V)
+    depth: int = 4  # local networks' linear layers (paper: 4 layers)
+    att_dim: int = 64  # width of o~, the attention block's value dimension (paper silent)
+    global_hidden: int = 256  # global networks' hidden FC width (paper silent)
+    global_training: bool = True  # false: magrl-g / magrl-hoe-g (eps forced to 1)
+    heading_scale: float = 1.0  # actor heading = wrap(k pi a) (networks.Actor; paper: k = 1)
+    speed_map: str = 'affine'  # actor speed map, 'affine' or 'relu' (networks.Actor)
+
+
+class LocalNets(nn.Module):
+    """The five local networks and the temperature of ``n`` UAVs, stacked."""
+
+    def __init__(self, n: int, in_features: int, hidden: tuple[int, ...], max_speed: float,
+                 init_alpha: float, heading_scale: float = 1.0, speed_map: str = 'affine'):
+        super().__init__()
+        self.actor = Actor(n, in_features, hidden, max_speed, heading_scale, speed_map)
+        self.q = TwinQ(n, in_features, hidden)
+        self.v = VNet(n, in_features, hidden)
+        self.v_target = VNet(n, in_features, hidden)
+        self.v_target.load_state_dict(self.v.state_dict())
+        self.v_target.requires_grad_(False)
+        self.log_alpha = nn.Parameter(torch.full((n,), math.log(init_alpha)))
+
+
+class GlobalNets(nn.Module):
+    """Q_G, V_G0 and its slowly tracking copy V_G1 of the central controller."""
+
+    def __init__(self, n_agents: int, in_features: int, att_dim: int, hidden: int):
+        super().__init__()
+        self.q = GlobalCritic(n_agents, in_features, att_dim, hidden, with_action=True)
+        self.v = GlobalCritic(n_agents, in_features, att_dim, hidden, with_action=False)
+        self.v_target = GlobalCritic(n_agents, in_features, att_dim, hidden, with_action=False)
+        self.v_target.load_state_dict(self.v.state_dict())
+        self.v_target.requires_grad_(False)
+
+
+@torch.no_grad()
+def polyak_update(target: list[torch.Tensor], online: list[torch.Tensor], tau: float) -> None:
+    """phi_target <- tau phi_target + (1 - tau) phi_online, in place (paper's soft update)."""
+    torch._foreach_lerp_(target, online, 1.0 - tau)
+
+
+class Magrl(nn.Module):
+    """All networks of MAGRL for one scenario, their optimiser and the update of Algorithm 1.
+
+    ``batched=True`` (the implementation) stacks the U agents' local networks into one module;
+    ``batched=False`` keeps U separate single-agent modules and loops over them in Python (the
+    same networks and losses; only for the speed benchmark).
+    """
+
+    def __init__(self, obs_config: ObsConfig, config: MagrlConfig, max_speed: float,
+                 device: str | torch.device = 'cpu', batched: bool = True):
+        super().__init__()
+        self.obs_config = obs_config
+        self.config = config
+        self.batched = batched
+        self.device = torch.device(device)
+        u = obs_config.n_uavs
+        f = obs_config.dim
+        hidden = hidden_sizes(config.width, config.depth)
+        if batched:
+            self.locals = nn.ModuleList([LocalNets(u, f, hidden, max_speed, config.init_alpha,
+                                                   config.heading_scale, config.speed_map)])
+            self.slices = [slice(0, u)]
+        else:
+            self.locals = nn.ModuleList(LocalNets(1, f, hidden, max_speed, config.init_alpha,
+                                                  config.heading_scale, config.speed_map)
+                                        for _ in range(u))
+            self.slices = [slice(k, k + 1) for k in range(u)]
+        self.glob = GlobalNets(u, f, config.att_dim, config.global_hidden) \
+            if config.global_training else None
+        self.epsilon = config.epsilon if config.global_training else 1.0
+        self.to(self.device)
+        groups = [
+            {'params': [p for ln in self.locals for p in ln.actor.parameters()],
+             'lr': config.actor_lr},
+            {'params': [p for ln in self.locals for m in (ln.q, ln.v) for p in m.parameters()],
+             'lr': config.lr},
+            {'params': [ln.log_alpha for ln in self.locals], 'lr': config.alpha_lr},
+        ]
+        if self.glob is not None:
+            groups.append({'params': [*self.glob.q.parameters(), *self.glob.v.parameters()],
+                           'lr': config.lr})
+        self.optimizer = torch.optim.Adam(groups, fused=True)
+        self._targets = [p for ln in self.locals for p in ln.v_target.parameters()]
+        self._online = [p for ln in self.locals for p in ln.v.parameters()]
+        if self.glob is not None:
+            self._targets += list(self.glob.v_target.parameters())
+            self._online += list(self.glob.v.parameters())
+
+    @property
+    def actor(self) -> Actor:
+        """The U-agent actor (batched learner only)."""
+        if not self.batched:
+            raise RuntimeError('the per-agent benchmark learner has no stacked actor')
+        return self.locals[0].actor
+
+    def features(self, obs: Any, device_xy: Any) -> torch.Tensor:
+        """Network input (n, U, F) on this learner's device."""
+        return actor_input(obs, device_xy, self.obs_config, self.device)
+
+    @torch.no_grad()
+    def act(self, obs: np.ndarray, device_xy: np.ndarray,
+            deterministic: bool = False) -> tuple[np.ndarray, np.ndarray]:
+        """Actions for observations (n, U, M): ``(env_action (n, U, 3), normalised (n, U, 3))``.
+
+        Stochastic actions draw from torch's global generator (seeded by ``train``).
+        """
+        x = self.features(obs, device_xy).transpose(0, 1)
+        actor = self.actor
+        a = actor.deterministic(x) if deterministic else actor.sample(x)[0]
+        return (actor.to_env(a).transpose(0, 1).cpu().numpy(),
+                a.transpose(0, 1).cpu().numpy())
+
+    def update(self, batch: Batch) -> dict[str, torch.Tensor]:
+        """One gradient step of every network on ``batch`` and the soft updates (Algorithm 1,
+        lines 10-19). Returns detached scalar statistics (call ``.item()`` only when logging)."""
+        cfg = self.config
+        b = Batch(*(t.to(self.device, non_blocking=True) for t in batch))
+        x = self.features(b.obs, b.device_xy)  # (B, U, F)
+        x_next = self.features(b.next_obs, b.device_xy)
+        not_term = 1.0 - b.terminated  # bootstrap through truncation
+        stats: dict[str, torch.Tensor] = {}
+        losses = []
+
+        qg_guide = None
+        if self.glob is not None:
+            qg_sa = self.glob.q(x, b.z, b.action)  # Q_G(o_k, a_k), (B,)
+            qg_guide = qg_sa.detach()
+
+        xl, xl_next = x.transpose(0, 1), x_next.transpose(0, 1)  # (U, B, F)
+        al, rl = b.action.transpose(0, 1), b.reward.transpose(0, 1)
+        a_pi_parts = []
+        for nets, sl in zip(self.locals, self.slices):
+            loss, a_pi, st = self._local_losses(nets, xl[sl], al[sl], rl[sl], xl_next[sl],
+                                                not_term, qg_guide)
+            losses.append(loss)
+            a_pi_parts.append(a_pi)
+            for k, v in st.items():
+                stats[k] = stats[k] + v if k in stats else v
+        n_parts = len(self.locals)
+        stats = {k: v / n_parts if k in ('alpha', 'entropy', 'q_mean') else v
+                 for k, v in stats.items()}
+
+        if self.glob is not None:
+            a_pi = torch.cat(a_pi_parts, dim=0).transpose(0, 1)  # (B, U, 3)
+            with torch.no_grad():
+                vg_target = self.glob.q(x, b.z, a_pi)  # E_{a'~pi} Q_G(o, a'), eq. (18)
+                r_team = b.reward.mean(dim=1)  # MODEL.md: the team reward is the mean of r_u
+                qg_target = r_team + cfg.gamma * not_term * self.glob.v_target(x_next, b.next_z)
+            vg_loss = 0.5 * (self.glob.v(x, b.z) - vg_target).pow(2).mean()
+            qg_loss = 0.5 * (qg_sa - qg_target).pow(2).mean()  # eq. (19)
+            losses += [vg_loss, qg_loss]
+            stats['vg_loss'] = vg_loss.detach()
+            stats['qg_loss'] = qg_loss.detach()
+
+        self.optimizer.zero_grad(set_to_none=True)
+        torch.stack(losses).sum().backward()
+        self.optimizer.step()
+        polyak_update(self._targets, self._online, cfg.tau)
+        return stats
+
+    def _local_losses(self, nets: LocalNets, x: torch.Tensor, a: torch.Tensor, r: torch.Tensor,
+                      x_next: torch.Tensor, not_term: torch.Tensor,
+                      qg_guide: torch.Tensor | None
+                      ) -> tuple[torch.Tensor, torch.Tensor, dict[str, torch.Tensor]]:
+        """Losses (14)-(17) of the ``n`` UAVs in ``nets``, summed over them (agent-first inputs
+        (n, B, ...)); each UAV's networks see only their own loss, since their weights are
+        separate. Returns ``(loss, a_pi detached (n, B, 3), stats)``."""
+        cfg = self.config
+        a_pi, log_pi = nets.actor.sample(x)  # reparameterised a' ~ pi(.|s), (n, B, 3), (n, B)
+        alpha = nets.log_alpha.exp()[:, None]  # (n, 1)
+        q_pi = nets.q(x, a_pi, detached=True).min(dim=0).values  # Q_min(s, a'), (n, B)
+        alpha_d = alpha.detach()
+
+        v_target = (q_pi - alpha_d * log_pi).detach()  # Q_exp of eq. (14)
+        v_loss = 0.5 * (nets.v(x) - v_target).pow(2).mean(dim=1).sum()
+
+        with torch.no_grad():
+            y = r + cfg.gamma * not_term * nets.v_target(x_next)
+            if qg_guide is not None:
+                y = self.epsilon * y + (1.0 - self.epsilon) * qg_guide  # eq. (15)
+        q = nets.q(x, a)  # (2, n, B)
+        q_loss = 0.5 * (q - y).pow(2).mean(dim=2).sum()
+
+        actor_loss = (alpha_d * log_pi - q_pi).mean(dim=1).sum()  # eq. (16)
+        alpha_loss = (-alpha * (log_pi.detach() + cfg.target_entropy)).mean(dim=1).sum()  # (17)
+
+        stats = {'v_loss': v_loss.detach(), 'q_loss': q_loss.detach(),
+                 'actor_loss': actor_loss.detach(), 'alpha_loss': alpha_loss.detach(),
+                 'alpha': alpha_d.mean(), 'entropy': -log_pi.detach().mean(),
+                 'q_mean': q.detach().mean()}
+        return v_loss + q_loss + actor_loss + alpha_loss, a_pi.detach(), stats
+
+    def checkpoint_state(self) -> dict[str, Any]:
+        """Networks, targets and optimiser state (tensors and plain values)."""
+        return {'nets': self.state_dict(), 'optimizer': self.optimizer.state_dict()}
+
+    def load_checkpoint_state(self, state: dict[str, Any]) -> None:
+        self.load_state_dict(state['nets'])
+        self.optimizer.load_state_dict(state['optimizer'])
+
+
+def bench_train(device: str = 'cpu', seconds: float = 3.0, n_uavs: int = 4, n_devices: int = 6,
+                batch_size: int = 128, width: int = 256, depth: int = 4) -> dict[str, Any]:
+    """Updates per second of the full MAGRL update, batched over agents vs a per-agent Python
+    loop over the same networks, measured in the same run (for ``uav-wet bench train``).
+
+    Both learners do identical work per update (U local network sets, the global critic, one
+    backward, Adam and the soft updates) on the same random batch of the training scenario's
+    shapes (4 UAVs, 6 devices, 400 m, paper network sizes by default).
+    """
+    from uav_wet.marl.buffer import ReplayBuffer
+    from uav_wet.params import Params
+
+    params = Params().replace(scenario={'n_uavs': n_uavs, 'n_devices': n_devices,
+                                        'area': [400.0, 400.0]})
+    obs_cfg = ObsConfig.from_params(params)
+    cfg = MagrlConfig(width=width, depth=depth)
+    rng = np.random.default_rng(0)
+    buf = ReplayBuffer(4 * batch_size, n_uavs, n_devices, seed=0)
+    n = 4 * batch_size
+    m = params.obs_dim
+    obs = rng.uniform(0, 1, (n, n_uavs, m)).astype(np.float32) * 50
+    z = rng.uniform(0, 1, (n, n_uavs, n_uavs)).astype(np.float32)
+    buf.add(obs, rng.uniform(-1, 1, (n, n_uavs, 3)), rng.normal(0, 1, (n, n_uavs)), obs[::-1],
+            z, z[::-1], np.zeros(n), np.zeros(n), rng.uniform(0, 400, (n, n_devices, 2)))
+    batch = buf.sample(batch_size)
+
+    def rate(batched: bool) -> float:
+        torch.manual_seed(0)
+        learner = Magrl(obs_cfg, cfg, params.scenario.max_speed, device, batched=batched)
+        for _ in range(3):  # warm-up (allocator, kernels)
+            learner.update(batch)
+        sync()
+        k, t0 = 0, time.perf_counter()
+        while True:
+            learner.update(batch)
+            k += 1
+            if k % 5 == 0:
+                sync()
+                if time.perf_counter() - t0 >= seconds:
+                    break
+        return k / (time.perf_counter() - t0)
+
+    def sync() -> None:
+        if torch.device(device).type == 'cuda':
+            torch.cuda.synchronize()
+
+    batched = rate(True)
+    loop = rate(False)
+    return {'benchmark': 'train', 'n_uavs': n_uavs, 'n_devices': n_devices,
+            'batch_size': batch_size, 'hidden': list(hidden_sizes(width, depth)),
+            'device': str(device), 'threads': torch.get_num_threads(),
+            'batched_updates_per_s': round(batched, 2), 'loop_updates_per_s': round(loop, 2),
+            'speedup': round(batched / loop, 3)}
+
+
+def bench_train_cli(args: Any) -> dict[str, Any]:
+    """``uav-wet bench train``: :func:`bench_train` with the bench command's ``--seconds``."""
+    return bench_train(seconds=float(getattr(args, 'seconds', 3.0)))
+
+
+__all__ = ['METHODS', 'Magrl', 'MagrlConfig', 'Method', 'bench_train', 'bench_train_cli',
+           'polyak_update']
