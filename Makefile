@@ -8,10 +8,12 @@ ROS_SRC := $(shell find ros2_ws/src -name '*.py' -o -name 'package.xml' -o -name
 
 venv: $(VENV_STAMP) $(COLCON_STAMP)
 
-$(VENV_STAMP): requirements.txt constraints.txt ros2_ws/src/uav_wet/setup.py
+$(VENV_STAMP): requirements.txt constraints.txt ros2_ws/src/uav_wet/setup.py \
+		ros2_ws/src/uav_wet_ros/setup.py
 	python3 -m venv .venv
 	.venv/bin/pip install --quiet --disable-pip-version-check -r requirements.txt -c constraints.txt
-	.venv/bin/pip install --quiet --disable-pip-version-check --no-deps -e ros2_ws/src/uav_wet
+	.venv/bin/pip install --quiet --disable-pip-version-check --no-deps \
+	    -e ros2_ws/src/uav_wet -e ros2_ws/src/uav_wet_ros
 	touch $@
 
 # colcon builds the ament_python packages (executables land in install/<pkg>/lib/<pkg>/).

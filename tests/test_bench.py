@@ -1,4 +1,4 @@
-"""`uav-wet bench sim --json` runs and reports its figures (a smoke test; speed is not asserted)."""
+"""`uav-wet bench sim --json` runs and reports its figures (smoke test; speed not asserted)."""
 import json
 import subprocess
 import sys

@@ -22,6 +22,7 @@ HELP = 'Speed benchmarks (prints figures; JSON with --json).'
 TARGETS = {
     'sim': 'uav_wet.bench:bench_sim',
     'train': 'uav_wet.marl.magrl:bench_train_cli',
+    'ros': 'uav_wet.up:bench_ros',
 }
 
 REPO = Path(__file__).resolve().parents[4]  # ros2_ws/src/uav_wet/uav_wet/bench.py

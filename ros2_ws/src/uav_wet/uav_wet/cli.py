@@ -18,6 +18,7 @@ SUBCOMMANDS = {
     'evaluate': 'uav_wet.evaluate',
     'train': 'uav_wet.marl.train',
     'bench': 'uav_wet.bench',
+    'up': 'uav_wet.up',
 }
 
 

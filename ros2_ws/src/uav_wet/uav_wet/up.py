@@ -1,0 +1,374 @@
+"""``uav-wet up``: start the ROS 2 system (world_sim, one uav_agent per UAV, central_controller).
+
+The same processes, with the same arguments, as ``ros2 launch uav_wet_bringup system.launch.py``,
+started from the colcon-installed executables (``ros2_ws/install/uav_wet_ros/lib/uav_wet_ros/``),
+because the ROS 2 launch tools are not installable from PyPI. No rclpy here: it only spawns and
+stops processes. Each node runs in its own process group; Ctrl-C, or the world exiting (after
+``--exit-after-episode``), stops all of them with SIGINT and waits for them.
+
+:func:`bench_ros` (``uav-wet bench ros``) times the lockstep system with 4 UAV processes.
+"""
+from __future__ import annotations
+
+import argparse
+from dataclasses import dataclass, field
+import json
+import os
+from pathlib import Path
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from typing import IO
+
+from uav_wet.errors import UserError
+
+HELP = 'Start the ROS 2 system: world_sim, one uav_agent per UAV, central_controller.'
+
+REPO = Path(__file__).resolve().parents[4]  # ros2_ws/src/uav_wet/uav_wet/up.py
+INSTALL = REPO / 'ros2_ws' / 'install'
+EXECUTABLES = ('world_sim', 'uav_agent', 'central_controller')
+
+
+def executable(name: str, install: Path = INSTALL) -> Path:
+    """Path of an installed node executable; a clear error when the workspace is not built."""
+    path = Path(install) / 'uav_wet_ros' / 'lib' / 'uav_wet_ros' / name
+    if not os.access(path, os.X_OK):
+        raise UserError(f'{path} is missing: build the ROS 2 workspace first (make venv, or '
+                        'cd ros2_ws && ../.venv/bin/colcon build --symlink-install)')
+    return path
+
+
+@dataclass
+class Config:
+    """What to start; mirrors the arguments of ``system.launch.py``."""
+
+    params_file: str
+    policy: str
+    n_uavs: int | None = None  # None: scenario.n_uavs of the params file
+    seed: int = 0
+    mode: str = 'lockstep'
+    record: str = ''  # world_sim record_path
+    exit_after_episode: bool = False
+    episodes: int = 1
+    experience: str = 'experience.uwx'  # central_controller experience_path; '' = no controller
+    stats_dir: str = ''  # per-node JSON statistics (world and agents)
+    extra_world: list[str] = field(default_factory=list)  # more -p name:=value for world_sim
+    install: Path = INSTALL
+
+
+def commands(cfg: Config) -> dict[str, list[str]]:
+    """Command line of every process, by name (``world``, ``uav0``.., ``controller``)."""
+    from uav_wet.params import load_params
+
+    params_file = str(Path(cfg.params_file).resolve())
+    params = load_params(params_file)  # a bad file fails here, before anything starts
+    u = params.scenario.n_uavs
+    n = u if cfg.n_uavs is None else cfg.n_uavs
+    if not 1 <= n <= u:
+        raise UserError(f'--n-uavs {n} is not allowed: the scenario has {u} UAVs (1..{u}; fewer '
+                        'leave the others hovering with WET off)')
+    if n < u:
+        print(f'uav-wet up: {u - n} of the {u} UAVs get no agent; the world waits for them '
+              'startup_timeout s at the start, then flies them with the safe action (hover, WET '
+              'off)', file=sys.stderr)
+    policy = cfg.policy
+    if Path(policy).exists():
+        policy = str(Path(policy).resolve())
+
+    def p(name: str, value: object) -> list[str]:
+        text = json.dumps(value) if isinstance(value, bool) else str(value)
+        return ['-p', f'{name}:={text}']
+
+    stats = Path(cfg.stats_dir).resolve() if cfg.stats_dir else None
+    world = [str(executable('world_sim', cfg.install)), '--ros-args', '--params-file',
+             params_file, *p('seed', cfg.seed), *p('mode', cfg.mode),
+             *p('exit_after_episode', cfg.exit_after_episode), *p('episodes', cfg.episodes),
+             *p('wait_for_controller', bool(cfg.experience))]
+    if cfg.record:
+        world += p('record_path', Path(cfg.record).resolve())
+    if stats is not None:
+        world += p('stats_path', stats / 'world.json')
+    for extra in cfg.extra_world:
+        world += ['-p', extra]
+    out = {'world': world}
+    for k in range(n):
+        agent = [str(executable('uav_agent', cfg.install)), '--ros-args', '-r',
+                 f'__ns:=/uav{k}', '--params-file', params_file, *p('policy', policy),
+                 *p('seed', cfg.seed)]
+        if stats is not None:
+            agent += p('stats_path', stats / f'uav{k}.json')
+        out[f'uav{k}'] = agent
+    if cfg.experience:
+        out['controller'] = [str(executable('central_controller', cfg.install)), '--ros-args',
+                             '--params-file', params_file,
+                             *p('experience_path', Path(cfg.experience).resolve())]
+    return out
+
+
+def ros_env(domain_id: int | None = None) -> dict[str, str]:
+    """The environment for the nodes: loopback discovery unless the user chose otherwise
+    (ROS2_FROM_PIP.md), and ``domain_id`` when given."""
+    env = dict(os.environ)
+    env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    if domain_id is not None:
+        env['ROS_DOMAIN_ID'] = str(domain_id)
+    return env
+
+
+class System:
+    """The running processes; :meth:`wait` until the world ends, :meth:`stop` them all."""
+
+    def __init__(self, cmds: dict[str, list[str]], env: dict[str, str] | None = None,
+                 log_dir: str | Path | None = None):
+        self.procs: dict[str, subprocess.Popen] = {}
+        self.logs: dict[str, IO] = {}
+        self.started = time.time()
+        try:
+            for name, cmd in cmds.items():
+                out = None
+                if log_dir is not None:
+                    Path(log_dir).mkdir(parents=True, exist_ok=True)
+                    out = self.logs[name] = open(Path(log_dir) / f'{name}.log', 'w')
+                # Own session: a terminal's Ctrl-C reaches only uav-wet up, which then stops
+                # each node with SIGINT in order (ROS2_FROM_PIP.md).
+                self.procs[name] = subprocess.Popen(cmd, env=env, stdout=out,
+                                                    stderr=subprocess.STDOUT if out else None,
+                                                    start_new_session=True)
+        except BaseException:
+            self.stop()
+            raise
+
+    def wait(self, poll_s: float = 0.1) -> int:
+        """Until the world exits (its status) or another node fails (that node's status)."""
+        while True:
+            world = self.procs['world'].poll()
+            if world is not None:
+                return world
+            for name, proc in self.procs.items():
+                code = proc.poll()
+                if code is not None and code != 0:
+                    print(f'uav-wet up: {name} exited with status {code}; stopping the system',
+                          file=sys.stderr)
+                    return code
+            time.sleep(poll_s)
+
+    def stop(self, timeout_s: float = 10.0, settle_s: float = 0.3) -> dict[str, int | None]:
+        """Stop the nodes one after the other (world first): SIGINT, wait; SIGTERM if one does
+        not stop in time, SIGKILL as the very last resort (reported).
+
+        One at a time, with ``settle_s`` between, because Fast DDS 3.2 can deadlock a participant
+        that is being destroyed while it processes another participant's departure (main thread
+        in ``DomainParticipant::set_listener``, a receive thread in ``on_reader_discovery``).
+        """
+        codes: dict[str, int | None] = {}
+        if self.procs.get('world') is not None and self.procs['world'].poll() is not None:
+            time.sleep(settle_s)  # the world just left: let the others digest it
+        for name, proc in self.procs.items():
+            if proc.poll() is not None:
+                codes[name] = proc.returncode
+                continue
+            codes[name] = stop_process(proc, name, timeout_s)
+            time.sleep(settle_s)
+        for f in self.logs.values():
+            f.close()
+        return codes
+
+
+def stop_process(proc: subprocess.Popen, name: str, timeout_s: float = 10.0) -> int | None:
+    """SIGINT to the process group and wait; then SIGTERM; then SIGKILL (reported on stderr).
+    Returns the exit status (``None`` after SIGKILL)."""
+    for sig, wait_s in ((signal.SIGINT, timeout_s), (signal.SIGTERM, 5.0)):
+        _signal(proc, sig)
+        try:
+            return proc.wait(wait_s)
+        except subprocess.TimeoutExpired:
+            print(f'uav-wet up: {name} (pid {proc.pid}) did not stop {wait_s:g} s after '
+                  f'{signal.Signals(sig).name}', file=sys.stderr)
+    _signal(proc, signal.SIGKILL)
+    proc.wait()
+    print(f'uav-wet up: {name} (pid {proc.pid}) killed', file=sys.stderr)
+    return None
+
+
+def _interrupt(signum, frame) -> None:
+    raise KeyboardInterrupt
+
+
+def _signal(proc: subprocess.Popen, sig: int) -> None:
+    try:
+        os.killpg(proc.pid, sig)
+    except ProcessLookupError:
+        pass
+
+
+def print_record(path: str | Path, params_file: str) -> None:
+    """One line per quantity of a recorded episode (OUT.npz of world_sim)."""
+    import numpy as np
+
+    from uav_wet.params import load_params
+
+    params = load_params(params_file)
+    with np.load(path) as f:
+        satisfied, h_total = f['satisfied'], float(f['h_total'])
+        battery, hoe = f['uav_battery'][-1], f['hoe']
+        dev = f['device_battery']
+    thr = params.energy.device_threshold
+    done = np.flatnonzero((dev >= thr).all(axis=1))
+    print(f'episode recorded to {path}')
+    print(f'  devices satisfied      {int(satisfied.sum())} of {satisfied.size}')
+    print(f'  H_total (eq. 8)        {h_total:.2f}')
+    print(f'  HoE area               {float(hoe[1:].sum()):.2f}')
+    print(f'  slots to all satisfied {int(done[0]) if done.size else "never"}')
+    print(f'  UAV energy left        {", ".join(f"{b:.1f}" for b in battery)} W*s')
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument('--params-file', default=str(REPO / 'params' / 'paper_test.yaml'),
+                   help='scenario parameter file (default params/paper_test.yaml)')
+    p.add_argument('--policy', required=True,
+                   help='trained policy folder or file, or a baseline: hover, random')
+    p.add_argument('--n-uavs', type=int, help='UAV processes (default: scenario.n_uavs)')
+    p.add_argument('--seed', type=int, default=0, help='episode seed (as uav-wet evaluate)')
+    p.add_argument('--mode', choices=('lockstep', 'realtime'), default='lockstep')
+    p.add_argument('--record', default='', metavar='OUT.npz',
+                   help='world_sim record_path: write each finished episode here')
+    p.add_argument('--exit-after-episode', action='store_true',
+                   help='stop the system after --episodes episodes')
+    p.add_argument('--episodes', type=int, default=1, help='with --exit-after-episode')
+    p.add_argument('--experience', default='experience.uwx',
+                   help="central_controller's experience file ('' starts no controller)")
+    p.add_argument('--stats-dir', default='', help='write per-node statistics (JSON) here')
+    p.add_argument('--log-dir', default='', help='write per-node logs here instead of stdout')
+    p.add_argument('--world-param', action='append', default=[], metavar='NAME:=VALUE',
+                   help='another world_sim parameter, e.g. slot_timeout:=0.5 (repeatable)')
+
+
+def run(args: argparse.Namespace) -> int:
+    cfg = Config(params_file=args.params_file, policy=args.policy, n_uavs=args.n_uavs,
+                 seed=args.seed, mode=args.mode, record=args.record,
+                 exit_after_episode=args.exit_after_episode, episodes=args.episodes,
+                 experience=args.experience, stats_dir=args.stats_dir,
+                 extra_world=args.world_param)
+    cmds = commands(cfg)
+    # Ctrl-C and SIGTERM (docker, systemd) both stop the system cleanly, also when started in
+    # the background of a script, where SIGINT arrives ignored (ROS2_FROM_PIP.md).
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    signal.signal(signal.SIGTERM, _interrupt)
+    system = System(cmds, ros_env(), args.log_dir or None)
+    try:
+        code = system.wait()
+    except KeyboardInterrupt:
+        code = 0
+    finally:
+        signal.signal(signal.SIGINT, signal.SIG_IGN)  # a second Ctrl-C must not orphan nodes
+        codes = system.stop()
+    bad = {n: c for n, c in codes.items() if c not in (0, None) and n != 'world'}
+    if bad:
+        print(f'uav-wet up: exit status {bad}', file=sys.stderr)
+    if code == 0 and cfg.record and Path(cfg.record).exists():
+        print_record(cfg.record, cfg.params_file)
+    return code
+
+
+# -- benchmark -----------------------------------------------------------------------------------
+def _bench_actor(params, folder: Path) -> str:
+    """A policy folder for ``params``: an untrained actor of the shipped size (inference time
+    does not depend on the weights' values)."""
+    import torch
+
+    from uav_wet.marl.networks import Actor, hidden_sizes, ObsConfig
+    from uav_wet.marl.policy import save_policy
+
+    torch.manual_seed(0)
+    obs = ObsConfig.from_params(params)
+    actor = Actor(params.scenario.n_uavs, obs.dim, hidden_sizes(256, 4),
+                  params.scenario.max_speed)
+    save_policy(folder, actor, obs, {'params_digest': params.digest(), 'method': 'untrained'})
+    return str(folder)
+
+
+def _run_system(cmds: dict[str, list[str]], env: dict[str, str], log_dir: Path,
+                late: str | None = None) -> None:
+    """Run until the world exits; ``late`` names an agent started only once every other agent
+    has logged that it is ready (a node joining a running system)."""
+    first = {k: v for k, v in cmds.items() if k != late}
+    system = System(first, env, log_dir)
+    try:
+        if late is not None:
+            deadline = time.monotonic() + 120
+            while not all('ready' in (log_dir / f'{k}.log').read_text()
+                          for k in first if k.startswith('uav')):
+                if time.monotonic() > deadline or system.procs['world'].poll() is not None:
+                    raise UserError('the benchmark agents did not start')
+                time.sleep(0.1)
+            system.procs[late] = subprocess.Popen(
+                cmds[late], env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                start_new_session=True)
+        code = system.wait()
+    finally:
+        system.stop()
+    if code != 0:
+        log = (log_dir / 'world.log').read_text()[-2000:]
+        raise UserError(f'the benchmark system failed (status {code}); world log:\n{log}')
+
+
+def bench_ros(args: argparse.Namespace | None = None) -> dict:
+    """Lockstep over ROS 2 on the training scenario (U = 4 agent processes, a controller):
+    slots/s, p50/p99 slot time, actor inference per decision, process start to first command
+    (all processes started at once on this machine's cores, and one agent joining a running
+    system); and the same actor stepped in-process (``uav_wet.evaluate``, one episode)."""
+    import numpy as np
+
+    from uav_wet.evaluate import evaluate, resolve_policy
+    from uav_wet.params import load_params
+
+    params_file = getattr(args, 'params', None) or str(REPO / 'params' / 'paper_train.yaml')
+    seed = int(getattr(args, 'seed', 0) or 0)
+    episodes = 3
+    params = load_params(params_file)
+    u = params.scenario.n_uavs
+    env = ros_env(os.getpid() % 100 + 1 if 'ROS_DOMAIN_ID' not in os.environ else None)
+    with tempfile.TemporaryDirectory(prefix='uav-wet-bench-ros-') as tmp:
+        tmp = Path(tmp)
+        policy = _bench_actor(params, tmp / 'actor')
+
+        def config(name: str, n_episodes: int) -> dict[str, list[str]]:
+            return commands(Config(params_file=params_file, policy=policy, seed=seed,
+                                   exit_after_episode=True, episodes=n_episodes,
+                                   experience=str(tmp / f'{name}.uwx'),
+                                   stats_dir=str(tmp / name)))
+
+        _run_system(config('all', episodes), env, tmp / 'logs-all')
+        world = json.loads((tmp / 'all' / 'world.json').read_text())
+        agents = [json.loads((tmp / 'all' / f'uav{k}.json').read_text()) for k in range(u)]
+        _run_system(config('join', 1), env, tmp / 'logs-join', late=f'uav{u - 1}')
+        joined = json.loads((tmp / 'join' / f'uav{u - 1}.json').read_text())
+
+        import torch
+        torch.set_num_threads(1)  # as in each agent process; 2 threads here cost ~30x
+        actor = resolve_policy(policy, params, seed)
+        t0 = time.perf_counter()
+        evaluate(params, actor, 1, seed)
+        in_process = params.scenario.n_slots / (time.perf_counter() - t0)
+
+    def startup(a: dict) -> float:
+        return a['first_command_wall'] - a['process_start_wall']
+
+    return {
+        'benchmark': 'ros', 'params': params_file, 'mode': 'lockstep', 'uav_processes': u,
+        'episodes': episodes, 'slots': world['slots_timed'], 'slots_per_s': world['slots_per_s'],
+        'slot_time_p50_ms': world['slot_time']['p50_ms'],
+        'slot_time_p99_ms': world['slot_time']['p99_ms'],
+        'slot_time_max_ms': world['slot_time']['max_ms'],
+        'faults': {k: sum(v) for k, v in world['faults'].items()},
+        'actor_decision_p50_ms': float(np.median([a['decision_time']['p50_ms'] for a in agents])),
+        'actor_decision_p99_ms': float(max(a['decision_time']['p99_ms'] for a in agents)),
+        'first_command_all_started_together_s': max(startup(a) for a in agents),
+        'first_command_agent_joining_s': startup(joined),
+        'in_process_slots_per_s': in_process,
+        'machine_cpus': os.cpu_count(),
+        'targets': {'slots_per_s': 100, 'slot_time_p99_ms': 20, 'actor_decision_ms': 1,
+                    'first_command_s': 3},
+    }

@@ -1,0 +1,175 @@
+"""The experience file of the central controller: one fixed-size record per slot, append-only.
+
+No ROS in here, so trainers read it with numpy alone (:func:`read_experience`).
+
+Layout (all little-endian)::
+
+    bytes 0..7     magic b'UWEXP001'
+    bytes 8..15    uint64 H, length of the JSON header in bytes (padded with spaces to 8k)
+    bytes 16..     the JSON header: format, version, n_uavs, n_devices, obs_dim, fields,
+                   record_values, params_digest, params (every model parameter)
+    then           records of ``record_values`` float64 each, the fields in header order
+
+Fields of a record (the experience tuple (o, a, r, o', Z, Z') of slot ``slot``, eqs. 12-13):
+
+=============== ========= ===================================================================
+field           shape     meaning
+=============== ========= ===================================================================
+run             ()        id of the world process that produced it
+episode         ()        episode number within that run (world seed + episode = its draw)
+slot            ()        t
+obs             (U, M)    o[t], the UAVs' local states s_u = [x, y, H_1..H_I, B_1..B_I, B_u]
+action          (U, 3)    a[t] as applied by the world: [speed m/s, heading rad, wet_raw]
+reward          (U,)      r_u[t], eq. (9)
+next_obs        (U, M)    o[t+1]
+z               (U, U)    Z[t] similarity matrix of o[t], eq. (12)
+next_z          (U, U)    Z[t+1]
+terminated      ()        always 0 (the episode only ends by its time limit)
+truncated       ()        1 for the last slot t = T-1 (bootstrap through it)
+substituted     (U,)      1 where the world applied the safe action (no valid command in time)
+=============== ========= ===================================================================
+
+Append-safe: each record is written with one ``write`` on a file opened in append mode, so a
+crash can leave at most one partial record at the end; readers ignore it and the writer cuts it
+off before appending again. A reopened file must have the same header (scenario and fields);
+records already in it (same run, episode, slot) are not written twice.
+"""
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+import struct
+from typing import Any
+
+import numpy as np
+
+from uav_wet.errors import UserError
+from uav_wet.params import Params
+
+MAGIC = b'UWEXP001'
+FORMAT = 'uav-wet experience'
+VERSION = 1
+
+
+def record_fields(n_uavs: int, obs_dim: int) -> list[tuple[str, tuple[int, ...]]]:
+    """``(name, shape)`` of every field of a record, in file order."""
+    u, m = n_uavs, obs_dim
+    return [('run', ()), ('episode', ()), ('slot', ()), ('obs', (u, m)), ('action', (u, 3)),
+            ('reward', (u,)), ('next_obs', (u, m)), ('z', (u, u)), ('next_z', (u, u)),
+            ('terminated', ()), ('truncated', ()), ('substituted', (u,))]
+
+
+def make_header(params: Params) -> dict[str, Any]:
+    s = params.scenario
+    flds = record_fields(s.n_uavs, params.obs_dim)
+    return {'format': FORMAT, 'version': VERSION, 'n_uavs': s.n_uavs, 'n_devices': s.n_devices,
+            'obs_dim': params.obs_dim, 'fields': [[n, list(sh)] for n, sh in flds],
+            'record_values': int(sum(int(np.prod(sh)) for _, sh in flds)),
+            'params_digest': params.digest(), 'params': params.to_dict()}
+
+
+def _encode_header(header: dict[str, Any]) -> bytes:
+    text = json.dumps(header, sort_keys=True).encode()
+    text += b' ' * (-len(text) % 8)
+    return MAGIC + struct.pack('<Q', len(text)) + text
+
+
+def _read_header(f, path: Path) -> tuple[dict[str, Any], int]:
+    head = f.read(16)
+    if len(head) < 16 or head[:8] != MAGIC:
+        raise UserError(f'{str(path)!r} is not a uav-wet experience file (bad magic)')
+    (n,) = struct.unpack('<Q', head[8:])
+    raw = f.read(n)
+    if len(raw) != n:
+        raise UserError(f'{str(path)!r}: truncated header')
+    try:
+        header = json.loads(raw)
+    except ValueError:
+        raise UserError(f'{str(path)!r}: unreadable header') from None
+    return header, 16 + n
+
+
+def read_experience(path: str | Path) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+    """The header and every complete record as arrays ``name -> (N, *shape)`` float64."""
+    path = Path(path)
+    try:
+        with open(path, 'rb') as f:
+            header, start = _read_header(f, path)
+            body = f.read()
+    except FileNotFoundError:
+        raise UserError(f'experience file {str(path)!r} does not exist') from None
+    width = 8 * header['record_values']
+    n = len(body) // width
+    data = np.frombuffer(body[:n * width], dtype='<f8').reshape(n, header['record_values'])
+    out, col = {}, 0
+    for name, shape in header['fields']:
+        size = int(np.prod(shape))
+        out[name] = data[:, col:col + size].reshape((n, *shape)).copy()
+        col += size
+    return header, out
+
+
+class ExperienceWriter:
+    """Appends records to an experience file (created with its header when new)."""
+
+    def __init__(self, path: str | Path, params: Params):
+        self.path = Path(path)
+        self.fd = -1
+        self.count = 0
+        self.header = make_header(params)
+        self.fields = [(n, tuple(sh)) for n, sh in self.header['fields']]
+        self.width = 8 * self.header['record_values']
+        self.keys: set[tuple[int, int, int]] = set()
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            if self.path.exists() and self.path.stat().st_size > 0:
+                self._reopen()
+            else:
+                with open(self.path, 'wb') as f:
+                    f.write(_encode_header(self.header))
+            self.fd = os.open(self.path, os.O_WRONLY | os.O_APPEND)
+        except OSError as exc:
+            raise UserError(f'cannot write experience file {str(self.path)!r}: '
+                            f'{exc.strerror}') from None
+
+    def _reopen(self) -> None:
+        with open(self.path, 'rb') as f:
+            old, start = _read_header(f, self.path)
+        mine = {k: v for k, v in self.header.items() if k != 'params'}
+        theirs = {k: old.get(k) for k in mine}
+        if theirs != mine:
+            raise UserError(f'experience file {str(self.path)!r} was written for another '
+                            f'scenario or format (params digest {old.get("params_digest")}, '
+                            f'this one {self.header["params_digest"]}); choose another '
+                            'experience_path')
+        size = self.path.stat().st_size
+        whole = start + (size - start) // self.width * self.width
+        if whole != size:  # a record torn by a crash: cut it off so the next ones stay aligned
+            os.truncate(self.path, whole)
+        _, recs = read_experience(self.path)
+        self.keys = {(int(r), int(e), int(s)) for r, e, s in
+                     zip(recs['run'], recs['episode'], recs['slot'])}
+
+    def append(self, rec: dict[str, Any]) -> bool:
+        """Write one record (a dict of the fields); ``False`` if that slot is already in the
+        file."""
+        key = (int(rec['run']), int(rec['episode']), int(rec['slot']))
+        if key in self.keys:
+            return False
+        parts = []
+        for name, shape in self.fields:
+            a = np.asarray(rec[name], dtype='<f8')
+            if a.shape != shape:
+                raise ValueError(f'experience field {name} has shape {a.shape}, expected {shape}')
+            parts.append(a.ravel())
+        os.write(self.fd, np.concatenate(parts).tobytes())  # one write: a whole record or none
+        self.keys.add(key)
+        self.count += 1
+        return True
+
+    def close(self) -> None:
+        if self.fd >= 0:
+            os.fsync(self.fd)
+            os.close(self.fd)
+            self.fd = -1

@@ -1,0 +1,245 @@
+"""What the uav-wet nodes share: topic names, QoS, the slot-tagged array layout, the model
+parameters, and the ``main()`` wrapper that turns bad input into one-line errors.
+
+Topic/type/field mapping (the README's table, every name relative to the node's namespace):
+
+============================ ======================================== ============================
+topic                        type                                     data
+============================ ======================================== ============================
+``iot/hoe``                  std_msgs/Float64MultiArray               H_1..H_I (length I)
+``iot/battery``              std_msgs/Float64MultiArray               B_1..B_I mW*s (length I)
+``iot/positions``            std_msgs/Float64MultiArray (latched)     tag + x_1, y_1, .. (I x 2)
+``uav<k>/device_positions``  std_msgs/Float64MultiArray (latched)     the same, for agent k
+``uav<k>/observation``       std_msgs/Float64MultiArray (latched)     tag + s_u (M = 2I + 3)
+``uav<k>/command``           std_msgs/Float64MultiArray (latched)     tag + speed m/s, heading rad,
+                                                                      wet_raw (WET on iff >= 0)
+``uav<k>/pose``              geometry_msgs/PoseStamped, frame world   x, y, altitude; yaw = heading
+``uav<k>/battery``           sensor_msgs/BatteryState                 percentage = B_u / B_u^max
+``global/observation``       std_msgs/Float64MultiArray (latched)     tag + o (U x M), t = 0..T
+``global/action``            std_msgs/Float64MultiArray (latched)     tag + (U x 4): applied a,
+                                                                      substituted 0/1
+``global/reward``            std_msgs/Float64MultiArray (latched)     tag + r (U)
+``/clock``                   rosgraph_msgs/Clock                      t * slot_length s
+``markers``                  visualization_msgs/MarkerArray           devices, UAVs, WET discs
+============================ ======================================== ============================
+
+Pose, battery and markers are for displays and are built only while someone subscribes.
+*Tagged* arrays start with the three numbers ``[run, episode, slot]`` and say so with
+``layout.data_offset = 3``; ``layout.dim`` describes the payload after them. ``run`` is a random
+id the world draws when it starts, so nothing from an earlier world process (latched samples
+survive in the other nodes) is ever taken for the current one. *Latched* means reliable +
+transient-local: a node that joins late, or restarts, still receives the last sample(s), which
+is the start-up handshake (ROS2_FROM_PIP.md: early volatile messages are lost).
+"""
+from __future__ import annotations
+
+import array
+from collections.abc import Callable, Sequence
+from dataclasses import fields
+import os
+from pathlib import Path
+import sys
+import time
+from typing import Any
+
+import numpy as np
+
+from uav_wet.errors import UserError
+from uav_wet.params import Params, params_from_dict
+
+TAG = 3  # [run, episode, slot] in front of every tagged array
+SAFE_ACTION = (0.0, 0.0, -1.0)  # hover, WET off (MODEL.md: C_u = 1 iff wet_raw >= 0)
+
+# Relative topic names (ROS 2 graph section of CONTRACTS.md); the world adds uav<k>/ in front of
+# the per-UAV ones, an agent started in namespace /uav<k> uses them as they are.
+HOE = 'iot/hoe'
+DEVICE_BATTERY = 'iot/battery'
+DEVICE_POSITIONS = 'iot/positions'
+DEVICE_POSITIONS_UAV = 'device_positions'  # the same map, under each UAV's namespace
+OBSERVATION = 'observation'
+COMMAND = 'command'
+POSE = 'pose'
+BATTERY = 'battery'
+GLOBAL_OBSERVATION = 'global/observation'
+GLOBAL_ACTION = 'global/action'
+GLOBAL_REWARD = 'global/reward'
+CLOCK = '/clock'  # absolute: where every ROS 2 node with use_sim_time listens
+MARKERS = 'markers'
+FRAME = 'world'
+
+
+def uav_topic(k: int, name: str) -> str:
+    """The world's name for UAV ``k``'s topic ``name`` (``uav0/observation``)."""
+    return f'uav{k}/{name}'
+
+
+def qos_latched(depth: int = 1):
+    """Reliable, transient-local, keep-last ``depth``: late joiners get the last samples."""
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+    return QoSProfile(depth=depth, history=HistoryPolicy.KEEP_LAST,
+                      reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+def qos_stream(depth: int = 10):
+    """Reliable, volatile, keep-last ``depth``: per-slot state for displays and tools."""
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+    return QoSProfile(depth=depth, history=HistoryPolicy.KEEP_LAST,
+                      reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.VOLATILE)
+
+
+# -- Float64MultiArray <-> arrays ---------------------------------------------------------------
+def plain_array(values: np.ndarray, label: str):
+    """An untagged 1-D Float64MultiArray (``iot/hoe``, ``iot/battery``)."""
+    from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+    v = np.ascontiguousarray(values, dtype=np.float64).ravel()
+    msg = Float64MultiArray()
+    msg.layout.dim = [MultiArrayDimension(label=label, size=v.size, stride=v.size)]
+    msg.data = array.array('d', v.tobytes())
+    return msg
+
+
+def tagged_array(tag: tuple[int, int, int], values: np.ndarray, labels: tuple[str, ...]):
+    """A Float64MultiArray ``[run, episode, slot, values...]`` with ``data_offset = 3`` and one
+    ``layout.dim`` per axis of ``values`` (row-major), labelled ``labels``."""
+    from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+    v = np.ascontiguousarray(values, dtype=np.float64)
+    msg = Float64MultiArray()
+    strides = [int(np.prod(v.shape[j:])) for j in range(v.ndim)]
+    msg.layout.dim = [MultiArrayDimension(label=lab, size=n, stride=s)
+                      for lab, n, s in zip(labels, v.shape, strides)]
+    msg.layout.data_offset = TAG
+    data = np.empty(TAG + v.size)
+    data[:TAG] = tag
+    data[TAG:] = v.ravel()
+    msg.data = array.array('d', data.tobytes())
+    return msg
+
+
+def untag(msg, size: int) -> tuple[tuple[int, int, int], np.ndarray] | None:
+    """``(tag, payload (size,))`` of a tagged array, or ``None`` when it is malformed (wrong
+    offset or length, or a tag that is not three finite integers)."""
+    data = np.asarray(msg.data, dtype=np.float64)
+    if msg.layout.data_offset != TAG or data.size != TAG + size:
+        return None
+    head = data[:TAG]
+    if not np.isfinite(head).all() or (head != np.round(head)).any():
+        return None
+    return (int(head[0]), int(head[1]), int(head[2])), data[TAG:]
+
+
+def new_run_id() -> int:
+    """A random id for one world process (fits a float64 exactly)."""
+    return int.from_bytes(os.urandom(4), 'little') & 0x7FFFFFFF or 1
+
+
+# -- model parameters (the params_file groups) ---------------------------------------------------
+def _ros_default(value: Any) -> Any:
+    return [float(v) for v in value] if isinstance(value, tuple) else value
+
+
+def _plain(value: Any) -> Any:
+    if isinstance(value, (array.array, np.ndarray)):
+        return value.tolist()
+    return value
+
+
+def declare_model_params(node) -> Params:
+    """Declare every key of :class:`~uav_wet.params.Params` as ``<group>.<key>`` and validate them.
+
+    ``--ros-args --params-file F.yaml`` hands the nested groups over as dotted parameters
+    (``scenario.n_uavs``). Each is declared with its default and dynamic typing, so that the core
+    (``params_from_dict``) and not rcl checks the values and names what is wrong; dotted
+    overrides that match no key (a misspelt key or group) are rejected the same way instead of
+    being silently ignored. Raises :class:`~uav_wet.params.ParamError`.
+    """
+    from rcl_interfaces.msg import ParameterDescriptor
+    values: dict[str, dict[str, Any]] = {}
+    defaults = Params()
+    for g in fields(Params):
+        group = getattr(defaults, g.name)
+        values[g.name] = {}
+        for f in fields(group):
+            name = f'{g.name}.{f.name}'
+            desc = ParameterDescriptor(description=f'model parameter {name} (MODEL.md)',
+                                       dynamic_typing=True)
+            p = node.declare_parameter(name, _ros_default(getattr(group, f.name)), desc)
+            values[g.name][f.name] = _plain(p.value)
+    # rclpy has no public accessor for the overrides it did not declare.
+    overrides = getattr(node, '_parameter_overrides', {})
+    for name, p in overrides.items():
+        if '.' not in name or name.startswith('qos_overrides.') or node.has_parameter(name):
+            continue
+        group, key = name.split('.', 1)
+        values.setdefault(group, {})[key] = _plain(p.value)
+    return params_from_dict(values)
+
+
+def declare(node, name: str, default: Any, description: str) -> Any:
+    """Declare one typed node parameter and return its value."""
+    from rcl_interfaces.msg import ParameterDescriptor
+    return node.declare_parameter(name, default,
+                                  ParameterDescriptor(description=description)).value
+
+
+# -- main ----------------------------------------------------------------------------------------
+def run_node(prog: str, make_node: Callable[[], Any], spin: Callable[[Any], int] | None = None,
+             args: list[str] | None = None) -> int:
+    """``main()`` of every node: init rclpy, build the node, spin until SIGINT (or until ``spin``
+    returns), clean up. Bad parameters or files end the process with one line on stderr and
+    exit status 2; SIGINT ends it with 0."""
+    import rclpy
+    from rclpy.exceptions import InvalidParameterTypeException, ParameterException
+    from rclpy.executors import ExternalShutdownException
+
+    try:
+        rclpy.init(args=sys.argv if args is None else args)
+    except Exception as exc:  # rcl reports a bad --params-file or --ros-args as RCLError
+        print(f'{prog}: error: {_first_line(exc)}', file=sys.stderr)
+        return 2
+    node = None
+    code = 0
+    try:
+        node = make_node()
+        code = spin(node) if spin is not None else (rclpy.spin(node) or 0)
+    except (UserError, ParameterException, InvalidParameterTypeException) as exc:
+        print(f'{prog}: error: {_first_line(exc)}', file=sys.stderr)
+        code = 2
+    except (KeyboardInterrupt, ExternalShutdownException):
+        code = 0
+    finally:
+        if node is not None:
+            close = getattr(node, 'close', None)
+            if close is not None:
+                close()
+            node.destroy_node()
+        if rclpy.ok():
+            rclpy.shutdown()
+    return int(code)
+
+
+def _first_line(exc: BaseException) -> str:
+    text = str(exc).strip() or type(exc).__name__
+    return text.splitlines()[0]
+
+
+def process_start_wall() -> float | None:
+    """Wall-clock time (s since the epoch, about 10 ms resolution) at which this process
+    started, from Linux ``/proc``; ``None`` elsewhere."""
+    try:
+        now = time.time()
+        uptime = float(Path('/proc/uptime').read_text().split()[0])
+        ticks = int(Path('/proc/self/stat').read_text().rsplit(')', 1)[1].split()[19])
+    except (OSError, ValueError, IndexError):
+        return None
+    return now - (uptime - ticks / os.sysconf('SC_CLK_TCK'))  # stat field 22: start after boot
+
+
+def percentiles_ms(seconds: Sequence[float]) -> dict[str, float | None]:
+    """p50 / p99 / mean / max of durations in ms (``None`` without samples)."""
+    if not seconds:
+        return {'p50_ms': None, 'p99_ms': None, 'mean_ms': None, 'max_ms': None}
+    a = 1e3 * np.asarray(seconds)
+    return {'p50_ms': float(np.percentile(a, 50)), 'p99_ms': float(np.percentile(a, 99)),
+            'mean_ms': float(a.mean()), 'max_ms': float(a.max())}

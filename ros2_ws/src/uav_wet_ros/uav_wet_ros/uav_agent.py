@@ -1,0 +1,200 @@
+"""``uav_agent``: one UAV's decision maker, one process per UAV in namespace ``/uav<k>``.
+
+Subscribes to its own ``observation`` (the tagged local state s_u of slot t) and
+``device_positions`` (the episode's device map, which the learned actor needs and s_u lacks),
+and publishes ``command`` = ``[run, episode, slot, speed, heading, wet_raw]`` for that slot.
+
+Parameter ``policy``: a trained policy (folder or file of ``uav_wet.marl.policy``; refused at
+start if it was trained for another scenario) or a baseline that needs only the UAV's own view,
+``hover`` or ``random`` (seeded by ``seed``). The actor runs exactly as ``uav-wet evaluate``
+runs it for one episode (the stacked actor on a (1, U) batch, of which this UAV's row is used),
+so a lockstep episode over ROS 2 reproduces the in-process one bit for bit.
+"""
+from __future__ import annotations
+
+from collections import deque
+from functools import partial
+import json
+from pathlib import Path
+import re
+import time
+
+import numpy as np
+from rclpy.node import Node
+from std_msgs.msg import Float64MultiArray
+
+from uav_wet.errors import UserError
+from uav_wet.params import Params
+from uav_wet.sim.model import State
+from uav_wet_ros import interface as itf
+
+AGENT_BASELINES = ('hover', 'random')  # baselines that decide from the UAV's own view alone
+
+
+class ActorDecider:
+    """A trained actor: UAV ``k``'s deterministic action from its state and the device map."""
+
+    def __init__(self, path: str, params: Params, k: int):
+        import torch
+
+        from uav_wet.marl.policy import load_policy
+        torch.set_num_threads(1)  # one process per UAV; tiny matrices
+        self.loaded = load_policy(path, params).loaded  # UserError on another scenario
+        self.k, self.n_uavs = k, params.scenario.n_uavs
+
+    def reset(self) -> None:
+        """The actor keeps no per-episode state."""
+
+    def __call__(self, obs_u: np.ndarray, device_xy: np.ndarray, t: int) -> np.ndarray:
+        # The (1, U) batch of `uav-wet evaluate --episodes 1`: the same kernels, so row k is
+        # bitwise what the in-process roll-out computes (the other rows are not used).
+        obs = np.repeat(obs_u[None, None], self.n_uavs, axis=1)
+        return self.loaded.act(obs, device_xy[None])[0, self.k]
+
+
+class BaselineDecider:
+    """``hover`` or ``random`` of ``uav_wet.marl.baselines``, asked for all U UAVs of one
+    environment (so the random stream matches ``uav-wet evaluate``) with this UAV's view in every
+    row; row k is this UAV's action."""
+
+    def __init__(self, name: str, params: Params, k: int, seed: int):
+        from uav_wet.marl.baselines import make_baseline
+        self.policy = make_baseline(name, params, seed)
+        self.k, self.n_uavs, self.n_devices = k, params.scenario.n_uavs, params.scenario.n_devices
+
+    def reset(self) -> None:
+        self.policy.reset(1)
+
+    def __call__(self, obs_u: np.ndarray, device_xy: np.ndarray, t: int) -> np.ndarray:
+        i = self.n_devices
+        obs = np.repeat(obs_u[None, None], self.n_uavs, axis=1)
+        state = State(uav_xy=obs[..., 0:2], uav_battery=obs[..., 2 + 2 * i],
+                      device_xy=device_xy[None], device_battery=obs[:, 0, 2 + i:2 + 2 * i],
+                      hoe=obs[:, 0, 2:2 + i], t=np.array([t]))
+        return np.asarray(self.policy.act(obs, state), dtype=np.float64)[0, self.k]
+
+
+def uav_index(namespace: str, given: int, n_uavs: int) -> int:
+    """k from the namespace ``/.../uav<k>`` unless given (>= 0); checked against U."""
+    if given < 0:
+        m = re.search(r'(?:^|/)uav(\d+)$', namespace)
+        if m is None:
+            raise UserError(f'cannot tell which UAV this is from namespace {namespace!r}: start '
+                            'it in /uav<k> (--ros-args -r __ns:=/uav0) or set uav_index')
+        given = int(m.group(1))
+    if not 0 <= given < n_uavs:
+        raise UserError(f'UAV index {given} is out of range: the scenario has {n_uavs} UAVs '
+                        f'(0..{n_uavs - 1})')
+    return given
+
+
+class UavAgent(Node):
+    """The agent node; see the module docstring."""
+
+    def __init__(self):
+        super().__init__('uav_agent')
+        self.params = itf.declare_model_params(self)
+        d = partial(itf.declare, self)
+        policy = d('policy', '', 'trained policy path, or a baseline: hover, random')
+        seed = d('seed', 0, 'seed of the random baseline')
+        given = d('uav_index', -1, 'UAV index k; -1 takes it from the namespace /uav<k>')
+        self.stats_path = d('stats_path', '', 'write decision timing (JSON) at exit')
+        s = self.params.scenario
+        self.k = uav_index(self.get_namespace(), given, s.n_uavs)
+        self.obs_dim, self.n_devices = self.params.obs_dim, s.n_devices
+        if not policy:
+            raise UserError('parameter policy is required: a trained policy (folder or file) or '
+                            f'one of {", ".join(AGENT_BASELINES)}')
+        if policy not in AGENT_BASELINES and not Path(policy).exists():
+            raise UserError(f'policy {policy!r} is neither a baseline this agent can run '
+                            f'({", ".join(AGENT_BASELINES)}) nor an existing policy file or '
+                            'folder')
+        self.devices: dict[tuple[int, int], np.ndarray] = {}
+        self.pending: tuple[tuple[int, int, int], np.ndarray] | None = None
+        self.last: tuple[int, int, int] | None = None
+        self.episode_key: tuple[int, int] | None = None
+        self.decision_s: deque[float] = deque(maxlen=100_000)  # the latest decisions
+        self.decisions = 0
+        self.first_command_wall: float | None = None
+        self.started_wall = itf.process_start_wall()
+
+        self.pub_command = self.create_publisher(Float64MultiArray, itf.COMMAND,
+                                                 itf.qos_latched())
+        self.create_subscription(Float64MultiArray, itf.DEVICE_POSITIONS_UAV,
+                                 self._on_devices, itf.qos_latched())
+        self.create_subscription(Float64MultiArray, itf.OBSERVATION, self._on_observation,
+                                 itf.qos_latched())
+        # Loaded after the endpoints exist, so that DDS discovery runs while torch imports.
+        if policy in AGENT_BASELINES:
+            self.decide = BaselineDecider(policy, self.params, self.k, seed)
+        else:
+            self.decide = ActorDecider(policy, self.params, self.k)
+        self.get_logger().info(f'UAV {self.k} ready, policy {policy}')
+
+    def _on_devices(self, msg: Float64MultiArray) -> None:
+        parsed = itf.untag(msg, 2 * self.n_devices)
+        if parsed is None:
+            self.get_logger().warning('malformed device_positions message ignored')
+            return
+        (run, episode, _), xy = parsed
+        self.devices.pop((run, episode), None)
+        self.devices[(run, episode)] = xy.reshape(self.n_devices, 2)
+        while len(self.devices) > 2:  # keep the two latest maps (the current and previous)
+            del self.devices[next(iter(self.devices))]
+        if self.pending is not None and self.pending[0][:2] == (run, episode):
+            tag, obs_u = self.pending
+            self.pending = None
+            self._act(tag, obs_u)
+
+    def _on_observation(self, msg: Float64MultiArray) -> None:
+        parsed = itf.untag(msg, self.obs_dim)
+        if parsed is None:
+            self.get_logger().warning('malformed observation ignored')
+            return
+        tag, obs_u = parsed
+        if self.last is not None and (tag == self.last or (
+                tag[0] == self.last[0] and tag[1:] < self.last[1:])):
+            return  # already answered, or older than what was answered
+        if tag[:2] not in self.devices:
+            self.pending = (tag, obs_u)  # the device map of this episode is still on its way
+            return
+        self._act(tag, obs_u)
+
+    def _act(self, tag: tuple[int, int, int], obs_u: np.ndarray) -> None:
+        if tag[:2] != self.episode_key:
+            self.decide.reset()
+            self.episode_key = tag[:2]
+        t0 = time.perf_counter()
+        action = self.decide(obs_u, self.devices[tag[:2]], tag[2])
+        self.decision_s.append(time.perf_counter() - t0)
+        self.decisions += 1
+        self.pub_command.publish(itf.tagged_array(tag, action, ('action',)))
+        self.last = tag
+        if self.first_command_wall is None:
+            self.first_command_wall = time.time()
+            if self.started_wall is not None:
+                self.get_logger().info(f'first command (slot {tag[2]}) '
+                                       f'{self.first_command_wall - self.started_wall:.2f} s '
+                                       'after process start')
+
+    def stats(self) -> dict:
+        return {'uav': self.k, 'decisions': self.decisions,
+                'decision_time': itf.percentiles_ms(self.decision_s),
+                'process_start_wall': self.started_wall,
+                'first_command_wall': self.first_command_wall}
+
+    def close(self) -> None:
+        if self.stats_path:
+            path = Path(self.stats_path)
+            path.parent.mkdir(parents=True, exist_ok=True)
+            tmp = path.with_name(f'.{path.name}.tmp')
+            tmp.write_text(json.dumps(self.stats(), indent=1) + '\n')
+            tmp.replace(path)
+
+
+def main(args: list[str] | None = None) -> int:
+    return itf.run_node('uav_agent', UavAgent, None, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,423 @@
+"""``world_sim``: owns one environment of the core model and runs it slot by slot over ROS 2.
+
+Per slot t it publishes the state at the start of the slot (see :mod:`uav_wet_ros.interface`
+for the topics), waits for every UAV's command tagged with slot t, then steps
+:class:`uav_wet.sim.model.Model` once. Timing modes (parameter ``mode``):
+
+* ``lockstep``: the slot advances as soon as every UAV's command has arrived, or when
+  ``slot_timeout`` s have passed, or at once when the UAVs still missing have no publisher on
+  their command topic (a stopped agent). The first slot waits ``startup_timeout`` s for all.
+* ``realtime``: a slot every 1 / ``rate`` s, with whatever commands have arrived.
+
+A UAV without a valid command gets the safe action (hover, WET off): logged and counted as
+*missing* (none in time) or *refused* (non-finite values). Finite values outside the action box
+are *clamped* (speed to [0, V_max], heading wrapped into [-pi, pi], wet_raw to [-1, 1]) and
+counted; the model then keeps the UAV inside the area (``rules.boundary``). Commands for an
+earlier slot are *late* and dropped, a second command for a slot is a *duplicate*, a message
+without a valid tag is *malformed*: all counted, none stops the world.
+
+The episode's initial condition is that of ``uav-wet evaluate`` episode ``seed`` + e
+(:func:`uav_wet.sim.model.initial_condition`). With ``record_path`` the finished episode is
+written in the OUT.npz layout of ``uav-wet replay`` (:class:`uav_wet.replay.Recorder`), and next
+to it ``<name>.inputs.npz``: the initial condition and the applied actions (INIT.npz and
+ACTIONS.npz of ``uav-wet replay`` in one file) plus the per-slot fault flags.
+"""
+from __future__ import annotations
+
+from collections import deque
+from functools import partial
+import json
+import math
+from pathlib import Path
+import time
+
+from builtin_interfaces.msg import Time
+from geometry_msgs.msg import PoseStamped
+import numpy as np
+from rclpy.node import Node
+from rclpy.task import Future
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import BatteryState
+from std_msgs.msg import Float64MultiArray
+from visualization_msgs.msg import MarkerArray
+
+from uav_wet.errors import UserError
+from uav_wet.replay import Recorder, save_npz_atomic
+from uav_wet.sim.model import initial_condition, InitialCondition, Model
+from uav_wet_ros import interface as itf
+from uav_wet_ros.markers import MarkerBuilder
+
+MODES = ('lockstep', 'realtime')
+FAULTS = ('missing', 'refused', 'clamped', 'late', 'duplicate', 'malformed')
+
+
+def enforce_bounds(action: np.ndarray, max_speed: float) -> tuple[np.ndarray, bool]:
+    """Clamp one finite command [speed, heading, wet_raw] into the action box; returns the
+    command and whether anything changed. Values already inside are returned bit for bit."""
+    speed, heading, wet = (float(v) for v in action)
+    out = [min(max(speed, 0.0), max_speed), heading, min(max(wet, -1.0), 1.0)]
+    if not -math.pi <= heading <= math.pi:
+        out[1] = math.remainder(heading, 2.0 * math.pi)
+    clean = np.asarray(out)
+    return clean, bool((clean != action).any())
+
+
+def sim_time(seconds: float) -> Time:
+    ns = int(round(seconds * 1e9))
+    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
+class WorldSim(Node):
+    """The world node; see the module docstring."""
+
+    def __init__(self):
+        super().__init__('world_sim')
+        self.params = itf.declare_model_params(self)
+        d = partial(itf.declare, self)
+        self.seed = d('seed', 0, 'episode e starts from the draw of uav-wet evaluate seed + e')
+        self.mode = d('mode', 'lockstep', 'lockstep or realtime')
+        self.slot_timeout = d('slot_timeout', 1.0, 'lockstep: s to wait for commands')
+        self.startup_timeout = d('startup_timeout', 30.0, 's the first slot waits for all UAVs')
+        self.rate = d('rate', 10.0, 'realtime: slots per second')
+        self.record_path = d('record_path', '', 'write each finished episode here (OUT.npz)')
+        self.exit_after_episode = d('exit_after_episode', False,
+                                    'exit 0 after `episodes` episodes (else run forever)')
+        self.episodes = d('episodes', 1, 'episodes before exit_after_episode ends the node')
+        self.stats_path = d('stats_path', '', 'write fault counts and slot timing (JSON)')
+        self.publish_markers = d('markers', True, 'publish the MarkerArray')
+        self.wait_for_controller = d('wait_for_controller', False,
+                                     'the first slot also waits for a global/observation reader')
+        self._check_node_params()
+
+        s = self.params.scenario
+        self.n_uavs, self.n_devices, self.n_slots = s.n_uavs, s.n_devices, s.n_slots
+        self.model = Model(self.params, np.float64)
+        self.run = itf.new_run_id()
+        self.markers = MarkerBuilder(self.params) if self.publish_markers else None
+        self.finished = Future()
+
+        latched, stream = itf.qos_latched, itf.qos_stream
+        self.pub_hoe = self.create_publisher(Float64MultiArray, itf.HOE, stream())
+        self.pub_dev_battery = self.create_publisher(Float64MultiArray, itf.DEVICE_BATTERY,
+                                                     stream())
+        self.pub_positions = self.create_publisher(Float64MultiArray, itf.DEVICE_POSITIONS,
+                                                   latched())
+        self.pub_obs, self.pub_pose, self.pub_battery, self.pub_uav_devices = [], [], [], []
+        for k in range(self.n_uavs):
+            self.pub_uav_devices.append(self.create_publisher(
+                Float64MultiArray, itf.uav_topic(k, itf.DEVICE_POSITIONS_UAV), latched()))
+            self.pub_obs.append(self.create_publisher(
+                Float64MultiArray, itf.uav_topic(k, itf.OBSERVATION), latched()))
+            self.pub_pose.append(self.create_publisher(
+                PoseStamped, itf.uav_topic(k, itf.POSE), stream()))
+            self.pub_battery.append(self.create_publisher(
+                BatteryState, itf.uav_topic(k, itf.BATTERY), stream()))
+            self.create_subscription(Float64MultiArray, itf.uav_topic(k, itf.COMMAND),
+                                     partial(self._on_command, k), latched(4))
+        # Latched with some depth so that a controller joining a little late loses nothing.
+        self.pub_global_obs = self.create_publisher(Float64MultiArray, itf.GLOBAL_OBSERVATION,
+                                                    latched(256))
+        self.pub_global_action = self.create_publisher(Float64MultiArray, itf.GLOBAL_ACTION,
+                                                       latched(256))
+        self.pub_global_reward = self.create_publisher(Float64MultiArray, itf.GLOBAL_REWARD,
+                                                       latched(256))
+        self.pub_clock = self.create_publisher(Clock, itf.CLOCK, stream())
+        self.pub_markers = self.create_publisher(MarkerArray, itf.MARKERS, stream())
+
+        self.faults = {f: [0] * self.n_uavs for f in FAULTS}
+        self.slot_periods: deque[float] = deque(maxlen=100_000)  # the latest slots
+        self.episodes_done = 0
+        self.started_wall = time.perf_counter()
+        self.episode = 0
+        self.t: int | None = None
+        self.startup = True
+        self.timed = False
+        self.kick = self.create_guard_condition(self._maybe_advance)
+        if self.mode == 'lockstep':
+            self.deadline = self.create_timer(self.startup_timeout, self._on_deadline)
+            # The controller's arrival is a graph event, not a message: poll for it.
+            self.poll = self.create_timer(0.05, self._maybe_advance)
+        else:
+            self.deadline = self.create_timer(1.0 / self.rate, self._on_tick)
+            self.poll = None
+        self.get_logger().info(
+            f'{self.mode} world: {self.n_uavs} UAVs, {self.n_devices} devices, '
+            f'{self.n_slots} slots, seed {self.seed}, run {self.run}')
+        self._begin_episode()
+
+    def _check_node_params(self) -> None:
+        def need(ok: bool, name: str, value, allowed: str) -> None:
+            if not ok:
+                raise UserError(f'parameter {name}: value {value!r} is not allowed; {allowed}')
+        need(self.mode in MODES, 'mode', self.mode, f'allowed: {", ".join(MODES)}')
+        need(self.seed >= 0, 'seed', self.seed, 'must be >= 0')
+        need(self.slot_timeout > 0, 'slot_timeout', self.slot_timeout, 'must be > 0 s')
+        need(self.startup_timeout > 0, 'startup_timeout', self.startup_timeout, 'must be > 0 s')
+        need(self.rate > 0, 'rate', self.rate, 'must be > 0 slots/s')
+        need(self.episodes >= 1, 'episodes', self.episodes, 'must be >= 1')
+
+    # -- episode and slot -----------------------------------------------------------------------
+    def _begin_episode(self) -> None:
+        ic = initial_condition(self.params, self.seed + self.episode)
+        self.init = ic
+        self.state = self.model.initial_state(InitialCondition(*(a[None] for a in ic)))
+        self.recorder = Recorder(self.model, self.state)
+        self.ep = {'action': [], **{f: [] for f in ('missing', 'refused', 'clamped')}}
+        self.last_wet = None
+        self.heading = np.zeros(self.n_uavs)
+        self.t = 0
+        positions = itf.tagged_array(self._tag(), ic.device_xy, ('device', 'xy'))
+        self.pub_positions.publish(positions)
+        for pub in self.pub_uav_devices:
+            pub.publish(positions)
+        self._begin_slot()
+
+    def _tag(self) -> tuple[int, int, int]:
+        return self.run, self.episode, self.t
+
+    def _begin_slot(self) -> None:
+        now = time.perf_counter()
+        if self.timed:  # not the first slot, which includes the start-up wait
+            self.slot_periods.append(now - self.slot_started)
+        self.timed = not self.startup
+        self.slot_started = now
+        self.cmds: dict[int, np.ndarray] = {}
+        self.flags = {f: np.zeros(self.n_uavs, dtype=np.int8) for f in ('refused', 'clamped')}
+        obs = self.model.observation(self.state)[0]
+        for k in range(self.n_uavs):
+            self.pub_obs[k].publish(itf.tagged_array(self._tag(), obs[k], ('state',)))
+        self._publish_state(obs)
+        if self.mode == 'lockstep':
+            self.deadline.reset()
+            # A UAV without a command publisher (agent stopped) will not answer: look again at
+            # once rather than at the deadline (one executor round, so only when needed).
+            if not self.startup and any(self.count_publishers(itf.uav_topic(k, itf.COMMAND))
+                                        == 0 for k in range(self.n_uavs)):
+                self.kick.trigger()
+
+    def _publish_state(self, obs: np.ndarray) -> None:
+        """Everything but the per-UAV observations: also published for the final t = T. The
+        display-only messages (pose, battery, markers) are built only while someone listens:
+        building them costs more than the model step."""
+        st = self.state
+        stamp = sim_time(self.t * self.params.scenario.slot_length)
+        self.pub_global_obs.publish(itf.tagged_array(self._tag(), obs, ('uav', 'state')))
+        self.pub_hoe.publish(itf.plain_array(st.hoe[0], 'device'))
+        self.pub_dev_battery.publish(itf.plain_array(st.device_battery[0], 'device'))
+        self.pub_clock.publish(Clock(clock=stamp))
+        e = self.params.energy
+        for k in range(self.n_uavs):
+            if self.pub_pose[k].get_subscription_count() > 0:
+                pose = PoseStamped()
+                pose.header.frame_id = itf.FRAME
+                pose.header.stamp = stamp
+                pose.pose.position.x, pose.pose.position.y = (float(v) for v in st.uav_xy[0, k])
+                pose.pose.position.z = float(self.params.scenario.altitude)
+                pose.pose.orientation.z = math.sin(0.5 * self.heading[k])
+                pose.pose.orientation.w = math.cos(0.5 * self.heading[k])
+                self.pub_pose[k].publish(pose)
+            if self.pub_battery[k].get_subscription_count() > 0:
+                b = float(st.uav_battery[0, k])
+                bat = BatteryState()
+                bat.header.frame_id = itf.FRAME
+                bat.header.stamp = stamp
+                for name in ('voltage', 'temperature', 'current', 'charge', 'capacity',
+                             'design_capacity'):
+                    setattr(bat, name, math.nan)  # not modelled (sensor_msgs: NaN = unmeasured)
+                bat.percentage = b / e.uav_battery_max
+                bat.power_supply_status = BatteryState.POWER_SUPPLY_STATUS_DISCHARGING
+                bat.power_supply_health = (BatteryState.POWER_SUPPLY_HEALTH_GOOD if b > 0 else
+                                           BatteryState.POWER_SUPPLY_HEALTH_DEAD)
+                bat.present = True
+                bat.location = f'uav{k}'
+                self.pub_battery[k].publish(bat)
+        if self.markers is not None and self.pub_markers.get_subscription_count() > 0:
+            self.pub_markers.publish(self.markers.build(
+                stamp, st.uav_xy[0], st.device_xy[0], st.device_battery[0], st.hoe[0],
+                self.last_wet))
+
+    # -- commands -------------------------------------------------------------------------------
+    def _on_command(self, k: int, msg: Float64MultiArray) -> None:
+        parsed = itf.untag(msg, 3)
+        log = self.get_logger()
+        if parsed is None:
+            self._count('malformed', k, 'a command that is not [run, episode, slot, speed, '
+                        'heading, wet_raw] with data_offset 3; ignored')
+            return
+        (run, episode, slot), a = parsed
+        if run != self.run:
+            log.debug(f'uav{k}: command from an earlier world run {run} ignored')
+            return
+        if self.t is None or (episode, slot) != (self.episode, self.t):
+            if self.t is not None and (episode, slot) < (self.episode, self.t):
+                self._count('late', k, f'command for episode {episode} slot {slot} arrived in '
+                            f'slot {self.t}; dropped')
+            else:
+                self._count('malformed', k, f'command for episode {episode} slot {slot}, which '
+                            'has not started; ignored')
+            return
+        if k in self.cmds:
+            self._count('duplicate', k, f'second command for slot {slot}; ignored')
+            return
+        if not np.isfinite(a).all():
+            self._count('refused', k, f'non-finite command {a.tolist()} for slot {slot}; '
+                        'applied the safe action (hover, WET off)')
+            self.flags['refused'][k] = 1
+            self.cmds[k] = np.asarray(itf.SAFE_ACTION)
+        else:
+            clean, changed = enforce_bounds(a, self.params.scenario.max_speed)
+            if changed:
+                self._count('clamped', k, f'command {a.tolist()} for slot {slot} outside the '
+                            f'action box; applied {clean.tolist()}')
+                self.flags['clamped'][k] = 1
+            self.cmds[k] = clean
+        if self.mode == 'lockstep':
+            self._maybe_advance()
+
+    def _count(self, fault: str, k: int, text: str) -> None:
+        self.faults[fault][k] += 1
+        self.get_logger().warning(f'uav{k}: {text} ({fault} #{self.faults[fault][k]})')
+
+    def _ready_to_start(self) -> bool:
+        """The start-up handshake: every UAV has answered slot 0 (their observations are
+        latched, so each gets it whenever it joins) and, if asked, a controller listens."""
+        return len(self.cmds) == self.n_uavs and (
+            not self.wait_for_controller or self.count_subscribers(itf.GLOBAL_OBSERVATION) > 0)
+
+    def _maybe_advance(self) -> None:
+        """Lockstep: step once every UAV that can still answer has answered."""
+        if self.t is None or self.mode != 'lockstep':
+            return
+        if self.startup:
+            if self._ready_to_start():
+                self._advance()
+            return
+        waiting = [k for k in range(self.n_uavs) if k not in self.cmds]
+        if waiting and any(self.count_publishers(itf.uav_topic(k, itf.COMMAND)) > 0
+                           for k in waiting):
+            return
+        self._advance()
+
+    def _on_deadline(self) -> None:
+        limit = self.startup_timeout if self.startup else self.slot_timeout
+        # A timer that became ready just before the slot advanced may still be dispatched.
+        if self.t is None or time.perf_counter() - self.slot_started < 0.9 * limit:
+            return
+        self._advance()
+
+    def _on_tick(self) -> None:
+        if self.t is None:
+            return
+        if self.startup and not self._ready_to_start() and \
+                time.perf_counter() - self.slot_started < self.startup_timeout:
+            return
+        self._advance()
+
+    # -- the step -------------------------------------------------------------------------------
+    def _advance(self) -> None:
+        wait = time.perf_counter() - self.slot_started
+        action = np.empty((self.n_uavs, 3))
+        missing = np.zeros(self.n_uavs, dtype=np.int8)
+        for k in range(self.n_uavs):
+            if k in self.cmds:
+                action[k] = self.cmds[k]
+            else:
+                action[k] = itf.SAFE_ACTION
+                missing[k] = 1
+                self._count('missing', k, f'no command for slot {self.t} within {wait:.3f} s; '
+                            'applied the safe action (hover, WET off)')
+        if self.startup:
+            self.startup = False
+            if self.poll is not None:
+                self.poll.cancel()
+                self.deadline.timer_period_ns = int(self.slot_timeout * 1e9)
+            if self.wait_for_controller and self.count_subscribers(itf.GLOBAL_OBSERVATION) == 0:
+                self.get_logger().warning(f'no controller after {wait:.1f} s; going on without')
+        self.state, res = self.model.step(self.state, action[None])
+        self.recorder.add(self.state, res)
+        self.ep['action'].append(action)
+        self.ep['missing'].append(missing)
+        for f in ('refused', 'clamped'):
+            self.ep[f].append(self.flags[f])
+        tag = self._tag()
+        substituted = (missing | self.flags['refused'])[:, None]
+        self.pub_global_action.publish(itf.tagged_array(
+            tag, np.hstack([action, substituted]), ('uav', 'action')))
+        self.pub_global_reward.publish(itf.tagged_array(tag, res.reward[0], ('uav',)))
+        moved = res.speed[0] > 0
+        self.heading = np.where(moved, action[:, 1], self.heading)
+        self.last_wet = res.wet[0]
+        self.t += 1
+        if self.t < self.n_slots:
+            self._begin_slot()
+        else:
+            self._end_episode()
+
+    def _end_episode(self) -> None:
+        self._publish_state(self.model.observation(self.state)[0])
+        out = self.recorder.result()
+        ep = {k: np.asarray(v) for k, v in self.ep.items()}
+        self.get_logger().info(
+            f'episode {self.episode} (seed {self.seed + self.episode}) done: H_total '
+            f'{float(out["h_total"]):.2f}, satisfied {int(out["satisfied"].sum())}/'
+            f'{self.n_devices}, UAV energy left {np.round(out["uav_battery"][-1], 1).tolist()} '
+            f'W*s, missing commands {ep["missing"].sum(axis=0).tolist()}')
+        if self.record_path:
+            path = Path(self.record_path)
+            save_npz_atomic(path, out)
+            save_npz_atomic(path.with_suffix('.inputs.npz'), {
+                'uav_xy': self.init.uav_xy, 'device_xy': self.init.device_xy,
+                'device_battery': self.init.device_battery, **ep})
+        self.episodes_done += 1
+        self.write_stats()
+        if self.exit_after_episode and self.episodes_done >= self.episodes:
+            self.t = None
+            self.deadline.cancel()
+            self._flush()
+            self.finished.set_result(0)
+            return
+        self.episode += 1
+        self._begin_episode()
+
+    def _flush(self, timeout_s: float = 5.0) -> None:
+        """Before exiting, let reliable readers acknowledge the last slots (the controller
+        needs o[T]); the data would otherwise go with this process."""
+        from rclpy.duration import Duration
+        for pub in (self.pub_global_obs, self.pub_global_action, self.pub_global_reward):
+            if not pub.wait_for_all_acked(Duration(seconds=timeout_s)):
+                self.get_logger().warning(f'{pub.topic_name}: not acknowledged by every reader '
+                                          f'within {timeout_s} s')
+
+    def stats(self) -> dict:
+        """Fault counts per UAV and slot timing (the first slot, the start-up wait, excluded)."""
+        periods = self.slot_periods
+        return {'run': self.run, 'mode': self.mode, 'seed': self.seed,
+                'episodes_done': self.episodes_done, 'slots_timed': len(periods),
+                'slots_per_s': len(periods) / sum(periods) if periods else None,
+                'slot_time': itf.percentiles_ms(periods), 'faults': self.faults}
+
+    def write_stats(self) -> None:
+        if not self.stats_path:
+            return
+        path = Path(self.stats_path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(f'.{path.name}.tmp')
+        tmp.write_text(json.dumps(self.stats(), indent=1) + '\n')
+        tmp.replace(path)
+
+    def close(self) -> None:
+        self.write_stats()
+
+
+def _spin(node: WorldSim) -> int:
+    import rclpy
+    rclpy.spin_until_future_complete(node, node.finished)
+    return node.finished.result() if node.finished.done() else 0
+
+
+def main(args: list[str] | None = None) -> int:
+    return itf.run_node('world_sim', WorldSim, _spin, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,152 @@
+"""Pieces of the ROS 2 nodes that need no running graph: the experience file, the world's command
+bounds, the tagged array layout, the agent's UAV index, the model-parameter declaration and the
+``uav-wet up`` command lines."""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from uav_wet.errors import UserError
+from uav_wet.params import load_params, Params
+from uav_wet.up import commands, Config
+from uav_wet_ros.experience import ExperienceWriter, make_header, read_experience
+
+REPO = Path(__file__).resolve().parents[1]
+P = Params()
+
+
+def record(params: Params, slot: int, run: int = 7, episode: int = 0) -> dict:
+    u, m = params.scenario.n_uavs, params.obs_dim
+    rng = np.random.default_rng(slot)
+    return {'run': run, 'episode': episode, 'slot': slot, 'obs': rng.normal(size=(u, m)),
+            'action': rng.normal(size=(u, 3)), 'reward': rng.normal(size=u),
+            'next_obs': rng.normal(size=(u, m)), 'z': rng.random((u, u)),
+            'next_z': rng.random((u, u)), 'terminated': 0.0, 'truncated': float(slot == 99),
+            'substituted': np.zeros(u)}
+
+
+def test_experience_round_trip_and_torn_tail(tmp_path):
+    path = tmp_path / 'x.uwx'
+    w = ExperienceWriter(path, P)
+    recs = [record(P, t) for t in range(5)]
+    for r in recs:
+        assert w.append(r)
+    w.close()
+    header, got = read_experience(path)
+    assert header == make_header(P)
+    assert got['obs'].shape == (5, 2, 9) and got['z'].shape == (5, 2, 2)
+    for name in ('obs', 'action', 'reward', 'next_obs', 'z', 'next_z', 'substituted'):
+        np.testing.assert_array_equal(got[name], np.stack([r[name] for r in recs]))
+    np.testing.assert_array_equal(got['slot'], np.arange(5))
+
+    with open(path, 'ab') as f:  # a crash in the middle of a record
+        f.write(b'\0' * 100)
+    assert read_experience(path)[1]['slot'].size == 5  # readers skip the torn tail
+    w = ExperienceWriter(path, P)  # the writer cuts it off, knows what is there ...
+    assert not w.append(recs[2])  # ... so a slot is never written twice
+    assert w.append(record(P, 5))
+    w.close()
+    np.testing.assert_array_equal(read_experience(path)[1]['slot'], np.arange(6))
+
+
+def test_experience_refuses_another_scenario(tmp_path):
+    path = tmp_path / 'x.uwx'
+    ExperienceWriter(path, P).close()
+    other = P.replace(scenario={'n_uavs': 3})
+    with pytest.raises(UserError, match='another scenario'):
+        ExperienceWriter(path, other)
+    path.write_bytes(b'not an experience file')
+    with pytest.raises(UserError, match='bad magic'):
+        read_experience(path)
+
+
+def test_enforce_bounds():
+    from uav_wet_ros.world_sim import enforce_bounds
+    inside = np.array([12.5, -math.pi, 0.0])
+    clean, changed = enforce_bounds(inside, 20.0)
+    assert not changed and clean.tobytes() == inside.tobytes()  # bit for bit
+    for bad, want in (([-1.0, 0.5, 0.2], [0.0, 0.5, 0.2]), ([25.0, 0.5, 0.2], [20.0, 0.5, 0.2]),
+                      ([5.0, 3 * math.pi / 2, 0.2], [5.0, -math.pi / 2, 0.2]),
+                      ([5.0, 0.5, -7.0], [5.0, 0.5, -1.0]), ([1e300, -1e3, 1e300],
+                                                             [20.0, math.remainder(-1e3,
+                                                                                   2 * math.pi),
+                                                              1.0])):
+        clean, changed = enforce_bounds(np.array(bad), 20.0)
+        assert changed
+        np.testing.assert_allclose(clean, want, rtol=0, atol=1e-12)
+        assert -math.pi <= clean[1] <= math.pi
+
+
+def test_tagged_array_layout():
+    from uav_wet_ros import interface as itf
+    values = np.arange(12.0).reshape(4, 3)
+    msg = itf.tagged_array((5, 2, 9), values, ('uav', 'action'))
+    assert msg.layout.data_offset == 3
+    assert [(d.label, d.size, d.stride) for d in msg.layout.dim] == [('uav', 4, 12),
+                                                                      ('action', 3, 3)]
+    tag, data = itf.untag(msg, 12)
+    assert tag == (5, 2, 9) and np.array_equal(data.reshape(4, 3), values)
+    assert itf.untag(msg, 11) is None  # wrong length
+    msg.data[1] = 0.5
+    assert itf.untag(msg, 12) is None  # a tag that is not an integer
+    assert list(itf.plain_array(np.array([1.0, 2.0]), 'device').data) == [1.0, 2.0]
+
+
+@pytest.mark.parametrize('ns,given,want', [('/uav0', -1, 0), ('/uav1', -1, 1),
+                                           ('/sim3/uav1', -1, 1), ('/', 1, 1)])
+def test_uav_index(ns, given, want):
+    from uav_wet_ros.uav_agent import uav_index
+    assert uav_index(ns, given, 2) == want
+
+
+@pytest.mark.parametrize('ns,given,match', [('/', -1, 'namespace'), ('/uav2', -1, 'out of range'),
+                                            ('/uavx', -1, 'namespace'), ('/', 5, 'out of range')])
+def test_uav_index_refused(ns, given, match):
+    from uav_wet_ros.uav_agent import uav_index
+    with pytest.raises(UserError, match=match):
+        uav_index(ns, given, 2)
+
+
+@pytest.mark.ros
+def test_declared_model_params_match_the_file(monkeypatch):
+    """``--params-file`` overrides arrive as dotted parameters; the node rebuilds the very
+    Params the core reads from the same file (every key declared, nothing else needed)."""
+    import os
+
+    import rclpy
+    from rclpy.node import Node
+
+    from uav_wet_ros.interface import declare_model_params
+    path = REPO / 'params' / 'paper_train.yaml'
+    monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    ctx = rclpy.Context()
+    rclpy.init(args=['x', '--ros-args', '--params-file', str(path), '-p', 'scenario.n_slots:=7'],
+               context=ctx, domain_id=os.getpid() % 100 + 1)
+    try:
+        node = Node('probe', context=ctx)
+        got = declare_model_params(node)
+        want = load_params(path).replace(scenario={'n_slots': 7})
+        assert got == want
+        names = {p for p in node._parameters if '.' in p}
+        assert len(names) == sum(len(v) for v in P.to_dict().values())
+        node.destroy_node()
+    finally:
+        rclpy.shutdown(context=ctx)
+
+
+def test_up_commands_mirror_the_launch_arguments(tmp_path):
+    cfg = Config(params_file=str(REPO / 'params' / 'paper_test.yaml'), policy='hover', seed=3,
+                 record=str(tmp_path / 'ep.npz'), experience=str(tmp_path / 'x.uwx'))
+    cmds = commands(cfg)
+    assert list(cmds) == ['world', 'uav0', 'uav1', 'controller']
+    assert cmds['uav1'][1:4] == ['--ros-args', '-r', '__ns:=/uav1']
+    assert 'policy:=hover' in cmds['uav0'] and 'seed:=3' in cmds['world']
+    assert all(Path(c[0]).name in ('world_sim', 'uav_agent', 'central_controller')
+               for c in cmds.values())
+    with pytest.raises(UserError, match='--n-uavs 3'):
+        commands(Config(params_file=cfg.params_file, policy='hover', n_uavs=3))
+    assert list(commands(Config(params_file=cfg.params_file, policy='hover',
+                                experience=''))) == ['world', 'uav0', 'uav1']
