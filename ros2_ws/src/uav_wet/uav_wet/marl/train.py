@@ -410,9 +410,7 @@ def train(args: Args, command: str | None = None) -> dict[str, Any]:
         train_s = time_before + (time.perf_counter() - t0)
 
         # -- per-iteration statistics (means over the n_envs finished episodes) -------------------
-        ep = {k: info[k] for k in ('slots_to_all_satisfied', 'episode_return', 'h_total',
-                                        'hoe_area', 'satisfied', 'uav_battery', 'collisions',
-                                        'out_of_area')}
+        ep = info
         slots = np.where(ep['slots_to_all_satisfied'] >= 0, ep['slots_to_all_satisfied'],
                          s.n_slots + 1)
         row: dict[str, Any] = {
