@@ -337,7 +337,9 @@ def bench_train(device: str = 'cpu', seconds: float = 3.0, n_uavs: int = 4, n_de
 
 
 def bench_train_cli(args: Any) -> dict[str, Any]:
-    """``uav-wet bench train``: :func:`bench_train` with the bench command's ``--seconds``."""
+    """``uav-wet bench train``: :func:`bench_train` with the bench command's ``--seconds``, on one
+    torch thread (two threads on a loaded 2-core machine run the update ~25x slower)."""
+    torch.set_num_threads(1)
     return bench_train(seconds=float(getattr(args, 'seconds', 3.0)))
 
 

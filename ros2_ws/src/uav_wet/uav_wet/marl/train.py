@@ -110,8 +110,8 @@ class Args:
     """stop (checkpoint and policy written) after this much training time; 0: no limit"""
     device: str = 'cpu'
     """torch device of the learner (cpu, cuda)"""
-    threads: int = 0
-    """torch CPU threads (0: torch's default)"""
+    threads: int = 1
+    """torch CPU threads (0: torch's default; 1 is fastest on a shared 2-core machine)"""
     tensorboard: bool = True
     """write TensorBoard logs to OUT/tb"""
     progress: bool = True
