@@ -1,20 +1,29 @@
 """``python -m uav_wet.demo --out DIR`` (what ``make demo`` runs).
 
-Evaluates the greedy baseline on ``params/paper_test.yaml`` over a few seeds, prints a table per
-episode (devices satisfied, H_total, UAV energy left, slots to all satisfied) and writes the PNG
-plots of the first episode (paper Figs. 3-5) and the evaluation JSON to DIR.
+1. Evaluates the greedy baseline on ``params/paper_test.yaml`` over a few seeds in-process,
+   prints a table per episode (devices satisfied, H_total, UAV energy left, slots to all
+   satisfied) and writes the PNG plots of the first episode (paper Figs. 3-5) to DIR.
+2. Runs the whole ROS 2 system (world_sim, one uav_agent process per UAV with the shipped actor
+   ``policies/paper_test``, central_controller) for one lockstep episode with ``uav-wet up``,
+   prints its result, checks it against the in-process evaluation of the same actor and seed,
+   and writes that episode's plots to DIR/ros/.
 """
 from __future__ import annotations
 
 import argparse
+import os
 from pathlib import Path
+import subprocess
 import sys
+
+import numpy as np
 
 from uav_wet.errors import UserError
 from uav_wet.evaluate import episode_record, evaluate, format_summary, write_json_atomic
 from uav_wet.params import load_params
 
 DEFAULT_PARAMS = Path('params') / 'paper_test.yaml'
+SHIPPED = Path('policies') / 'paper_test'
 
 
 def repo_root(start: Path | None = None) -> Path:
@@ -39,6 +48,28 @@ def table(result: dict, n_devices: int) -> str:
     return '\n'.join(lines)
 
 
+def ros_episode(params_path: Path, policy: Path, seed: int, out: Path) -> dict[str, np.ndarray]:
+    """One lockstep episode of the ROS 2 system via ``uav-wet up``; returns the recorded OUT
+    arrays plus ``device_xy``. Discovery stays on loopback, on a domain of its own."""
+    out.mkdir(parents=True, exist_ok=True)
+    record = out / 'episode.npz'
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
+               ROS_DOMAIN_ID=str(os.environ.get('ROS_DOMAIN_ID', 40 + os.getpid() % 60)))
+    cmd = [sys.executable, '-m', 'uav_wet.cli', 'up', '--params-file', str(params_path),
+           '--policy', str(policy), '--seed', str(seed), '--exit-after-episode',
+           '--record', str(record), '--experience', str(out / 'experience.uwx'),
+           '--log-dir', str(out / 'logs')]
+    proc = subprocess.run(cmd, env=env, timeout=300)
+    if proc.returncode != 0 or not record.exists():
+        raise UserError(f'the ROS 2 system exited with status {proc.returncode}; node logs are '
+                        f'in {out / "logs"}')
+    with np.load(record) as f:
+        rec = {k: f[k] for k in f.files}
+    with np.load(record.with_suffix('.inputs.npz')) as f:
+        rec['device_xy'] = f['device_xy']
+    return rec
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         prog='python -m uav_wet.demo',
@@ -48,6 +79,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--policy', default='greedy', help='policy (default greedy)')
     parser.add_argument('--episodes', type=int, default=5, help='episodes (default 5)')
     parser.add_argument('--seed', type=int, default=0, help='first seed (default 0)')
+    parser.add_argument('--no-ros', dest='ros', action='store_false',
+                        help='skip the ROS 2 part (shipped actor over world/agent/controller)')
     args = parser.parse_args(argv)
     try:
         params_path = Path(args.params) if args.params else repo_root() / DEFAULT_PARAMS
@@ -68,7 +101,32 @@ def main(argv: list[str] | None = None) -> int:
     print(f'\nwrote {out / "evaluation.json"} and the plots of seed {args.seed}:')
     for p in paths:
         print(f'  {p}')
+    if args.ros:
+        return ros_part(params, params_path, args.seed, out)
     return 0
+
+
+def ros_part(params, params_path: Path, seed: int, out: Path) -> int:
+    """Part 2 of the demo: the shipped actor deployed over ROS 2, checked against in-process."""
+    policy = repo_root() / SHIPPED
+    print(f'\nROS 2: world_sim + {params.scenario.n_uavs} uav_agent processes ({policy}) + '
+          f'central_controller, lockstep, seed {seed}')
+    print('  (this actor does not meet its training target yet: policies/paper_test/README.md)')
+    try:
+        rec = ros_episode(params_path, policy, seed, out / 'ros')
+        local = evaluate(params, str(policy), 1, seed, record=True)
+        from uav_wet.plots import plot_episode
+        paths = plot_episode(params, rec, out / 'ros')
+    except UserError as exc:
+        print(f'uav_wet.demo: error: {exc}', file=sys.stderr)
+        return 2
+    same = np.array_equal(episode_record(local['record'], 0)['uav_xy'], rec['uav_xy'])
+    print(f'  same trajectory as in-process `uav-wet evaluate --seed {seed}`: '
+          f'{"yes" if same else "NO"}')
+    print(f'  experience of every slot: {out / "ros" / "experience.uwx"}')
+    for p in paths:
+        print(f'  {p}')
+    return 0 if same else 1
 
 
 if __name__ == '__main__':
