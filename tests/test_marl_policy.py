@@ -57,24 +57,33 @@ def test_save_load_same_action(saved, which):
     env.step(got)
 
 
-def test_act_one_matches_batched_and_is_fast(saved):
+def test_act_one_is_row_k_of_the_batch_and_fast(saved):
+    """The ROS agent's single-UAV path: bit for bit its row of one environment's batch."""
     _, folder = saved
-    loaded = load_actor(folder)
+    actor = load_policy(folder, P).actor
     env = VecEnv(P, 3, seed=9)
     obs = env.reset()
-    full = loaded.act(obs, env.device_xy)
     for n in range(3):
+        full = actor.act(obs[n:n + 1], env.device_xy[n:n + 1])
         for k in range(2):
-            np.testing.assert_allclose(loaded.act_one(k, obs[n, k], env.device_xy[n]),
-                                       full[n, k], rtol=1e-5, atol=1e-5)
+            np.testing.assert_array_equal(actor.act_one(k, obs[n, k], env.device_xy[n]),
+                                          full[0, k])
     with pytest.raises(ValueError, match='out of range'):
-        loaded.act_one(2, obs[0, 0], env.device_xy[0])
+        actor.act_one(2, obs[0, 0], env.device_xy[0])
     times = []
     for _ in range(200):
         t0 = time.perf_counter()
-        loaded.act_one(1, obs[0, 1], env.device_xy[0])
+        actor.act_one(1, obs[0, 1], env.device_xy[0])
         times.append(time.perf_counter() - t0)
     assert np.median(times) < 1e-3
+
+
+def test_load_actor_round_trips_the_torch_weights(saved):
+    learner, folder = saved
+    loaded = load_actor(folder)
+    assert loaded.obs_config == learner.obs_config
+    for key, value in learner.actor.state_dict().items():
+        assert torch.equal(loaded.actor.state_dict()[key], value), key
 
 
 @pytest.mark.parametrize('change, word', [

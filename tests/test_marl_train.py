@@ -103,5 +103,5 @@ def test_training_reward_reweighting_is_recorded(tmp_path, params_file):
     assert cfg['train_params_digest'] == P.replace(reward={'xi2': 1e-6}).digest()
     assert cfg['actor']['speed_map'] == 'relu' and cfg['actor']['heading_scale'] == 2.0
     policy = load_policy(out / 'policy', P)
-    assert policy.loaded.actor.speed_map == 'relu'
+    assert policy.actor.speed_map == 'relu'
 

@@ -7,6 +7,7 @@ test uses its own ROS_DOMAIN_ID and ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST (ROS
 from __future__ import annotations
 
 import itertools
+import json
 import math
 import os
 from pathlib import Path
@@ -215,6 +216,9 @@ def test_lockstep_equals_evaluate(policy, domain, tmp_path):
         codes = system.stop()
     assert codes == {'world': 0, 'uav0': 0, 'uav1': 0, 'controller': 0}, \
         (tmp_path / 'logs' / 'world.log').read_text()
+    for k in range(2):  # the agent processes ran the numpy actor without loading torch
+        assert json.loads((tmp_path / 'stats' / f'uav{k}.json').read_text())[
+            'torch_imported'] is False
 
     ref = episode_record(evaluate(params, resolve_policy(spec, params, seed), 1, seed,
                                   record=True)['record'], 0)

@@ -4,6 +4,7 @@ bounds, the tagged array layout, the agent's UAV index, the model-parameter decl
 from __future__ import annotations
 
 import math
+import os
 from pathlib import Path
 
 import numpy as np
@@ -150,3 +151,31 @@ def test_up_commands_mirror_the_launch_arguments(tmp_path):
         commands(Config(params_file=cfg.params_file, policy='hover', n_uavs=3))
     assert list(commands(Config(params_file=cfg.params_file, policy='hover',
                                 experience=''))) == ['world', 'uav0', 'uav1']
+
+
+def test_fastdds_profile_announces_often_and_is_the_nodes_default(monkeypatch):
+    """The nodes' Fast DDS profile (a joining node is discovered in < 1 s, not up to 3 s), set
+    by ``run_node`` unless the user named a profile file of their own."""
+    import xml.etree.ElementTree as ET
+
+    from uav_wet_ros import interface as itf
+    ns = {'d': 'http://www.eprosima.com'}
+    root = ET.parse(itf.FASTDDS_PROFILES).getroot()
+    part = root.find('d:profiles/d:participant', ns)
+    assert part is not None and part.get('is_default_profile') == 'true'
+    period = part.find('d:rtps/d:builtin/d:discovery_config/d:leaseAnnouncement', ns)
+    assert (int(period.find('d:sec', ns).text), int(period.find('d:nanosec', ns).text)) == (
+        0, 250_000_000)
+
+    def no_init(*args, **kwargs):
+        raise RuntimeError('stop before rclpy.init')
+
+    import rclpy
+    monkeypatch.setattr(rclpy, 'init', no_init)
+    for given, want in ((None, str(itf.FASTDDS_PROFILES)), ('/mine.xml', '/mine.xml')):
+        if given is None:
+            monkeypatch.delenv(itf.FASTDDS_PROFILES_ENV, raising=False)
+        else:
+            monkeypatch.setenv(itf.FASTDDS_PROFILES_ENV, given)
+        assert itf.run_node('test', lambda: None, None, ['x']) == 2  # the RuntimeError
+        assert os.environ[itf.FASTDDS_PROFILES_ENV] == want

@@ -346,8 +346,6 @@ def bench_ros(args: argparse.Namespace | None = None) -> dict:
         _run_system(config('join', 1), env, tmp / 'logs-join', late=f'uav{u - 1}')
         joined = json.loads((tmp / 'join' / f'uav{u - 1}.json').read_text())
 
-        import torch
-        torch.set_num_threads(1)  # as in each agent process; 2 threads here cost ~30x
         actor = resolve_policy(policy, params, seed)
         t0 = time.perf_counter()
         evaluate(params, actor, 1, seed)

@@ -48,6 +48,10 @@ from uav_wet.errors import UserError
 from uav_wet.params import Params, params_from_dict
 
 TAG = 3  # [run, episode, slot] in front of every tagged array
+# Participant announcements every 0.25 s instead of Fast DDS's 3 s: a node joining a running
+# system is discovered in well under a second (the file says why; issue 4, start-up target).
+FASTDDS_PROFILES = Path(__file__).with_name('fastdds_profiles.xml')
+FASTDDS_PROFILES_ENV = 'FASTDDS_DEFAULT_PROFILES_FILE'
 SAFE_ACTION = (0.0, 0.0, -1.0)  # hover, WET off (MODEL.md: C_u = 1 iff wet_raw >= 0)
 
 # Relative topic names (ROS 2 graph section of CONTRACTS.md); the world adds uav<k>/ in front of
@@ -188,7 +192,10 @@ def run_node(prog: str, make_node: Callable[[], Any], spin: Callable[[Any], int]
              args: list[str] | None = None) -> int:
     """``main()`` of every node: init rclpy, build the node, spin until SIGINT (or until ``spin``
     returns), clean up. Bad parameters or files end the process with one line on stderr and
-    exit status 2; SIGINT ends it with 0."""
+    exit status 2; SIGINT ends it with 0. Fast DDS reads :data:`FASTDDS_PROFILES` unless
+    ``FASTDDS_DEFAULT_PROFILES_FILE`` names another profile file."""
+    # Before rclpy creates the DDS participant: faster discovery of nodes that join late.
+    os.environ.setdefault(FASTDDS_PROFILES_ENV, str(FASTDDS_PROFILES))
     import rclpy
     from rclpy.exceptions import InvalidParameterTypeException, ParameterException
     from rclpy.executors import ExternalShutdownException

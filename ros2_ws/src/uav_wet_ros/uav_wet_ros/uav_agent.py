@@ -6,9 +6,9 @@ and publishes ``command`` = ``[run, episode, slot, speed, heading, wet_raw]`` fo
 
 Parameter ``policy``: a trained policy (folder or file of ``uav_wet.marl.policy``; refused at
 start if it was trained for another scenario) or a baseline that needs only the UAV's own view,
-``hover`` or ``random`` (seeded by ``seed``). The actor runs exactly as ``uav-wet evaluate``
-runs it for one episode (the stacked actor on a (1, U) batch, of which this UAV's row is used),
-so a lockstep episode over ROS 2 reproduces the in-process one bit for bit.
+``hover`` or ``random`` (seeded by ``seed``). The actor is the numpy actor ``uav-wet evaluate``
+runs (no torch in this process), on this UAV's slice of the weights, bit for bit its row of the
+in-process (1, U) batch, so a lockstep episode over ROS 2 reproduces the in-process one.
 """
 from __future__ import annotations
 
@@ -17,6 +17,7 @@ from functools import partial
 import json
 from pathlib import Path
 import re
+import sys
 import time
 
 import numpy as np
@@ -32,24 +33,23 @@ AGENT_BASELINES = ('hover', 'random')  # baselines that decide from the UAV's ow
 
 
 class ActorDecider:
-    """A trained actor: UAV ``k``'s deterministic action from its state and the device map."""
+    """A trained actor: UAV ``k``'s deterministic action from its state and the device map.
+
+    The numpy actor of ``uav-wet evaluate`` (:class:`uav_wet.marl.inference.NumpyActor`; this
+    process never imports torch), acting for this UAV alone with its own slice of the stacked
+    weights: the same bits as row k of the in-process (1, U) batch of one episode.
+    """
 
     def __init__(self, path: str, params: Params, k: int):
-        import torch
-
         from uav_wet.marl.policy import load_policy
-        torch.set_num_threads(1)  # one process per UAV; tiny matrices
-        self.loaded = load_policy(path, params).loaded  # UserError on another scenario
-        self.k, self.n_uavs = k, params.scenario.n_uavs
+        self.actor = load_policy(path, params).actor  # UserError on another scenario
+        self.k = k
 
     def reset(self) -> None:
         """The actor keeps no per-episode state."""
 
     def __call__(self, obs_u: np.ndarray, device_xy: np.ndarray, t: int) -> np.ndarray:
-        # The (1, U) batch of `uav-wet evaluate --episodes 1`: the same kernels, so row k is
-        # bitwise what the in-process roll-out computes (the other rows are not used).
-        obs = np.repeat(obs_u[None, None], self.n_uavs, axis=1)
-        return self.loaded.act(obs, device_xy[None])[0, self.k]
+        return self.actor.act_one(self.k, obs_u, device_xy)
 
 
 class BaselineDecider:
@@ -124,7 +124,7 @@ class UavAgent(Node):
                                  self._on_devices, itf.qos_latched())
         self.create_subscription(Float64MultiArray, itf.OBSERVATION, self._on_observation,
                                  itf.qos_latched())
-        # Loaded after the endpoints exist, so that DDS discovery runs while torch imports.
+        # Loaded after the endpoints exist, so that DDS discovery runs while the policy loads.
         if policy in AGENT_BASELINES:
             self.decide = BaselineDecider(policy, self.params, self.k, seed)
         else:
@@ -181,7 +181,8 @@ class UavAgent(Node):
         return {'uav': self.k, 'decisions': self.decisions,
                 'decision_time': itf.percentiles_ms(self.decision_s),
                 'process_start_wall': self.started_wall,
-                'first_command_wall': self.first_command_wall}
+                'first_command_wall': self.first_command_wall,
+                'torch_imported': 'torch' in sys.modules}  # never, since issue 4's start-up
 
     def close(self) -> None:
         if self.stats_path:

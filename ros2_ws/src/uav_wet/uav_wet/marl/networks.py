@@ -10,8 +10,10 @@ Global networks of the central controller (Fig. 2 right): a self-attention block
 tokens weighted by the similarity matrix Z, eq. (13), followed by 2 fully connected layers, for
 ``Q_G`` (tokens carry each UAV's action too), ``V_G0`` and ``V_G1``.
 
-The ROS 2 agent node imports only :class:`Actor`, :class:`ObsConfig` and :func:`actor_input` from
-here; the critics are plain module-level classes that cost nothing until instantiated.
+Deployed actors (``uav-wet evaluate``, the ROS 2 agent node) run without torch, in
+:mod:`uav_wet.marl.inference`, which also defines :class:`ObsConfig`, the feature building
+(:func:`actor_input` here is that function on torch tensors) and the action map
+(:meth:`Actor.to_env` likewise); this module is for training.
 
 Actor input (a documented deviation, MODEL.md "Learning choices"): the paper's local state
 s_u = [x_u, y_u, H_1..H_I, B_1..B_I, B_u] holds no device positions, yet device positions are drawn
@@ -19,11 +21,10 @@ anew every episode, and a UAV must come within about 6.6 m of a device to charge
 (MODEL.md, preset A); an actor that cannot see where the devices are cannot fly to them. So the
 default ``obs_mode='device_xy'`` appends the devices' positions relative to the UAV to the
 normalised s_u; ``obs_mode='paper'`` is the normalised s_u alone. The published ROS observation
-stays s_u; the agent node receives the device positions separately and calls :func:`actor_input`.
+stays s_u; the agent node receives the device positions separately and builds the same features.
 """
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
 import math
 from typing import Any
 
@@ -31,99 +32,27 @@ import numpy as np
 import torch
 from torch import nn
 
-OBS_MODES = ('device_xy', 'paper')
-SPEED_MAPS = ('affine', 'relu')
+from uav_wet.marl.inference import (
+    ACTION_DIM,
+    env_action,
+    features,
+    OBS_MODES,
+    ObsConfig,
+    SPEED_MAPS,
+)
+
 LOG_STD_MIN, LOG_STD_MAX = -5.0, 2.0  # clamp of the Gaussian's log std (CleanRL's SAC bounds)
-ACTION_DIM = 3  # [speed, heading, wet_raw]
 
 
 # -- actor input --------------------------------------------------------------------------------
-@dataclass(frozen=True)
-class ObsConfig:
-    """How a raw local state (and the device positions) becomes the networks' input features.
-
-    The scales are the scenario's own constants, recorded in the policy file so that an actor
-    normalises exactly as in training.
-    """
-
-    mode: str  # 'device_xy' (default: s_u plus relative device positions) or 'paper' (s_u only)
-    n_uavs: int  # U
-    n_devices: int  # I
-    area: tuple[float, float]  # [W, L] m
-    n_slots: int  # T, scales the HoE
-    device_threshold: float  # B^thr mW*s, scales device batteries
-    uav_battery_min: float  # B_u^min W*s
-    uav_battery_max: float  # B_u^max W*s
-    near_scale: float = 10.0  # m; tanh(dx / near_scale) resolves the last metres to a device
-
-    def __post_init__(self) -> None:
-        if self.mode not in OBS_MODES:
-            raise ValueError(f'obs_mode {self.mode!r} is not allowed; allowed: '
-                             f'{", ".join(OBS_MODES)}')
-
-    @classmethod
-    def from_params(cls, params: Any, mode: str = 'device_xy',
-                    near_scale: float = 10.0) -> ObsConfig:
-        """The configuration for a :class:`uav_wet.params.Params` scenario."""
-        s, e = params.scenario, params.energy
-        return cls(mode=mode, n_uavs=s.n_uavs, n_devices=s.n_devices,
-                   area=(float(s.area[0]), float(s.area[1])), n_slots=s.n_slots,
-                   device_threshold=e.device_threshold, uav_battery_min=e.uav_battery_min,
-                   uav_battery_max=e.uav_battery_max, near_scale=near_scale)
-
-    @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> ObsConfig:
-        d = dict(d)
-        d['area'] = tuple(float(v) for v in d['area'])
-        return cls(**d)
-
-    def to_dict(self) -> dict[str, Any]:
-        d = asdict(self)
-        d['area'] = list(self.area)
-        return d
-
-    @property
-    def obs_dim(self) -> int:
-        """M = 2I + 3, the raw local state's length."""
-        return 2 * self.n_devices + 3
-
-    @property
-    def dim(self) -> int:
-        """Length of one UAV's feature vector: M, plus 4I in ``device_xy`` mode."""
-        return self.obs_dim + (4 * self.n_devices if self.mode == 'device_xy' else 0)
-
-
 def actor_input(obs: np.ndarray | torch.Tensor, device_xy: np.ndarray | torch.Tensor,
                 config: ObsConfig, device: torch.device | str | None = None) -> torch.Tensor:
-    """Features (n, U, F) float32 from raw local states ``obs`` (n, U, 2I+3) and device positions
-    ``device_xy`` (n, I, 2) m (ignored in ``paper`` mode).
-
-    Normalised s_u (each entry of order 1, chosen here, the paper is silent):
-      x_u, y_u -> 2 q / [W, L] - 1 in [-1, 1];  H_i -> log(1 + H_i) / log(1 + T) (resolves the
-      small HoE values that matter most);  B_i -> B_i / B^thr - 1 (0 at the threshold, > 0 once
-      satisfied);  B_u -> (B_u - B_u^min) / (B_u^max - B_u^min) (< 0 below the constraint).
-    ``device_xy`` mode then appends, per device i, (q_i - q_u) / [W, L] (where, coarse) and
-    tanh((q_i - q_u) / near_scale) (the last metres, where the 6.6 m charging radius lives).
-    """
+    """Features (n, U, F) float32 on ``device`` from raw local states ``obs`` (n, U, 2I+3) and
+    device positions ``device_xy`` (n, I, 2) m: :func:`uav_wet.marl.inference.features` (the
+    one definition, shared with the deployed numpy actor) on torch tensors."""
     obs_t = torch.as_tensor(obs, dtype=torch.float32, device=device)
-    c = config
-    i = c.n_devices
-    area = torch.tensor(c.area, dtype=torch.float32, device=obs_t.device)
-    xy = obs_t[..., 0:2]
-    parts = [
-        2.0 * xy / area - 1.0,
-        torch.log1p(obs_t[..., 2:2 + i].clamp_min(0.0)) / math.log1p(c.n_slots),
-        obs_t[..., 2 + i:2 + 2 * i] / c.device_threshold - 1.0,
-        (obs_t[..., 2 + 2 * i:3 + 2 * i] - c.uav_battery_min)
-        / (c.uav_battery_max - c.uav_battery_min),
-    ]
-    if c.mode == 'device_xy':
-        dev = torch.as_tensor(device_xy, dtype=torch.float32, device=obs_t.device)
-        rel = dev.unsqueeze(-3) - xy.unsqueeze(-2)  # (n, U, I, 2) m
-        flat = rel.shape[:-2] + (2 * i,)
-        parts.append((rel / area).reshape(flat))
-        parts.append(torch.tanh(rel / c.near_scale).reshape(flat))
-    return torch.cat(parts, dim=-1)
+    dev = torch.as_tensor(device_xy, dtype=torch.float32, device=obs_t.device)
+    return features(obs_t, dev, config, torch)
 
 
 # -- batched building blocks --------------------------------------------------------------------
@@ -243,20 +172,11 @@ class Actor(nn.Module):
         """The deterministic action tanh(mean), (U, B, 3)."""
         return torch.tanh(self(x)[0])
 
-    def deterministic_member(self, k: int, x: torch.Tensor) -> torch.Tensor:
-        """UAV ``k``'s deterministic action (B, 3) from its own slice of the weights."""
-        return torch.tanh(self.net.member(k, x)[:, :ACTION_DIM])
-
     def to_env(self, a: torch.Tensor) -> torch.Tensor:
-        """Environment action [speed m/s, heading rad, wet_raw] from a normalised one (..., 3)."""
-        heading = a[..., 1] * (math.pi * self.heading_scale)
-        if self.heading_scale != 1.0:
-            heading = torch.remainder(heading + math.pi, 2.0 * math.pi) - math.pi
-        if self.speed_map == 'affine':
-            speed = (a[..., 0] + 1.0) * (0.5 * self.max_speed)
-        else:
-            speed = a[..., 0].clamp_min(0.0) * self.max_speed
-        return torch.stack([speed, heading, a[..., 2]], dim=-1)
+        """Environment action [speed m/s, heading rad, wet_raw] from a normalised one (..., 3):
+        :func:`uav_wet.marl.inference.env_action` (shared with the deployed numpy actor) on
+        torch tensors, differentiable where the maps are."""
+        return env_action(a, self.max_speed, self.heading_scale, self.speed_map, torch)
 
     def config(self) -> dict[str, Any]:
         """Constructor arguments (JSON-able), as a policy file records them."""

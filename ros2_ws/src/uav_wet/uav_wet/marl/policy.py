@@ -5,11 +5,15 @@ repeats the JSON config, so the file alone suffices) and ``policy.json``, which 
 scenario it was trained for (U, I, area, T and the parameter file's digest), the actor input
 (``obs_mode`` and its scales), the network sizes, the method, seed, command and training time.
 
-* :func:`load_policy` (``uav-wet evaluate``): the policy interface ``reset(n_envs)`` /
-  ``act(obs, state) -> action`` with deterministic actions tanh(mean); a scenario that differs
-  from the recorded one is a :class:`~uav_wet.errors.UserError` naming what differs.
-* :func:`load_actor` (the ROS 2 agent node): the bare actor and config, with
-  ``act_one(k, obs_u, device_xy)`` for a single UAV acting on its own slice of the weights.
+* :func:`load_policy` (``uav-wet evaluate`` and the ROS 2 agent node): the policy interface
+  ``reset(n_envs)`` / ``act(obs, state) -> action`` over the numpy actor
+  :class:`~uav_wet.marl.inference.NumpyActor` (deterministic actions tanh(mean); ``.actor``
+  also acts for one UAV); a scenario that differs from the recorded one is a
+  :class:`~uav_wet.errors.UserError` naming what differs.
+* :func:`save_policy` and :func:`load_actor` (training, tests): the torch ``Actor`` module.
+
+Importing this module, and everything :func:`load_policy` does, needs no torch (the agent
+process never loads it); torch is imported inside :func:`save_policy` and :func:`load_actor`.
 """
 from __future__ import annotations
 
@@ -18,20 +22,24 @@ import json
 import os
 from pathlib import Path
 import tempfile
-from typing import Any
+from typing import Any, TYPE_CHECKING
 
 import numpy as np
-from safetensors import safe_open, SafetensorError
-from safetensors.torch import load_file, save_file
-import torch
+from safetensors.numpy import save_file
 
 from uav_wet.errors import UserError
-from uav_wet.marl.networks import Actor, actor_input, ObsConfig
+from uav_wet.marl.inference import (
+    CONFIG,
+    FORMAT,
+    NumpyActor,
+    ObsConfig,
+    read_policy,
+    VERSION,
+    WEIGHTS,
+)
 
-FORMAT = 'uav-wet-policy'
-VERSION = 1
-WEIGHTS = 'actor.safetensors'
-CONFIG = 'policy.json'
+if TYPE_CHECKING:
+    from uav_wet.marl.networks import Actor
 
 
 def save_policy(folder: str | Path, actor: Actor, obs_config: ObsConfig,
@@ -53,9 +61,9 @@ def save_policy(folder: str | Path, actor: Actor, obs_config: ObsConfig,
         **{k: v for k, v in info.items() if k != 'params_digest'},
     }
     text = json.dumps(config, indent=2, sort_keys=False) + '\n'
-    tensors = {k: v.detach().to('cpu', torch.float32).contiguous()
-               for k, v in actor.state_dict().items()}
-    _atomic(folder / WEIGHTS, lambda p: save_file(tensors, p, metadata={'config': text}))
+    arrays = {k: np.ascontiguousarray(v.detach().cpu().float().numpy())
+              for k, v in actor.state_dict().items()}
+    _atomic(folder / WEIGHTS, lambda p: save_file(arrays, p, metadata={'config': text}))
     _atomic(folder / CONFIG, lambda p: Path(p).write_text(text))
     return folder
 
@@ -72,59 +80,17 @@ def _atomic(path: Path, write: Any) -> None:
         raise
 
 
-def _read(path: str | Path) -> tuple[dict[str, Any], dict[str, torch.Tensor], Path]:
-    """Config, weights and the weights' path of a policy folder, JSON or safetensors file."""
-    path = Path(path)
-    if path.is_dir():
-        cfg_path, w_path = path / CONFIG, path / WEIGHTS
-    elif path.suffix == '.json':
-        cfg_path, w_path = path, None
-    elif path.suffix == '.safetensors':
-        cfg_path, w_path = None, path
-    else:
-        raise UserError(f'policy {str(path)!r} is neither a policy folder nor a policy.json or '
-                        f'.safetensors file')
-    config = None
-    if cfg_path is not None:
-        try:
-            config = json.loads(cfg_path.read_text())
-        except OSError as exc:
-            raise UserError(f'cannot read policy config {str(cfg_path)!r}: '
-                            f'{exc.strerror}') from None
-        except json.JSONDecodeError as exc:
-            raise UserError(f'policy config {str(cfg_path)!r} is not valid JSON: {exc.msg} '
-                            f'at line {exc.lineno}') from None
-        if w_path is None:
-            w_path = cfg_path.parent / str(config.get('weights', WEIGHTS))
-    try:
-        tensors = load_file(w_path)
-        if config is None:
-            with safe_open(w_path, 'pt') as f:
-                meta = f.metadata() or {}
-            if 'config' not in meta:
-                raise UserError(f'policy weights {str(w_path)!r} carry no config; pass the '
-                                f'policy folder or its {CONFIG}')
-            config = json.loads(meta['config'])
-    except FileNotFoundError:
-        raise UserError(f'policy weights {str(w_path)!r} do not exist') from None
-    except (SafetensorError, OSError) as exc:
-        raise UserError(f'cannot read policy weights {str(w_path)!r}: {exc}') from None
-    if not isinstance(config, dict) or config.get('format') != FORMAT:
-        raise UserError(f'{str(path)!r} is not a uav-wet policy (format {FORMAT!r} expected)')
-    if config.get('version') != VERSION:
-        raise UserError(f'policy {str(path)!r} has format version {config.get("version")}; '
-                        f'this uav-wet reads version {VERSION}')
-    return config, tensors, w_path
+def _build_actor(config: dict[str, Any], arrays: dict[str, np.ndarray], where: str) -> Actor:
+    import torch
 
+    from uav_wet.marl.networks import Actor
 
-def _build_actor(config: dict[str, Any], tensors: dict[str, torch.Tensor],
-                 where: str) -> Actor:
     a = config['actor']
     actor = Actor(int(a['n_agents']), int(a['in_features']), tuple(int(h) for h in a['hidden']),
                   float(a['max_speed']), float(a.get('heading_scale', 1.0)),
                   str(a.get('speed_map', 'affine')))
     try:
-        actor.load_state_dict(tensors)
+        actor.load_state_dict({k: torch.from_numpy(v) for k, v in arrays.items()})
     except RuntimeError as exc:
         raise UserError(f'policy {where!r}: weights do not match its config: '
                         f'{str(exc).splitlines()[0]}') from None
@@ -135,53 +101,35 @@ def _build_actor(config: dict[str, Any], tensors: dict[str, torch.Tensor],
 
 @dataclass
 class LoadedActor:
-    """A policy file's stacked actor and its config, for the ROS 2 agent node (one UAV each)."""
+    """A policy file's stacked torch actor and its config (training and tests; deployed actors
+    run :class:`~uav_wet.marl.inference.NumpyActor`)."""
 
     actor: Actor
     obs_config: ObsConfig
     config: dict[str, Any]
 
-    def act_one(self, k: int, obs_u: np.ndarray, device_xy: np.ndarray) -> np.ndarray:
-        """UAV ``k``'s deterministic action [speed m/s, heading rad, wet_raw] (3,) from its own
-        raw local state ``obs_u`` (2I+3,) and the device positions ``device_xy`` (I, 2) m."""
-        if not 0 <= k < self.obs_config.n_uavs:
-            raise ValueError(f'UAV index {k} out of range for a {self.obs_config.n_uavs}-UAV '
-                             f'policy')
-        with torch.inference_mode():
-            x = actor_input(np.asarray(obs_u)[None, None], np.asarray(device_xy)[None],
-                            self.obs_config)[0]
-            a = self.actor.to_env(self.actor.deterministic_member(k, x))
-        return a[0].numpy().astype(np.float64)
-
-    def act(self, obs: np.ndarray, device_xy: np.ndarray) -> np.ndarray:
-        """Deterministic actions (n, U, 3) for all UAVs of n environments: ``obs`` (n, U, 2I+3),
-        ``device_xy`` (n, I, 2) m."""
-        with torch.inference_mode():
-            x = actor_input(obs, device_xy, self.obs_config).transpose(0, 1)
-            a = self.actor.to_env(self.actor.deterministic(x)).transpose(0, 1)
-        return a.numpy().astype(np.float64)
-
 
 def load_actor(path: str | Path) -> LoadedActor:
-    """The actor of a policy folder or file, with its recorded config (no scenario check)."""
-    config, tensors, w_path = _read(path)
+    """The torch actor of a policy folder or file, with its recorded config (no scenario
+    check)."""
+    config, arrays, w_path = read_policy(path)
     obs_config = ObsConfig.from_dict(config['obs'])
-    return LoadedActor(_build_actor(config, tensors, str(w_path)), obs_config, config)
+    return LoadedActor(_build_actor(config, arrays, str(w_path)), obs_config, config)
 
 
 class MagrlPolicy:
-    """The policy interface of ``uav-wet evaluate`` over a loaded actor (stateless)."""
+    """The policy interface of ``uav-wet evaluate`` over a numpy actor (stateless)."""
 
-    def __init__(self, loaded: LoadedActor):
-        self.loaded = loaded
-        self.config = loaded.config
+    def __init__(self, actor: NumpyActor):
+        self.actor = actor
+        self.config = actor.config
 
     def reset(self, n_envs: int) -> None:
         """Start ``n_envs`` episodes (the actor keeps no per-episode state)."""
 
     def act(self, obs: np.ndarray, state: Any) -> np.ndarray:
         """Actions (n, U, 3) for observations (n, U, 2I+3); ``state.device_xy`` (n, I, 2)."""
-        return self.loaded.act(obs, state.device_xy)
+        return self.actor.act(obs, state.device_xy)
 
 
 def scenario_mismatch(config: dict[str, Any], params: Any) -> list[str]:
@@ -203,14 +151,14 @@ def scenario_mismatch(config: dict[str, Any], params: Any) -> list[str]:
 def load_policy(path: str | Path, params: Any, strict: bool = True) -> MagrlPolicy:
     """A policy for ``params``'s scenario. Refuses (``UserError``) one trained for other U, I or
     area; with ``strict`` (the default) also one whose parameter digest differs."""
-    loaded = load_actor(path)
-    diff = scenario_mismatch(loaded.config, params)
+    config, arrays, w_path = read_policy(path)
+    diff = scenario_mismatch(config, params)
     if not strict:
         diff = [d for d in diff if not d.startswith('params digest')]
     if diff:
         raise UserError(f'policy {str(path)!r} was trained for a different scenario: '
                         f'{"; ".join(diff)}')
-    return MagrlPolicy(loaded)
+    return MagrlPolicy(NumpyActor.from_arrays(config, arrays, str(w_path)))
 
 
 __all__ = ['LoadedActor', 'MagrlPolicy', 'load_actor', 'load_policy', 'save_policy',
