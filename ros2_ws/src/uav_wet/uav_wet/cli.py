@@ -17,6 +17,7 @@ SUBCOMMANDS = {
     'replay': 'uav_wet.replay',
     'evaluate': 'uav_wet.evaluate',
     'train': 'uav_wet.marl.train',
+    'plot': 'uav_wet.plots',
     'bench': 'uav_wet.bench',
     'up': 'uav_wet.up',
 }

@@ -156,3 +156,102 @@ def plot_episode(params: Params, record: dict[str, np.ndarray],
 
 
 __all__ = ['plot_episode']
+
+
+# -- training curves (paper Fig. 2) ---------------------------------------------------------------
+def read_run(folder: str | Path) -> tuple[str, dict[str, np.ndarray]]:
+    """A training run folder of ``uav-wet train``: its method (``config.json``) and the columns of
+    ``progress.csv`` that Fig. 2 needs (rows without a finished episode dropped)."""
+    import csv
+    import json
+
+    folder = Path(folder)
+    try:
+        config = json.loads((folder / 'config.json').read_text())
+        with (folder / 'progress.csv').open(newline='') as f:
+            rows = [r for r in csv.DictReader(f) if r.get('return')]
+    except (OSError, ValueError) as exc:
+        raise UserError(f'{str(folder)!r} is not a readable training run folder (config.json and '
+                        f'progress.csv of `uav-wet train`): {exc}') from None
+    if not rows:
+        raise UserError(f'training run {str(folder)!r} has no finished episode yet')
+    cols = {k: np.array([float(r[k]) for r in rows]) for k in ('episodes', 'return', 'h_total')}
+    return str(config.get('args', {}).get('method', folder.name)), cols
+
+
+def _mean_ci(curves: list[tuple[np.ndarray, np.ndarray]], grid: np.ndarray,
+             window: int) -> tuple[np.ndarray, np.ndarray]:
+    """Mean and 95 % confidence half-width (normal approximation, 1.96 s / sqrt(n)) over runs of
+    the moving-average-smoothed curves, interpolated onto ``grid``."""
+    ys = []
+    for x, y in curves:
+        k = max(1, min(window, len(y)))
+        smooth = np.convolve(y, np.ones(k) / k, mode='valid')
+        ys.append(np.interp(grid, x[k - 1:], smooth))
+    ys = np.array(ys)
+    half = 1.96 * ys.std(axis=0, ddof=1) / np.sqrt(len(ys)) if len(ys) > 1 else 0.0 * ys[0]
+    return ys.mean(axis=0), half
+
+
+def plot_training_curves(runs: list[str | Path], out_dir: str | Path,
+                         window: int = 20) -> list[Path]:
+    """The paper's Fig. 2 from training runs: accumulated reward r_ac and H_total against
+    training episodes, one line per method (mean over its runs, i.e. seeds) with a shaded 95 %
+    confidence band. Writes ``training_reward.png`` and ``training_h_total.png``."""
+    by_method: dict[str, list[dict[str, np.ndarray]]] = {}
+    for folder in runs:
+        method, cols = read_run(folder)
+        by_method.setdefault(method, []).append(cols)
+    plt = _pyplot()
+    out = _out_dir(out_dir)
+    paths = []
+    for key, name, label in (('return', 'training_reward.png', r'accumulated reward $r_{ac}$'),
+                             ('h_total', 'training_h_total.png', r'$H_{total}$')):
+        fig, ax = plt.subplots(figsize=(6.4, 4.0))
+        for method, cols in sorted(by_method.items()):
+            end = min(c['episodes'][-1] for c in cols)
+            grid = np.linspace(max(c['episodes'][0] for c in cols), end, 200)
+            mean, half = _mean_ci([(c['episodes'], c[key]) for c in cols], grid, window)
+            line, = ax.plot(grid, mean, label=f'{method.upper()} ({len(cols)} runs)')
+            ax.fill_between(grid, mean - half, mean + half, color=line.get_color(), alpha=0.2)
+        ax.set_xlabel('training episode')
+        ax.set_ylabel(label)
+        ax.set_title(f'{label} during training (mean, 95 % CI over runs)')
+        ax.legend(fontsize=8)
+        fig.tight_layout()
+        paths.append(_save(fig, out / name))
+    return paths
+
+
+# -- `uav-wet plot` ------------------------------------------------------------------------------
+HELP = 'PNG plots: training curves of runs (Fig. 2) or one evaluated episode (Figs. 3-5).'
+
+
+def add_arguments(p: Any) -> None:
+    sub = p.add_subparsers(dest='what', required=True, metavar='WHAT')
+    c = sub.add_parser('curves', help='Fig. 2 from `uav-wet train` run folders (grouped by '
+                       'method, mean and 95 %% CI over the runs of each method)')
+    c.add_argument('runs', nargs='+', help='training run folders')
+    c.add_argument('--out', required=True, help='folder for the PNGs')
+    c.add_argument('--window', type=int, default=20, help='moving-average window (rows)')
+    e = sub.add_parser('episode', help='Figs. 3-5 of one episode of a policy')
+    e.add_argument('--params', required=True, help='scenario parameter file')
+    e.add_argument('--policy', required=True, help='policy folder or baseline name')
+    e.add_argument('--seed', type=int, default=0, help='episode seed (as uav-wet evaluate)')
+    e.add_argument('--out', required=True, help='folder for the PNGs')
+
+
+def run(args: Any) -> int:
+    if args.what == 'curves':
+        if args.window < 1:
+            raise UserError(f'--window must be >= 1, got {args.window}')
+        paths = plot_training_curves(args.runs, args.out, args.window)
+    else:
+        from uav_wet.evaluate import episode_record, evaluate
+        from uav_wet.params import load_params
+        params = load_params(args.params)
+        result = evaluate(params, args.policy, 1, args.seed, record=True)
+        paths = plot_episode(params, episode_record(result['record'], 0), args.out)
+    for path in paths:
+        print(path)
+    return 0

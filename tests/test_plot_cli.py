@@ -1,0 +1,61 @@
+"""`uav-wet plot`: Fig. 2 curves from training run folders, Figs. 3-5 of one episode."""
+import csv
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from uav_wet.plots import _mean_ci
+
+CLI = [sys.executable, '-m', 'uav_wet.cli', 'plot']
+
+
+def fake_run(folder, method, seed):
+    folder.mkdir()
+    (folder / 'config.json').write_text(json.dumps({'args': {'method': method, 'seed': seed}}))
+    rng = np.random.default_rng(seed)
+    with (folder / 'progress.csv').open('w', newline='') as f:
+        w = csv.DictWriter(f, ['iteration', 'episodes', 'return', 'h_total'])
+        w.writeheader()
+        for it in range(60):
+            w.writerow({'iteration': it, 'episodes': 8 * (it + 1),
+                        'return': '' if it % 7 == 0 else it + rng.normal(),
+                        'h_total': 1000 - 10 * it + rng.normal()})
+    return folder
+
+
+def test_curves_of_two_methods(tmp_path):
+    runs = [fake_run(tmp_path / f'{m}{s}', m, s) for m in ('magrl', 'magrl-g') for s in range(2)]
+    out = tmp_path / 'plots'
+    subprocess.run([*CLI, 'curves', *map(str, runs), '--out', str(out), '--window', '5'],
+                   check=True, capture_output=True)
+    for name in ('training_reward.png', 'training_h_total.png'):
+        assert (out / name).stat().st_size > 10_000
+
+
+def test_mean_ci_is_the_normal_interval():
+    x = np.arange(10.0)
+    mean, half = _mean_ci([(x, x), (x, x + 2.0)], x, window=1)
+    np.testing.assert_allclose(mean, x + 1.0)
+    np.testing.assert_allclose(half, 1.96 * np.sqrt(2.0) / np.sqrt(2))
+
+
+@pytest.mark.parametrize('args, words', [
+    (['curves', '/nonexistent/run', '--out', 'x'], 'not a readable training run'),
+    (['episode', '--params', '/nonexistent.yaml', '--policy', 'greedy', '--out', 'x'],
+     'cannot read parameter file'),
+])
+def test_bad_input_is_one_line(tmp_path, args, words):
+    p = subprocess.run([*CLI, *args], capture_output=True, text=True, cwd=tmp_path)
+    assert p.returncode == 2 and words in p.stderr and 'Traceback' not in p.stderr
+    assert not (tmp_path / 'x').exists()
+
+
+def test_episode_plots(tmp_path):
+    from pathlib import Path
+    params = Path(__file__).resolve().parents[1] / 'params' / 'paper_test.yaml'
+    subprocess.run([*CLI, 'episode', '--params', str(params), '--policy', 'greedy', '--seed',
+                    '2', '--out', str(tmp_path)], check=True, capture_output=True)
+    assert (tmp_path / 'trajectories.png').exists() and (tmp_path / 'wet_decisions.png').exists()
