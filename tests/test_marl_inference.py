@@ -85,7 +85,8 @@ def saved_actor(params: Params, folder: Path, hidden: tuple[int, ...], mode: str
 
 
 @pytest.mark.parametrize('mode', ['device_xy', 'paper'])
-@pytest.mark.parametrize('heading_scale, speed_map', [(1.0, 'affine'), (2.0, 'relu')])
+@pytest.mark.parametrize('heading_scale, speed_map', [(1.0, 'affine'), (2.0, 'relu'),
+                                                      (1.0, 'cartesian')])
 def test_numpy_actor_equals_torch_actor(tmp_path, mode, heading_scale, speed_map):
     actor, obs_cfg, folder = saved_actor(P, tmp_path / 'p', (64, 64, 64), mode, heading_scale,
                                          speed_map)

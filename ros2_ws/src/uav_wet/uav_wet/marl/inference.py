@@ -33,7 +33,7 @@ from safetensors.numpy import load_file
 from uav_wet.errors import UserError
 
 OBS_MODES = ('device_xy', 'paper')
-SPEED_MAPS = ('affine', 'relu')
+SPEED_MAPS = ('affine', 'relu', 'cartesian')
 ACTION_DIM = 3  # [speed, heading, wet_raw]
 
 FORMAT = 'uav-wet-policy'
@@ -136,13 +136,20 @@ def env_action(a: Any, max_speed: float, heading_scale: float = 1.0, speed_map: 
     ``a`` in [-1, 1]^3 (..., 3), an array of namespace ``xp`` (numpy or torch).
 
     Heading k pi a_1 for ``heading_scale`` k, wrapped into [-pi, pi) when k != 1; speed
-    (a_0 + 1) V_max / 2 (``speed_map`` 'affine') or V_max max(a_0, 0) ('relu'); wet_raw = a_2
-    (WET on iff >= 0). ``Actor.to_env`` of the training code is this function with
+    (a_0 + 1) V_max / 2 (``speed_map`` 'affine') or V_max max(a_0, 0) ('relu'); or, with
+    'cartesian', the velocity V_max (a_0, a_1) clipped to norm V_max (heading_scale unused);
+    wet_raw = a_2 (WET on iff >= 0). ``Actor.to_env`` of the training code is this function with
     ``xp=torch``; why these maps, see :class:`uav_wet.marl.networks.Actor`.
     """
     if speed_map not in SPEED_MAPS:
         raise ValueError(f'speed_map {speed_map!r} is not allowed; allowed: '
                          f'{", ".join(SPEED_MAPS)}')
+    if speed_map == 'cartesian':
+        # (a_0, a_1) is the velocity V_max (a_0, a_1), clipped to norm 1: 'fly to the device' is
+        # linear in its offset (offset / (V_max theta)) and hover is the centre of the box.
+        norm = xp.sqrt(a[..., 0] * a[..., 0] + a[..., 1] * a[..., 1])
+        speed = xp.clip(norm, 0.0, 1.0) * max_speed
+        return xp.stack([speed, xp.arctan2(a[..., 1], a[..., 0]), a[..., 2]], -1)
     heading = a[..., 1] * (math.pi * heading_scale)
     if heading_scale != 1.0:
         heading = xp.remainder(heading + math.pi, 2.0 * math.pi) - math.pi

@@ -91,7 +91,13 @@ class Args:
     heading_scale: float = 1.0
     """actor heading = wrap(k pi a): 1 maps [-1, 1] onto [-pi, pi]; 2 keeps west unsaturated"""
     speed_map: str = 'affine'
-    """actor speed: affine ([-1, 1] onto [0, V_max]) | relu (V_max max(a, 0): hover for a <= 0)"""
+    """actor speed: affine ([0, V_max]) | relu (V_max max(a, 0)) | cartesian (v = V_max a0, a1)"""
+    shaping_k: float = 0.0
+    """training-only shaping g Phi(s') - Phi(s), Phi = -k (n_unsat + c deficit + d_u / diag)"""
+    shaping_gamma: float = -1.0
+    """g of the shaping: -1 = gamma (Ng et al. 1999, policy-invariant); 1 = progress reward"""
+    shaping_charge: float = 0.0
+    """c: weight of the summed device deficit max(1 - B_i / B^thr, 0) in the shaping Phi"""
     obs_mode: str = 'device_xy'
     """actor input: device_xy (s_u plus relative device positions) | paper (s_u only)"""
     near_scale: float = 10.0
@@ -235,6 +241,29 @@ def _rewrite_csv(path: Path, last_iteration: int) -> None:
 
 
 # -- training -----------------------------------------------------------------------------------
+def shaping_potential(obs: np.ndarray, device_xy: np.ndarray, params: Any, k: float,
+                      c: float) -> np.ndarray:
+    """Potential Phi_u (n, U) of the training-only reward shaping F = g Phi(s') - Phi(s).
+
+    Phi_u = -k (number of unsatisfied devices + c * summed relative deficit
+    max(1 - B_i / B^thr, 0) + distance from UAV u to its nearest unsatisfied device / area
+    diagonal), from raw local states ``obs`` (n, U, 2I+3) and ``device_xy`` (n, I, 2) m. The count
+    term outweighs the jump of the distance term when a device is satisfied, so satisfying one
+    never lowers Phi; Phi = 0 once every device is satisfied. With g = gamma this is
+    potential-based shaping (Ng, Harada & Russell 1999), which leaves the optimal policy of the
+    paper's reward unchanged; the evaluation reward and statistics are never shaped.
+    """
+    s = params.scenario
+    n_dev, thr = s.n_devices, params.energy.device_threshold
+    b = obs[:, 0, 2 + n_dev:2 + 2 * n_dev]  # (n, I) device batteries, the same for every UAV
+    unsat = b < thr
+    deficit = np.clip(1.0 - b / thr, 0.0, 1.0).sum(axis=-1)[:, None]
+    d = np.linalg.norm(device_xy[:, None, :, :] - obs[:, :, None, 0:2], axis=-1)  # (n, U, I)
+    d = np.where(unsat[:, None, :], d, np.inf).min(axis=-1)
+    d = np.where(np.isfinite(d), d, 0.0)
+    return -k * (unsat.sum(axis=-1)[:, None] + c * deficit + d / math.hypot(*s.area))
+
+
 def train(args: Args, command: str | None = None) -> dict[str, Any]:
     """Train per ``args``; returns a summary (iterations, updates, time, evaluations, paths)."""
     import torch
@@ -252,6 +281,12 @@ def train(args: Args, command: str | None = None) -> dict[str, Any]:
         raise UserError(f'unknown method {args.method!r}; allowed: {", ".join(METHODS)}')
     if args.obs_mode not in OBS_MODES:
         raise UserError(f'unknown obs_mode {args.obs_mode!r}; allowed: {", ".join(OBS_MODES)}')
+    if args.shaping_k < 0 or args.shaping_charge < 0:
+        raise UserError(f'--shaping-k and --shaping-charge must be >= 0, got {args.shaping_k} and '
+                        f'{args.shaping_charge}')
+    if not (args.shaping_gamma == -1.0 or 0.0 <= args.shaping_gamma <= 1.0):
+        raise UserError(f'--shaping-gamma must be -1 (use --gamma) or in [0, 1], got '
+                        f'{args.shaping_gamma}')
     if args.speed_map not in SPEED_MAPS:
         raise UserError(f'unknown speed_map {args.speed_map!r}; allowed: '
                         f'{", ".join(SPEED_MAPS)}')
@@ -307,6 +342,9 @@ def train(args: Args, command: str | None = None) -> dict[str, Any]:
     env = VecEnv(env_params, args.n_envs, seed=int(seeds[2].generate_state(1)[0]),
                  auto_reset=False)
     eval_seeds = list(range(args.eval_seed, args.eval_seed + args.eval_episodes))
+
+    def potential(o: np.ndarray, dev_xy: np.ndarray) -> np.ndarray:
+        return shaping_potential(o, dev_xy, params, args.shaping_k, args.shaping_charge)
 
     start_iter, global_step, n_updates, credit, time_before = 0, 0, 0, 0.0, 0.0
     best_score: list[float] | None = None
@@ -394,6 +432,9 @@ def train(args: Args, command: str | None = None) -> dict[str, Any]:
                 action, a_norm = agent.act(obs, dev)  # line 6
             next_obs, reward, terminated, truncated, info = env.step(action)  # line 7
             next_z = info['similarity']
+            if args.shaping_k > 0:  # training reward only; episode statistics stay the paper's
+                g_sh = args.gamma if args.shaping_gamma < 0 else args.shaping_gamma
+                reward = reward + g_sh * potential(next_obs, dev) - potential(obs, dev)
             buffer.add(obs, a_norm, reward, next_obs, z, next_z, terminated, truncated,
                        dev)  # line 8
             obs, z = next_obs, next_z
