@@ -111,7 +111,7 @@ def ros_part(params, params_path: Path, seed: int, out: Path) -> int:
     policy = repo_root() / SHIPPED
     print(f'\nROS 2: world_sim + {params.scenario.n_uavs} uav_agent processes ({policy}) + '
           f'central_controller, lockstep, seed {seed}')
-    print('  (this actor does not meet its training target yet: policies/paper_test/README.md)')
+    print('  (how it was trained, and how it compares: policies/paper_test/README.md)')
     try:
         rec = ros_episode(params_path, policy, seed, out / 'ros')
         local = evaluate(params, str(policy), 1, seed, record=True)
