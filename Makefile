@@ -30,6 +30,9 @@ test: venv
 	$(PY) -m ruff check .
 	$(PY) -m pytest -q
 
+lint: venv
+	$(PY) -m ruff check .
+
 bench: venv
 	$(PY) -m uav_wet.cli bench sim --json
 
