@@ -343,6 +343,9 @@ def train(args: Args, command: str | None = None) -> dict[str, Any]:
                  auto_reset=False)
     eval_seeds = list(range(args.eval_seed, args.eval_seed + args.eval_episodes))
 
+    shaping = args.shaping_k > 0  # training reward only; episode statistics stay the paper's
+    g_sh = args.gamma if args.shaping_gamma < 0 else args.shaping_gamma
+
     def potential(o: np.ndarray, dev_xy: np.ndarray) -> np.ndarray:
         return shaping_potential(o, dev_xy, params, args.shaping_k, args.shaping_charge)
 
@@ -421,6 +424,7 @@ def train(args: Args, command: str | None = None) -> dict[str, Any]:
         obs = env.reset()  # line 3: fresh UAV / device positions and batteries
         z = env.similarity()  # line 4
         dev = env.device_xy.copy()  # constant within the episode
+        phi = potential(obs, dev) if shaping else None  # Phi(s), carried to the next slot
         sums: dict[str, Any] = {}
         n_stat = 0
         info: dict[str, Any] = {}
@@ -432,9 +436,10 @@ def train(args: Args, command: str | None = None) -> dict[str, Any]:
                 action, a_norm = agent.act(obs, dev)  # line 6
             next_obs, reward, terminated, truncated, info = env.step(action)  # line 7
             next_z = info['similarity']
-            if args.shaping_k > 0:  # training reward only; episode statistics stay the paper's
-                g_sh = args.gamma if args.shaping_gamma < 0 else args.shaping_gamma
-                reward = reward + g_sh * potential(next_obs, dev) - potential(obs, dev)
+            if shaping:
+                phi_next = potential(next_obs, dev)
+                reward = reward + g_sh * phi_next - phi
+                phi = phi_next
             buffer.add(obs, a_norm, reward, next_obs, z, next_z, terminated, truncated,
                        dev)  # line 8
             obs, z = next_obs, next_z
