@@ -66,19 +66,6 @@ def initial_condition(params: Params, seed: int) -> InitialCondition:
     return InitialCondition(ic.uav_xy[0], ic.device_xy[0], ic.device_battery[0])
 
 
-def sanitize_actions(action: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Replace non-finite action rows by the safe action (hover, WET off).
-
-    Returns ``(clean (n, U, 3), bad (n, U) bool)``; used where a bad command must never stop the
-    world (the ROS 2 node). The batched simulator raises instead (see ``VecEnv.step``).
-    """
-    bad = ~np.isfinite(action).all(axis=-1)
-    if bad.any():
-        action = action.copy()
-        action[bad] = (0.0, 0.0, -1.0)
-    return action, bad
-
-
 class Model:
     """The system model of one :class:`Params`, with its derived constants precomputed."""
 

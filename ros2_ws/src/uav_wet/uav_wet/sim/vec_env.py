@@ -25,7 +25,7 @@ class VecEnv:
 
     Non-finite actions: ``step`` raises ``ValueError`` naming the first offending environment and
     UAV and changes nothing (a NaN action is a bug in the caller; the ROS 2 world node, which must
-    survive bad commands, replaces them with the safe action via ``model.sanitize_actions``).
+    survive bad commands, replaces a non-finite command by the safe action and counts it).
 
     ``info`` (arrays over environments; per-episode entries are meaningful where ``done``):
       ``done`` (n,) bool; ``final_obs`` (n, U, M); ``similarity`` (n, U, U) Z of the returned obs;
