@@ -35,6 +35,7 @@ from uav_wet.errors import UserError
 OBS_MODES = ('device_xy', 'paper')
 SPEED_MAPS = ('affine', 'relu', 'cartesian')
 ACTION_DIM = 3  # [speed, heading, wet_raw]
+LOG_STD_MIN, LOG_STD_MAX = -5.0, 2.0  # clamp of the Gaussian's log std (CleanRL's SAC bounds)
 
 FORMAT = 'uav-wet-policy'
 VERSION = 1
@@ -160,6 +161,34 @@ def env_action(a: Any, max_speed: float, heading_scale: float = 1.0, speed_map: 
     return xp.stack([speed, heading, a[..., 2]], -1)
 
 
+def normalised_action(env: np.ndarray, max_speed: float, heading_scale: float = 1.0,
+                      speed_map: str = 'affine') -> np.ndarray:
+    """A normalised action in [-1, 1]^3 that :func:`env_action` maps onto the environment action
+    ``env`` (..., 3) [speed, heading, wet_raw] (numpy): what the controller stores for an action
+    it saw applied by a world (issue 5), so that a replayed transition means what happened.
+
+    Exact (up to rounding) for 'affine' and, within the action box, 'relu' (speed 0 -> a_0 = 0)
+    and for 'cartesian' (a_0, a_1) = (speed / V_max)(cos, sin) heading. Where several normalised
+    actions give the same environment action (a 'cartesian' output outside the unit disc, which
+    env_action clips; a 'relu' a_0 < 0; heading_scale != 1) it returns the one inside the disc /
+    with a_0 = 0 / with |a_1| <= 1 / heading_scale.
+    """
+    if speed_map not in SPEED_MAPS:
+        raise ValueError(f'speed_map {speed_map!r} is not allowed; allowed: '
+                         f'{", ".join(SPEED_MAPS)}')
+    env = np.asarray(env, dtype=np.float64)
+    speed = np.clip(env[..., 0] / max_speed, 0.0, 1.0)
+    heading = env[..., 1]
+    if speed_map == 'cartesian':
+        a0, a1 = speed * np.cos(heading), speed * np.sin(heading)
+    else:
+        wrapped = np.remainder(heading + math.pi, 2.0 * math.pi) - math.pi
+        wrapped = np.where(heading == math.pi, math.pi, wrapped)  # keep +pi as +pi
+        a1 = wrapped / (math.pi * heading_scale)
+        a0 = 2.0 * speed - 1.0 if speed_map == 'affine' else speed
+    return np.clip(np.stack([a0, a1, env[..., 2]], -1), -1.0, 1.0)
+
+
 # -- policy files -------------------------------------------------------------------------------
 def read_policy(path: str | Path) -> tuple[dict[str, Any], dict[str, np.ndarray], Path]:
     """Config, weights (numpy arrays by state_dict name) and the weights' path of a policy folder
@@ -276,9 +305,8 @@ class NumpyActor:
         except ValueError as exc:
             raise UserError(f'policy {where!r}: {exc}') from None
 
-    def deterministic(self, x: np.ndarray, members: slice | None = None) -> np.ndarray:
-        """Normalised actions tanh(mean) (u, B, 3) for agent-first features ``x`` (u, B, F) of
-        the UAVs ``members`` (all U by default), each with its own weights."""
+    def _forward(self, x: np.ndarray, members: slice | None = None) -> np.ndarray:
+        """The network's 6 outputs [mean, log std] (u, B, 6) for agent-first features ``x``."""
         sl = slice(None) if members is None else members
         last = len(self.layers) - 1
         for j, (w, b) in enumerate(self.layers):
@@ -286,7 +314,26 @@ class NumpyActor:
             x += b[sl]
             if j < last:
                 np.maximum(x, 0.0, out=x)
-        return np.tanh(x[..., :ACTION_DIM])
+        return x
+
+    def deterministic(self, x: np.ndarray, members: slice | None = None) -> np.ndarray:
+        """Normalised actions tanh(mean) (u, B, 3) for agent-first features ``x`` (u, B, F) of
+        the UAVs ``members`` (all U by default), each with its own weights."""
+        return np.tanh(self._forward(x, members)[..., :ACTION_DIM])
+
+    def sample_one(self, k: int, obs_u: np.ndarray, device_xy: np.ndarray,
+                   rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+        """UAV ``k``'s exploring action, as ``Actor.sample`` of training draws it:
+        a = tanh(mean + std * noise) with the log std clamped to [LOG_STD_MIN, LOG_STD_MAX] and
+        standard normal noise from ``rng``. Returns ``(env action (3,) float64, a (3,))``."""
+        if not 0 <= k < self.n_uavs:
+            raise ValueError(f'UAV index {k} out of range for a {self.n_uavs}-UAV policy')
+        x = features(np.asarray(obs_u, np.float32)[None, None],
+                     np.asarray(device_xy, np.float32)[None], self.obs_config)
+        out = self._forward(x.transpose(1, 0, 2), slice(k, k + 1))[0, 0].astype(np.float64)
+        mean, log_std = out[:ACTION_DIM], np.clip(out[ACTION_DIM:], LOG_STD_MIN, LOG_STD_MAX)
+        a = np.tanh(mean + np.exp(log_std) * rng.standard_normal(ACTION_DIM))
+        return self.to_env(a).astype(np.float64), a
 
     def to_env(self, a: np.ndarray) -> np.ndarray:
         """Environment actions from normalised ones (..., 3) (:func:`env_action`)."""
@@ -320,4 +367,5 @@ def load_numpy_actor(path: str | Path) -> NumpyActor:
 
 
 __all__ = ['ACTION_DIM', 'CONFIG', 'FORMAT', 'NumpyActor', 'OBS_MODES', 'ObsConfig', 'SPEED_MAPS',
-           'VERSION', 'WEIGHTS', 'env_action', 'features', 'load_numpy_actor', 'read_policy']
+           'VERSION', 'WEIGHTS', 'env_action', 'features', 'load_numpy_actor',
+           'normalised_action', 'read_policy']

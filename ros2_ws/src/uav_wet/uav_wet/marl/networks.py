@@ -36,12 +36,12 @@ from uav_wet.marl.inference import (
     ACTION_DIM,
     env_action,
     features,
+    LOG_STD_MAX,
+    LOG_STD_MIN,
     OBS_MODES,
     ObsConfig,
     SPEED_MAPS,
 )
-
-LOG_STD_MIN, LOG_STD_MAX = -5.0, 2.0  # clamp of the Gaussian's log std (CleanRL's SAC bounds)
 
 
 # -- actor input --------------------------------------------------------------------------------

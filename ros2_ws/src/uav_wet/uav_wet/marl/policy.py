@@ -49,7 +49,23 @@ def save_policy(folder: str | Path, actor: Actor, obs_config: ObsConfig,
     ``method``, ``seed``, ``command``, ``training_time_s`` and anything else JSON-able."""
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
-    config = {
+    config = policy_config(actor, obs_config, info)
+    text = json.dumps(config, indent=2, sort_keys=False) + '\n'
+    arrays = actor_arrays(actor)
+    _atomic(folder / WEIGHTS, lambda p: save_file(arrays, p, metadata={'config': text}))
+    _atomic(folder / CONFIG, lambda p: Path(p).write_text(text))
+    return folder
+
+
+def actor_arrays(actor: Actor) -> dict[str, np.ndarray]:
+    """The actor's state_dict as contiguous float32 numpy arrays (what a policy file holds)."""
+    return {k: np.ascontiguousarray(v.detach().cpu().float().numpy())
+            for k, v in actor.state_dict().items()}
+
+
+def policy_config(actor: Actor, obs_config: ObsConfig, info: dict[str, Any]) -> dict[str, Any]:
+    """The JSON config of a policy file (see :func:`save_policy` for ``info``)."""
+    return {
         'format': FORMAT,
         'version': VERSION,
         'weights': WEIGHTS,
@@ -60,12 +76,6 @@ def save_policy(folder: str | Path, actor: Actor, obs_config: ObsConfig,
         'actor': actor.config(),
         **{k: v for k, v in info.items() if k != 'params_digest'},
     }
-    text = json.dumps(config, indent=2, sort_keys=False) + '\n'
-    arrays = {k: np.ascontiguousarray(v.detach().cpu().float().numpy())
-              for k, v in actor.state_dict().items()}
-    _atomic(folder / WEIGHTS, lambda p: save_file(arrays, p, metadata={'config': text}))
-    _atomic(folder / CONFIG, lambda p: Path(p).write_text(text))
-    return folder
 
 
 def _atomic(path: Path, write: Any) -> None:
@@ -161,5 +171,5 @@ def load_policy(path: str | Path, params: Any, strict: bool = True) -> MagrlPoli
     return MagrlPolicy(NumpyActor.from_arrays(config, arrays, str(w_path)))
 
 
-__all__ = ['LoadedActor', 'MagrlPolicy', 'load_actor', 'load_policy', 'save_policy',
-           'scenario_mismatch']
+__all__ = ['LoadedActor', 'MagrlPolicy', 'actor_arrays', 'load_actor', 'load_policy',
+           'policy_config', 'save_policy', 'scenario_mismatch']

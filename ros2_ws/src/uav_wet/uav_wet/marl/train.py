@@ -32,6 +32,7 @@ from typing import Any
 import numpy as np
 
 from uav_wet.errors import UserError
+from uav_wet.marl.learner import build_learner, RESUMABLE, shaping_potential  # noqa: F401
 
 HELP = 'Train MAGRL or an ablation (magrl-hoe, magrl-g, magrl-hoe-g) on a scenario.'
 
@@ -123,9 +124,6 @@ class Args:
     progress: bool = True
     """show a tqdm progress bar"""
 
-
-# Settings that may change when a run is resumed (they do not alter what is computed).
-_RESUMABLE = {'episodes', 'resume', 'max_minutes', 'progress', 'tensorboard', 'threads', 'out'}
 
 CSV_COLUMNS = [
     'iteration', 'episodes', 'env_steps', 'updates', 'time_s',
@@ -241,113 +239,33 @@ def _rewrite_csv(path: Path, last_iteration: int) -> None:
 
 
 # -- training -----------------------------------------------------------------------------------
-def shaping_potential(obs: np.ndarray, device_xy: np.ndarray, params: Any, k: float,
-                      c: float) -> np.ndarray:
-    """Potential Phi_u (n, U) of the training-only reward shaping F = g Phi(s') - Phi(s).
-
-    Phi_u = -k (number of unsatisfied devices + c * summed relative deficit
-    max(1 - B_i / B^thr, 0) + distance from UAV u to its nearest unsatisfied device / area
-    diagonal), from raw local states ``obs`` (n, U, 2I+3) and ``device_xy`` (n, I, 2) m. The count
-    term outweighs the jump of the distance term when a device is satisfied, so satisfying one
-    never lowers Phi; Phi = 0 once every device is satisfied. With g = gamma this is
-    potential-based shaping (Ng, Harada & Russell 1999), which leaves the optimal policy of the
-    paper's reward unchanged; the evaluation reward and statistics are never shaped.
-    """
-    s = params.scenario
-    n_dev, thr = s.n_devices, params.energy.device_threshold
-    b = obs[:, 0, 2 + n_dev:2 + 2 * n_dev]  # (n, I) device batteries, the same for every UAV
-    unsat = b < thr
-    deficit = np.clip(1.0 - b / thr, 0.0, 1.0).sum(axis=-1)[:, None]
-    d = np.linalg.norm(device_xy[:, None, :, :] - obs[:, :, None, 0:2], axis=-1)  # (n, U, I)
-    d = np.where(unsat[:, None, :], d, np.inf).min(axis=-1)
-    d = np.where(np.isfinite(d), d, 0.0)
-    return -k * (unsat.sum(axis=-1)[:, None] + c * deficit + d / math.hypot(*s.area))
-
-
 def train(args: Args, command: str | None = None) -> dict[str, Any]:
     """Train per ``args``; returns a summary (iterations, updates, time, evaluations, paths)."""
     import torch
     from tqdm import tqdm
 
-    from uav_wet.marl.buffer import ReplayBuffer
-    from uav_wet.marl.magrl import Magrl, MagrlConfig, METHODS
-    from uav_wet.marl.networks import OBS_MODES, ObsConfig, SPEED_MAPS
-    from uav_wet.marl.policy import save_policy
-    from uav_wet.params import load_params
     from uav_wet.sim import VecEnv
 
-    # -- set-up ---------------------------------------------------------------------------------
-    if args.method not in METHODS:
-        raise UserError(f'unknown method {args.method!r}; allowed: {", ".join(METHODS)}')
-    if args.obs_mode not in OBS_MODES:
-        raise UserError(f'unknown obs_mode {args.obs_mode!r}; allowed: {", ".join(OBS_MODES)}')
-    if args.shaping_k < 0 or args.shaping_charge < 0:
-        raise UserError(f'--shaping-k and --shaping-charge must be >= 0, got {args.shaping_k} and '
-                        f'{args.shaping_charge}')
-    if not (args.shaping_gamma == -1.0 or 0.0 <= args.shaping_gamma <= 1.0):
-        raise UserError(f'--shaping-gamma must be -1 (use --gamma) or in [0, 1], got '
-                        f'{args.shaping_gamma}')
-    if args.speed_map not in SPEED_MAPS:
-        raise UserError(f'unknown speed_map {args.speed_map!r}; allowed: '
-                        f'{", ".join(SPEED_MAPS)}')
-    for name in ('episodes', 'n_envs', 'batch_size', 'buffer_size', 'width', 'depth',
-                 'att_dim', 'global_hidden', 'eval_episodes'):
-        if getattr(args, name) < 1:
-            raise UserError(f'--{name.replace("_", "-")} must be >= 1, got '
-                            f'{getattr(args, name)}')
-    if not 0.0 < args.epsilon <= 1.0:
-        raise UserError(f'--epsilon must be in (0, 1], got {args.epsilon}')
-    if not 0.0 <= args.tau < 1.0:
-        raise UserError(f'--tau must be in [0, 1), got {args.tau}')
-    if args.device.startswith('cuda') and not torch.cuda.is_available():
-        raise UserError(f'--device {args.device}: CUDA is not available here')
-    if args.threads > 0:
-        torch.set_num_threads(args.threads)
-    method = METHODS[args.method]
-    params = load_params(args.params)  # the scenario the policy is recorded against
-    # The training reward: the method's (use_hoe) and any re-weighting; policies are recorded
-    # against the parameter file as given, in which they are evaluated.
-    reward = {} if method.use_hoe else {'use_hoe': False}
-    if args.train_xi0 >= 0:
-        reward['xi0'] = args.train_xi0
-    if args.train_xi2 >= 0:
-        reward['xi2'] = args.train_xi2
-    env_params = params.replace(reward=reward) if reward else params
-    eval_params = params if method.use_hoe else params.replace(reward={'use_hoe': False})
-    s = params.scenario
-    n_iter = math.ceil(args.episodes / args.n_envs)
+    # -- set-up: the learner (checks, networks, buffer; shared with the ROS 2 controller) -------
     out = Path(args.out)
     ckpt_path = out / 'checkpoint.pt'
     csv_path = out / 'progress.csv'
+    lr = build_learner(args, command)
+    params, env_params, eval_params = lr.params, lr.env_params, lr.eval_params
+    agent, buffer, explore_rng, obs_cfg = lr.agent, lr.buffer, lr.explore_rng, lr.obs_config
+    eval_seeds = lr.eval_seeds
+    s = params.scenario
+    n_iter = math.ceil(args.episodes / args.n_envs)
     if args.resume and not ckpt_path.exists():
         raise UserError(f'--resume: no checkpoint at {ckpt_path}')
     if not args.resume and ckpt_path.exists():
         raise UserError(f'{out} already holds a run (checkpoint.pt); pass --resume to continue '
                         f'it or choose another --out')
     out.mkdir(parents=True, exist_ok=True)
+    env = VecEnv(env_params, args.n_envs, seed=lr.env_seed, auto_reset=False)
 
-    seeds = np.random.SeedSequence(args.seed).spawn(3)
-    torch.manual_seed(args.seed)
-    obs_cfg = ObsConfig.from_params(params, args.obs_mode, args.near_scale)
-    mcfg = MagrlConfig(gamma=args.gamma, epsilon=args.epsilon, tau=args.tau, lr=args.lr,
-                       actor_lr=args.actor_lr, alpha_lr=args.alpha_lr,
-                       init_alpha=args.init_alpha, target_entropy=args.target_entropy,
-                       width=args.width, depth=args.depth, att_dim=args.att_dim,
-                       global_hidden=args.global_hidden, global_training=method.global_training,
-                       heading_scale=args.heading_scale, speed_map=args.speed_map)
-    agent = Magrl(obs_cfg, mcfg, s.max_speed, args.device)
-    buffer = ReplayBuffer(args.buffer_size, s.n_uavs, s.n_devices,
-                          seed=int(seeds[0].generate_state(1)[0]))
-    explore_rng = np.random.default_rng(seeds[1])
-    env = VecEnv(env_params, args.n_envs, seed=int(seeds[2].generate_state(1)[0]),
-                 auto_reset=False)
-    eval_seeds = list(range(args.eval_seed, args.eval_seed + args.eval_episodes))
-
-    shaping = args.shaping_k > 0  # training reward only; episode statistics stay the paper's
-    g_sh = args.gamma if args.shaping_gamma < 0 else args.shaping_gamma
-
-    def potential(o: np.ndarray, dev_xy: np.ndarray) -> np.ndarray:
-        return shaping_potential(o, dev_xy, params, args.shaping_k, args.shaping_charge)
+    shaping = lr.shaping  # training reward only; episode statistics stay the paper's
+    potential = lr.potential
 
     start_iter, global_step, n_updates, credit, time_before = 0, 0, 0, 0.0, 0.0
     best_score: list[float] | None = None
@@ -356,7 +274,7 @@ def train(args: Args, command: str | None = None) -> dict[str, Any]:
     if args.resume:
         ck = torch.load(ckpt_path, weights_only=True, map_location=args.device)
         old = ck['args']
-        diff = [k for k, v in asdict(args).items() if k not in _RESUMABLE and old.get(k) != v]
+        diff = [k for k, v in asdict(args).items() if k not in RESUMABLE and old.get(k) != v]
         if diff:
             raise UserError("--resume: these settings differ from the checkpoint's: " +
                             ', '.join(f'{k} ({old.get(k)!r} vs {getattr(args, k)!r})'
@@ -385,18 +303,9 @@ def train(args: Args, command: str | None = None) -> dict[str, Any]:
         from torch.utils.tensorboard import SummaryWriter
         writer = SummaryWriter(str(out / 'tb'), purge_step=start_iter + 1 if args.resume else None)
 
-    policy_info = {'params_digest': params.digest(), 'train_params_digest': env_params.digest(),
-                   'method': args.method, 'seed': args.seed, 'command': command,
-                   'params_file': args.params,
-                   'hyperparameters': {k: v for k, v in asdict(args).items()
-                                       if k not in _RESUMABLE}}
-
     def write_policy(folder: Path, iteration: int, train_s: float,
                      ev: dict[str, float] | None) -> None:
-        save_policy(folder, agent.actor, obs_cfg,
-                    {**policy_info, 'iterations': iteration, 'episodes': iteration * args.n_envs,
-                     'updates': n_updates, 'training_time_s': round(train_s, 1),
-                     'eval': ev, 'eval_seeds': [eval_seeds[0], eval_seeds[-1]]})
+        lr.write_policy(folder, iteration, iteration * args.n_envs, n_updates, train_s, ev)
 
     def checkpoint(iteration: int, train_s: float) -> None:
         _atomic_torch_save({
@@ -430,15 +339,14 @@ def train(args: Args, command: str | None = None) -> dict[str, Any]:
         info: dict[str, Any] = {}
         for _ in range(s.n_slots):  # line 5
             if global_step < args.learning_starts:
-                a_norm = explore_rng.uniform(-1.0, 1.0, (args.n_envs, s.n_uavs, 3))
-                action = agent.actor.to_env(torch.from_numpy(a_norm)).numpy()
+                action, a_norm = lr.uniform_action(args.n_envs)
             else:
                 action, a_norm = agent.act(obs, dev)  # line 6
             next_obs, reward, terminated, truncated, info = env.step(action)  # line 7
             next_z = info['similarity']
             if shaping:
                 phi_next = potential(next_obs, dev)
-                reward = reward + g_sh * phi_next - phi
+                reward = lr.shaped(reward, phi, phi_next)
                 phi = phi_next
             buffer.add(obs, a_norm, reward, next_obs, z, next_z, terminated, truncated,
                        dev)  # line 8
