@@ -197,7 +197,7 @@ SHIPPED = REPO / 'policies' / 'paper_test'
 def test_lockstep_equals_evaluate(policy, domain, tmp_path):
     """Same seed and policy: the recorded OUT.npz equals ``uav_wet.evaluate`` (one episode) bit
     for bit; its inputs file replays to it; the controller's records are the same slots."""
-    from uav_wet_ros.experience import read_experience
+    from uav_wet.experience import read_experience
     params = load_params(TEST)
     seed = 11
     if policy == 'shipped' and not SHIPPED.exists():

@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 
 from uav_wet.errors import UserError
+from uav_wet.experience import ExperienceWriter, make_header, read_experience
 from uav_wet.params import load_params, Params
 from uav_wet.up import commands, Config
-from uav_wet_ros.experience import ExperienceWriter, make_header, read_experience
 
 REPO = Path(__file__).resolve().parents[1]
 P = Params()
@@ -26,7 +26,8 @@ def record(params: Params, slot: int, run: int = 7, episode: int = 0) -> dict:
             'action': rng.normal(size=(u, 3)), 'reward': rng.normal(size=u),
             'next_obs': rng.normal(size=(u, m)), 'z': rng.random((u, u)),
             'next_z': rng.random((u, u)), 'terminated': 0.0, 'truncated': float(slot == 99),
-            'substituted': np.zeros(u)}
+            'substituted': np.zeros(u),
+            'device_xy': rng.uniform(0, 200, (params.scenario.n_devices, 2))}
 
 
 def test_experience_round_trip_and_torn_tail(tmp_path):
@@ -39,7 +40,8 @@ def test_experience_round_trip_and_torn_tail(tmp_path):
     header, got = read_experience(path)
     assert header == make_header(P)
     assert got['obs'].shape == (5, 2, 9) and got['z'].shape == (5, 2, 2)
-    for name in ('obs', 'action', 'reward', 'next_obs', 'z', 'next_z', 'substituted'):
+    for name in ('obs', 'action', 'reward', 'next_obs', 'z', 'next_z', 'substituted',
+                 'device_xy'):
         np.testing.assert_array_equal(got[name], np.stack([r[name] for r in recs]))
     np.testing.assert_array_equal(got['slot'], np.arange(5))
 

@@ -56,14 +56,121 @@ class Config:
     stats_dir: str = ''  # per-node JSON statistics (world and agents)
     extra_world: list[str] = field(default_factory=list)  # more -p name:=value for world_sim
     install: Path = INSTALL
+    train: bool = False  # distributed training: N simulators, agents exploring, a learner
+    sims: int = 1  # simulators (namespaces /sim0 .. /sim<N-1>), with --train
+    out: str = 'runs/distributed'  # the controller's run folder, with --train
+    train_params: list[str] = field(default_factory=list)  # NAME:=VALUE of uav-wet train's Args
+    controller_params: list[str] = field(default_factory=list)  # more -p for the controller
+
+
+def ros_literal(value: object) -> str:
+    """``value`` as a ``-p name:=value`` literal that ROS 2 reads back with the same type (YAML
+    1.1 reads ``1e-06`` as a string, so floats always carry a decimal point)."""
+    if isinstance(value, bool):
+        return json.dumps(value)
+    if isinstance(value, float):
+        text = repr(value)
+        mant, _, exp = text.partition('e')
+        if '.' not in mant and mant not in ('inf', '-inf', 'nan'):
+            mant += '.0'
+        return mant + ('e' + exp if exp else '')
+    if isinstance(value, (list, tuple)):
+        return '[' + ', '.join(ros_literal(v) for v in value) + ']'
+    if isinstance(value, str):
+        return json.dumps(value)
+    return str(value)
+
+
+def parse_train_params(items: list[str]):
+    """:class:`uav_wet.marl.train.Args` from ``NAME:=VALUE`` items (``width:=64``; flag names
+    with dashes work too), each value of its field's type; a clear error otherwise."""
+    from dataclasses import fields as dc_fields
+
+    from uav_wet.marl.train import Args
+
+    types = {f.name: str(f.type) for f in dc_fields(Args)}
+    values: dict[str, object] = {}
+    for item in items:
+        name, sep, text = item.partition(':=')
+        name = name.strip().lstrip('-').replace('-', '_')
+        if not sep or name not in types or name in ('out', 'resume', 'progress',
+                                                     'tensorboard'):
+            allowed = ', '.join(n for n in types
+                                if n not in ('out', 'resume', 'progress', 'tensorboard'))
+            raise UserError(f'--train-param {item!r}: expected NAME:=VALUE with NAME one of '
+                            f'{allowed}')
+        typ = types[name]
+        try:
+            if typ == 'bool':
+                if text.lower() not in ('true', 'false'):
+                    raise ValueError(text)
+                values[name] = text.lower() == 'true'
+            else:
+                values[name] = {'int': int, 'float': float}.get(typ, str)(text)
+        except ValueError:
+            raise UserError(f'--train-param {item!r}: {text!r} is not a valid {typ}') from None
+    return Args(**values)
+
+
+def training_commands(cfg: Config, params_file: str, params) -> dict[str, list[str]]:
+    """``--train``: N worlds in /sim<j> with the training reward, U exploring agents in each,
+    one training controller (see :mod:`uav_wet_ros.central_controller`)."""
+    from uav_wet.marl.learner import check_args, training_params
+    from uav_wet.marl.magrl import METHODS
+
+    if cfg.sims < 1:
+        raise UserError(f'--sims {cfg.sims} is not allowed: at least 1 simulator')
+    args = parse_train_params(cfg.train_params)
+    check_args(args)
+    env_params = training_params(params, args, METHODS[args.method])
+    reward_over = [f'reward.{k}:={ros_literal(v)}'
+                   for k, v in env_params.to_dict()['reward'].items()
+                   if params.to_dict()['reward'][k] != v]
+    u = params.scenario.n_uavs
+    out: dict[str, list[str]] = {}
+    for j in range(cfg.sims):
+        ns = f'/sim{j}'
+        # Training episodes draw from seeds far from the evaluation ones (0.., 1000000..).
+        world = [str(executable('world_sim', cfg.install)), '--ros-args', '-r', f'__ns:={ns}',
+                 '--params-file', params_file, '-p', f'seed:={10_000_000 * (j + 1) + cfg.seed}',
+                 '-p', 'mode:=lockstep', '-p', 'wait_for_controller:=true',
+                 '-p', 'markers:=false']
+        for extra in (*reward_over, *cfg.extra_world):
+            world += ['-p', extra]
+        out[f'world{j}'] = world
+        for k in range(u):
+            out[f'sim{j}_uav{k}'] = [
+                str(executable('uav_agent', cfg.install)), '--ros-args', '-r',
+                f'__ns:={ns}/uav{k}', '--params-file', params_file, '-p', 'mode:=train',
+                '-p', 'policy:=controller', '-p', f'seed:={1000 * cfg.seed + j}']
+    ctrl = [str(executable('central_controller', cfg.install)), '--ros-args',
+            '--params-file', params_file, '-p', 'mode:=train',
+            '-p', f'sims:={ros_literal([f"/sim{j}" for j in range(cfg.sims)])}',
+            '-p', f'out:={Path(cfg.out).resolve()}',
+            '-p', f'train.params:={ros_literal(params_file)}']
+    defaults = parse_train_params([])
+    for name, value in vars(args).items():
+        if name in ('out', 'resume', 'progress', 'tensorboard', 'params'):
+            continue
+        if value != getattr(defaults, name):
+            ctrl += ['-p', f'train.{name}:={ros_literal(value)}']
+    if cfg.stats_dir:
+        ctrl += ['-p', f'stats_path:={Path(cfg.stats_dir).resolve() / "controller.json"}']
+    for extra in cfg.controller_params:
+        ctrl += ['-p', extra]
+    out['controller'] = ctrl
+    return out
 
 
 def commands(cfg: Config) -> dict[str, list[str]]:
-    """Command line of every process, by name (``world``, ``uav0``.., ``controller``)."""
+    """Command line of every process, by name (``world``, ``uav0``.., ``controller``; with
+    ``train``: ``world0``.., ``sim0_uav0``.., ``controller``)."""
     from uav_wet.params import load_params
 
     params_file = str(Path(cfg.params_file).resolve())
     params = load_params(params_file)  # a bad file fails here, before anything starts
+    if cfg.train:
+        return training_commands(cfg, params_file, params)
     u = params.scenario.n_uavs
     n = u if cfg.n_uavs is None else cfg.n_uavs
     if not 1 <= n <= u:
@@ -140,10 +247,11 @@ class System:
             self.stop()
             raise
 
-    def wait(self, poll_s: float = 0.1) -> int:
-        """Until the world exits (its status) or another node fails (that node's status)."""
+    def wait(self, poll_s: float = 0.1, main: str = 'world') -> int:
+        """Until process ``main`` exits (its status) or another node fails (that node's
+        status)."""
         while True:
-            world = self.procs['world'].poll()
+            world = self.procs[main].poll()
             if world is not None:
                 return world
             for name, proc in self.procs.items():
@@ -163,8 +271,8 @@ class System:
         in ``DomainParticipant::set_listener``, a receive thread in ``on_reader_discovery``).
         """
         codes: dict[str, int | None] = {}
-        if self.procs.get('world') is not None and self.procs['world'].poll() is not None:
-            time.sleep(settle_s)  # the world just left: let the others digest it
+        if any(p.poll() is not None for p in self.procs.values()):
+            time.sleep(settle_s)  # a node just left: let the others digest it
         for name, proc in self.procs.items():
             if proc.poll() is not None:
                 codes[name] = proc.returncode
@@ -227,8 +335,9 @@ def print_record(path: str | Path, params_file: str) -> None:
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument('--params-file', default=str(REPO / 'params' / 'paper_test.yaml'),
                    help='scenario parameter file (default params/paper_test.yaml)')
-    p.add_argument('--policy', required=True,
-                   help='trained policy folder or file, or a baseline: hover, random')
+    p.add_argument('--policy', default='',
+                   help='trained policy folder or file, or a baseline: hover, random '
+                   '(required without --train)')
     p.add_argument('--n-uavs', type=int, help='UAV processes (default: scenario.n_uavs)')
     p.add_argument('--seed', type=int, default=0, help='episode seed (as uav-wet evaluate)')
     p.add_argument('--mode', choices=('lockstep', 'realtime'), default='lockstep')
@@ -243,14 +352,30 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument('--log-dir', default='', help='write per-node logs here instead of stdout')
     p.add_argument('--world-param', action='append', default=[], metavar='NAME:=VALUE',
                    help='another world_sim parameter, e.g. slot_timeout:=0.5 (repeatable)')
+    t = p.add_argument_group('distributed training (issue 5)')
+    t.add_argument('--train', action='store_true',
+                   help='train: --sims worlds with exploring agents and a learning controller; '
+                   'ends when the run has its episodes (train-param episodes, max_minutes)')
+    t.add_argument('--sims', type=int, default=1, help='simulators /sim0 .. /sim<N-1>')
+    t.add_argument('--out', default='runs/distributed',
+                   help="the controller's run folder (a restart continues it)")
+    t.add_argument('--train-param', action='append', default=[], metavar='NAME:=VALUE',
+                   help='a setting of uav-wet train, e.g. width:=64 or method:=magrl-g '
+                   '(repeatable)')
+    t.add_argument('--controller-param', action='append', default=[], metavar='NAME:=VALUE',
+                   help='another central_controller parameter, e.g. publish_every:=20')
 
 
 def run(args: argparse.Namespace) -> int:
+    if not args.train and not args.policy:
+        raise UserError('--policy is required (a trained policy folder or file, or hover, '
+                        'random), unless --train')
     cfg = Config(params_file=args.params_file, policy=args.policy, n_uavs=args.n_uavs,
                  seed=args.seed, mode=args.mode, record=args.record,
                  exit_after_episode=args.exit_after_episode, episodes=args.episodes,
                  experience=args.experience, stats_dir=args.stats_dir,
-                 extra_world=args.world_param)
+                 extra_world=args.world_param, train=args.train, sims=args.sims, out=args.out,
+                 train_params=args.train_param, controller_params=args.controller_param)
     cmds = commands(cfg)
     # Ctrl-C and SIGTERM (docker, systemd) both stop the system cleanly, also when started in
     # the background of a script, where SIGINT arrives ignored (ROS2_FROM_PIP.md).
@@ -258,7 +383,7 @@ def run(args: argparse.Namespace) -> int:
     signal.signal(signal.SIGTERM, _interrupt)
     system = System(cmds, ros_env(), args.log_dir or None)
     try:
-        code = system.wait()
+        code = system.wait(main='controller' if cfg.train else 'world')
     except KeyboardInterrupt:
         code = 0
     finally:

@@ -1,58 +1,114 @@
-"""``central_controller``: collects every slot's experience tuple (o, a, r, o', Z, Z').
+"""``central_controller``: collects every slot's experience tuple (o, a, r, o', Z, Z') and, in
+training mode, trains MAGRL on it and broadcasts the actors to the UAV agents.
 
-Subscribes to the world's ``global/observation`` (o[t] for t = 0..T), ``global/action`` (the
-actions the world applied in slot t, with the substituted flags) and ``global/reward`` (r[t]),
-joins them by their tag [run, episode, slot], computes the similarity matrices Z[t], Z[t+1]
-(eq. 12, the core's :func:`uav_wet.sim.physics.similarity`) and appends one record per slot to
-``experience_path`` (format: :mod:`uav_wet_ros.experience`). Training over ROS 2 (the paper's
-central controller also learning) builds on this stream.
+For each simulator namespace in parameter ``sims`` (default: the node's own, so one world
+started without a namespace; ``['/sim0', '/sim1']`` for several) it subscribes to the world's
+``global/observation`` (o[t] for t = 0..T), ``global/action`` (the actions the world applied in
+slot t, with the substituted flags), ``global/reward`` (r[t]) and ``iot/positions`` (the
+episode's device map), joins them by their tag [run, episode, slot], computes the similarity
+matrices Z[t], Z[t+1] (eq. 12, the core's :func:`uav_wet.sim.physics.similarity`) and appends
+one record per slot to ``experience_path`` (format: :mod:`uav_wet.experience`).
+
+``mode: train`` (issue 5) also runs :class:`uav_wet.marl.distributed.StreamTrainer`, the learner
+of ``uav-wet train`` (same networks, buffer, update, evaluation and files), on a learner thread:
+every record, once written to the experience file, goes to it; it makes the updates owed and
+publishes the actor every ``publish_every`` updates on ``training/actor``
+(std_msgs/UInt8MultiArray, latched: the safetensors bytes of :mod:`uav_wet.marl.weights`, with
+the version in the metadata) and the version alone on ``training/version`` (std_msgs/Int64,
+latched). Settings of the run are parameters ``train.<name>`` (every field of
+:class:`uav_wet.marl.train.Args`, e.g. ``train.width``); the run folder is ``out``. A restarted
+controller continues from ``out/checkpoint.pt``. The worlds must run the training reward
+(``reward.*`` overrides of ``train_xi0``/``train_xi2``/the -hoe methods): each publishes its
+parameter digest on ``world/params_digest``, and experience from a world with another digest is
+refused (counted, logged). With ``exit_when_done`` the node exits 0 once the run's episodes or
+``train.max_minutes`` are reached.
 """
 from __future__ import annotations
 
+from collections.abc import Callable
+from dataclasses import fields
 from functools import partial
+import json
+from pathlib import Path
+import queue
+import threading
+import time
+from typing import Any
 
 import numpy as np
 from rclpy.node import Node
-from std_msgs.msg import Float64MultiArray
+from rclpy.task import Future
+from std_msgs.msg import Float64MultiArray, Int64, MultiArrayDimension, String, UInt8MultiArray
 
+from uav_wet.errors import UserError
+from uav_wet.experience import ExperienceWriter
 from uav_wet.sim import physics as ph
 from uav_wet_ros import interface as itf
-from uav_wet_ros.experience import ExperienceWriter
 
 Tag = tuple[int, int, int]
+MODES = ('record', 'train')
 
 
-class CentralController(Node):
-    """The controller node; see the module docstring."""
+def sim_topic(sim: str, name: str) -> str:
+    """``name`` under simulator namespace ``sim`` ('' = relative to the node)."""
+    return f'{sim.rstrip("/")}/{name}' if sim else name
 
-    def __init__(self):
-        super().__init__('central_controller')
-        self.params = itf.declare_model_params(self)
-        path = itf.declare(self, 'experience_path', 'experience.uwx',
-                           'append-only experience file (uav_wet_ros.experience)')
-        s = self.params.scenario
-        self.n_uavs, self.n_slots, self.obs_dim = s.n_uavs, s.n_slots, self.params.obs_dim
-        self.writer = ExperienceWriter(path, self.params)
+
+class SlotJoiner:
+    """The slot records of one simulator: o, a, r and o' joined by tag, with the device map."""
+
+    def __init__(self, node: CentralController, sim: str, emit: Callable[[dict], None]):
+        self.node, self.sim, self.emit = node, sim, emit
+        self.params = node.params
+        self.n_uavs, self.n_slots = node.params.scenario.n_uavs, node.params.scenario.n_slots
+        self.n_devices = node.params.scenario.n_devices
         self.obs: dict[Tag, np.ndarray] = {}
         self.act: dict[Tag, np.ndarray] = {}
         self.rew: dict[Tag, np.ndarray] = {}
+        self.devices: dict[tuple[int, int], np.ndarray] = {}
         self.returns: dict[tuple[int, int], float] = {}
+        self.digest: str | None = None
+        self.refused = 0
         qos = itf.qos_latched(256)  # as the world's: a late start still gets recent slots
-        u, m = self.n_uavs, self.obs_dim
-        self.create_subscription(Float64MultiArray, itf.GLOBAL_OBSERVATION,
+        u, m = self.n_uavs, node.params.obs_dim
+        t = partial(sim_topic, sim)
+        node.create_subscription(Float64MultiArray, t(itf.GLOBAL_OBSERVATION),
                                  partial(self._on, self.obs, (u, m)), qos)
-        self.create_subscription(Float64MultiArray, itf.GLOBAL_ACTION,
+        node.create_subscription(Float64MultiArray, t(itf.GLOBAL_ACTION),
                                  partial(self._on, self.act, (u, 4)), qos)
-        self.create_subscription(Float64MultiArray, itf.GLOBAL_REWARD,
+        node.create_subscription(Float64MultiArray, t(itf.GLOBAL_REWARD),
                                  partial(self._on, self.rew, (u,)), qos)
-        self.get_logger().info(f'recording experience to {path} '
-                               f'({len(self.writer.keys)} records already there)')
+        node.create_subscription(Float64MultiArray, t(itf.DEVICE_POSITIONS), self._on_devices,
+                                 itf.qos_latched(4))
+        node.create_subscription(String, t(itf.WORLD_DIGEST), self._on_digest, itf.qos_latched())
+
+    def _on_digest(self, msg: String) -> None:
+        self.digest = msg.data
+        want = self.node.expected_digest
+        if want is not None and msg.data != want:
+            self.node.get_logger().error(
+                f'world {self.sim or "/"} runs parameters with digest {msg.data}, but training '
+                f'needs {want} (the scenario with the training reward of train.*): its '
+                'experience is refused; start it with the same params file and the reward.* '
+                'overrides uav-wet up --train passes')
+
+    def _on_devices(self, msg: Float64MultiArray) -> None:
+        parsed = itf.untag(msg, 2 * self.n_devices)
+        if parsed is None:
+            self.node.get_logger().warning('malformed device positions ignored')
+            return
+        (run, episode, _), xy = parsed
+        self.devices[(run, episode)] = xy.reshape(self.n_devices, 2)
+        while len(self.devices) > 8:
+            del self.devices[next(iter(self.devices))]
+        for tag in [k for k in self.obs if k[:2] == (run, episode)]:
+            self._complete(tag)
 
     def _on(self, store: dict[Tag, np.ndarray], shape: tuple[int, ...],
             msg: Float64MultiArray) -> None:
         parsed = itf.untag(msg, int(np.prod(shape)))
         if parsed is None:
-            self.get_logger().warning(f'malformed message for a {shape} array ignored')
+            self.node.get_logger().warning(f'malformed message for a {shape} array ignored')
             return
         tag, data = parsed
         store[tag] = data.reshape(shape)
@@ -62,28 +118,38 @@ class CentralController(Node):
             self._complete((run, episode, t - 1))
 
     def _complete(self, tag: Tag) -> None:
-        """Write slot ``tag`` once its o, a, r and o' are all there."""
+        """Emit slot ``tag`` once its o, a, r, o' and device map are all there."""
         run, episode, t = tag
         nxt = (run, episode, t + 1)
-        if not (tag in self.act and tag in self.rew and tag in self.obs and nxt in self.obs):
+        if not (tag in self.act and tag in self.rew and tag in self.obs and nxt in self.obs
+                and (run, episode) in self.devices):
+            return
+        want = self.node.expected_digest
+        if want is not None and self.digest != want:
+            # Unknown (not yet received) or another digest: wait for it, or refuse.
+            if self.digest is None:
+                return
+            self.refused += 1
+            self.act.pop(tag), self.rew.pop(tag), self.obs.pop(tag)
             return
         o, o2 = self.obs[tag], self.obs[nxt]
         act, rew = self.act.pop(tag), self.rew.pop(tag)
         rho2 = self.params.reward.similarity_rho2
         z, z2 = (ph.similarity(ph.pairwise_sq_dist(x[None, :, 0:2]), rho2)[0] for x in (o, o2))
         last = t + 1 >= self.n_slots
-        self.writer.append({'run': run, 'episode': episode, 'slot': t, 'obs': o,
-                            'action': act[:, :3], 'reward': rew, 'next_obs': o2, 'z': z,
-                            'next_z': z2, 'terminated': 0.0, 'truncated': float(last),
-                            'substituted': act[:, 3]})
+        self.emit({'run': run, 'episode': episode, 'slot': t, 'obs': o, 'action': act[:, :3],
+                   'reward': rew, 'next_obs': o2, 'z': z, 'next_z': z2, 'terminated': 0.0,
+                   'truncated': float(last), 'substituted': act[:, 3],
+                   'device_xy': self.devices[(run, episode)]})
         key = (run, episode)
         self.returns[key] = self.returns.get(key, 0.0) + float(rew.mean())
         del self.obs[tag]  # o[t+1] stays: it is the o of slot t + 1
         if last:
             self.obs.pop(nxt, None)
-            self.get_logger().info(f'episode {episode} of run {run} recorded: team return '
-                                   f'{self.returns.pop(key):.4f}, {self.writer.count} records '
-                                   'written so far')
+            self.node.get_logger().info(
+                f'{self.sim + " " if self.sim else ""}episode {episode} of run {run} recorded: '
+                f'team return {self.returns.pop(key):.4f}, {self.node.writer.count} records '
+                'written so far')
         self._prune(run, episode, t)
 
     def _prune(self, run: int, episode: int, t: int) -> None:
@@ -91,16 +157,170 @@ class CentralController(Node):
         for store in (self.obs, self.act, self.rew):
             for old in [k for k in store if k[0] == run and (k[1], k[2]) < (episode, t - 1)]:
                 del store[old]
-            if len(store) > 4 * self.n_slots:  # other runs' leftovers
-                for old in sorted(store)[:len(store) - 2 * self.n_slots]:
+            if len(store) > 4 * self.n_slots:  # an earlier world run's leftovers
+                for old in sorted(store, key=lambda k: (k[0] == run, k))[
+                        :len(store) - 2 * self.n_slots]:
                     del store[old]
 
+
+def train_args(node: Node, out: str) -> Any:
+    """An :class:`uav_wet.marl.train.Args` from parameters ``train.<field>`` (defaults as
+    ``uav-wet train``'s)."""
+    from uav_wet.marl.train import Args, field_help
+
+    helps = field_help()
+    values: dict[str, Any] = {}
+    for f in fields(Args):
+        if f.name in ('out', 'resume', 'progress', 'tensorboard'):
+            continue
+        values[f.name] = itf.declare(node, f'train.{f.name}', f.default,
+                                     f'uav-wet train --{f.name.replace("_", "-")}: '
+                                     f'{helps.get(f.name, "")}')
+    return Args(**values, out=out, resume=False, progress=False, tensorboard=False)
+
+
+class CentralController(Node):
+    """The controller node; see the module docstring."""
+
+    def __init__(self):
+        super().__init__('central_controller')
+        self.params = itf.declare_model_params(self, node_groups=('train',))
+        d = partial(itf.declare, self)
+        self.mode = d('mode', 'record', 'record (experience only) or train (also learn)')
+        if self.mode not in MODES:
+            raise UserError(f'parameter mode: value {self.mode!r} is not allowed; allowed: '
+                            f'{", ".join(MODES)}')
+        sims = d('sims', [''], "simulator namespaces, e.g. ['/sim0', '/sim1'] ('' = own)")
+        out = d('out', 'runs/distributed', 'train: run folder (checkpoint, logs, policies)')
+        path = d('experience_path', '', 'append-only experience file (uav_wet.experience); '
+                 "'' = experience.uwx, in train mode out/experience.uwx")
+        self.stats_path = d('stats_path', '', 'write counters and rates (JSON) every second')
+        self.exit_when_done = d('exit_when_done', True,
+                                'train: exit 0 when the run has its episodes')
+        publish_every = d('publish_every', 10, 'train: updates between actor broadcasts')
+        checkpoint_every_s = d('checkpoint_every_s', 30.0, 'train: s between checkpoints')
+        sims = [str(s) for s in sims] or ['']
+        if len(set(sims)) != len(sims):
+            raise UserError(f'parameter sims: {sims} names a simulator twice')
+        if not path:
+            path = str(Path(out) / 'experience.uwx') if self.mode == 'train' else 'experience.uwx'
+        self.finished = Future()
+        self.trainer = None
+        self.expected_digest: str | None = None
+        self.samples: list[tuple[float, int, int]] = []  # (wall, transitions, updates)
+        self.lock = threading.Lock()
+        self.stop_event = threading.Event()
+        self.learner_error: BaseException | None = None
+        if self.mode == 'train':
+            from uav_wet.marl.distributed import StreamTrainer
+
+            args = train_args(self, out)
+            self.pub_weights = self.create_publisher(UInt8MultiArray, itf.TRAINING_ACTOR,
+                                                     itf.qos_latched())
+            self.pub_version = self.create_publisher(Int64, itf.TRAINING_VERSION,
+                                                     itf.qos_latched())
+            # The run's scenario is this node's parameters (its --params-file); train.params is
+            # only recorded in the policy files.
+            self.trainer = StreamTrainer(args, path, self._publish, int(publish_every),
+                                         float(checkpoint_every_s),
+                                         lambda m: self.get_logger().info(m),
+                                         command='central_controller mode:=train',
+                                         params=self.params)
+            self.expected_digest = self.trainer.lr.env_params.digest()
+            self.queue: queue.SimpleQueue = queue.SimpleQueue()
+        # After the trainer took in what the file holds: the writer appends from here on.
+        self.writer = ExperienceWriter(path, self.params)
+        self.joiners = [SlotJoiner(self, s, self._on_record) for s in sims]
+        if self.stats_path:
+            self.create_timer(1.0, self._write_stats)
+        if self.trainer is not None:
+            self.thread = threading.Thread(target=self._learn, name='learner', daemon=True)
+            self.thread.start()
+            st = self.trainer.stats()
+            self.get_logger().info(
+                f'training {self.trainer.args.method} on {", ".join(s or "/" for s in sims)}: '
+                f'{"resumed" if st["resumed"] else "new"} run in {out} ({st["transitions"]} '
+                f'transitions, {st["updates"]} updates, weight version {st["version"]})')
+        self.get_logger().info(f'recording experience to {path} '
+                               f'({len(self.writer.keys)} records already there)')
+
+    # -- experience -----------------------------------------------------------------------------
+    def _on_record(self, rec: dict) -> None:
+        if self.writer.append(rec) and self.trainer is not None:
+            self.queue.put(rec)  # committed to the file first: a restart replays it
+
+    # -- learning (learner thread) ---------------------------------------------------------------
+    def _learn(self) -> None:
+        tr = self.trainer
+        try:
+            while not self.stop_event.is_set() and not tr.finished:
+                recs = []
+                try:
+                    recs.append(self.queue.get(timeout=0.0 if tr.owed() else 0.05))
+                    while len(recs) < 256:
+                        recs.append(self.queue.get_nowait())
+                except queue.Empty:
+                    pass
+                with self.lock:
+                    if recs:
+                        tr.add_records({k: np.stack([np.asarray(r[k]) for r in recs])
+                                        for k in recs[0]})
+                    tr.work(max_updates=4)
+                    tr.maybe_checkpoint()
+            if tr.finished:
+                self.get_logger().info(f'training done: {tr.stats()}')
+        except BaseException as exc:  # shown, and the node exits with an error
+            self.learner_error = exc
+            self.get_logger().error(f'learner thread failed: {type(exc).__name__}: {exc}')
+        finally:
+            if not self.finished.done() and (tr.finished or self.learner_error is not None):
+                self.finished.set_result(0 if self.learner_error is None else 1)
+
+    def _publish(self, data: bytes, version: int) -> None:
+        msg = UInt8MultiArray()
+        msg.layout.dim = [MultiArrayDimension(label=f'actor.safetensors v{version}',
+                                              size=len(data), stride=len(data))]
+        msg.data = data
+        self.pub_weights.publish(msg)
+        self.pub_version.publish(Int64(data=int(version)))
+
+    def _write_stats(self) -> None:
+        now = time.time()
+        st: dict[str, Any] = {'mode': self.mode, 'wall': now, 'records': self.writer.count,
+                              'refused': {j.sim: j.refused for j in self.joiners}}
+        if self.trainer is not None:
+            with self.lock:
+                st.update(self.trainer.stats())
+            self.samples.append((now, st['transitions'], st['updates']))
+            st['samples'] = self.samples[-600:]
+        path = Path(self.stats_path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(f'.{path.name}.tmp')
+        tmp.write_text(json.dumps(st) + '\n')
+        tmp.replace(path)
+
     def close(self) -> None:
+        if self.trainer is not None:
+            self.stop_event.set()
+            self.thread.join(timeout=60.0)
+            with self.lock:
+                self.trainer.close()  # the last checkpoint and policy/
         self.writer.close()
+        if self.stats_path:
+            self._write_stats()
+
+
+def _spin(node: CentralController) -> int:
+    import rclpy
+    if node.trainer is None or not node.exit_when_done:
+        rclpy.spin(node)
+        return 0
+    rclpy.spin_until_future_complete(node, node.finished)
+    return node.finished.result() if node.finished.done() else 0
 
 
 def main(args: list[str] | None = None) -> int:
-    return itf.run_node('central_controller', CentralController, None, args)
+    return itf.run_node('central_controller', CentralController, _spin, args)
 
 
 if __name__ == '__main__':

@@ -21,6 +21,13 @@ topic                        type                                     data
 ``global/reward``            std_msgs/Float64MultiArray (latched)     tag + r (U)
 ``/clock``                   rosgraph_msgs/Clock                      t * slot_length s
 ``markers``                  visualization_msgs/MarkerArray           devices, UAVs, WET discs
+``world/params_digest``      std_msgs/String (latched)                the world's Params.digest()
+``/training/actor``          std_msgs/UInt8MultiArray (latched)       controller -> agents: actor
+                                                                      weights, safetensors bytes
+                                                                      (uav_wet.marl.weights)
+``/training/version``        std_msgs/Int64 (latched)                 that broadcast's version
+``uav<k>/policy_version``    std_msgs/Int64 (latched)                 the version agent k acts
+                                                                      with (0: a policy file)
 ============================ ======================================== ============================
 
 Pose, battery and markers are for displays and are built only while someone subscribes.
@@ -69,6 +76,10 @@ GLOBAL_ACTION = 'global/action'
 GLOBAL_REWARD = 'global/reward'
 CLOCK = '/clock'  # absolute: where every ROS 2 node with use_sim_time listens
 MARKERS = 'markers'
+WORLD_DIGEST = 'world/params_digest'
+TRAINING_ACTOR = '/training/actor'  # absolute: one controller serves every simulator namespace
+TRAINING_VERSION = '/training/version'
+POLICY_VERSION = 'policy_version'
 FRAME = 'world'
 
 
@@ -149,14 +160,15 @@ def _plain(value: Any) -> Any:
     return value
 
 
-def declare_model_params(node) -> Params:
+def declare_model_params(node, node_groups: tuple[str, ...] = ()) -> Params:
     """Declare every key of :class:`~uav_wet.params.Params` as ``<group>.<key>`` and validate them.
 
     ``--ros-args --params-file F.yaml`` hands the nested groups over as dotted parameters
     (``scenario.n_uavs``). Each is declared with its default and dynamic typing, so that the core
     (``params_from_dict``) and not rcl checks the values and names what is wrong; dotted
     overrides that match no key (a misspelt key or group) are rejected the same way instead of
-    being silently ignored. Raises :class:`~uav_wet.params.ParamError`.
+    being silently ignored (except in ``node_groups``, the node's own dotted parameters, such
+    as the controller's ``train.*``). Raises :class:`~uav_wet.params.ParamError`.
     """
     from rcl_interfaces.msg import ParameterDescriptor
     values: dict[str, dict[str, Any]] = {}
@@ -172,8 +184,9 @@ def declare_model_params(node) -> Params:
             values[g.name][f.name] = _plain(p.value)
     # rclpy has no public accessor for the overrides it did not declare.
     overrides = getattr(node, '_parameter_overrides', {})
+    skip = ('qos_overrides.', *(f'{g}.' for g in node_groups))
     for name, p in overrides.items():
-        if '.' not in name or name.startswith('qos_overrides.') or node.has_parameter(name):
+        if '.' not in name or name.startswith(skip) or node.has_parameter(name):
             continue
         group, key = name.split('.', 1)
         values.setdefault(group, {})[key] = _plain(p.value)

@@ -9,6 +9,13 @@ start if it was trained for another scenario) or a baseline that needs only the 
 ``hover`` or ``random`` (seeded by ``seed``). The actor is the numpy actor ``uav-wet evaluate``
 runs (no torch in this process), on this UAV's slice of the weights, bit for bit its row of the
 in-process (1, U) batch, so a lockstep episode over ROS 2 reproduces the in-process one.
+
+Parameter ``mode``: ``eval`` (deterministic actions, the default) or ``train`` (issue 5: sample
+from the actor, and follow the central controller's versioned actor broadcasts on
+``/training/actor``; ``policy`` then defaults to ``controller``, which waits for the first
+broadcast before it acts). With ``policy: controller`` in ``eval`` mode the agent acts
+deterministically with the latest broadcast. The version acted with is published on
+``policy_version`` (std_msgs/Int64, latched; 0 = the policy file) whenever it changes.
 """
 from __future__ import annotations
 
@@ -22,7 +29,7 @@ import time
 
 import numpy as np
 from rclpy.node import Node
-from std_msgs.msg import Float64MultiArray
+from std_msgs.msg import Float64MultiArray, Int64, UInt8MultiArray
 
 from uav_wet.errors import UserError
 from uav_wet.params import Params
@@ -30,26 +37,66 @@ from uav_wet.sim.model import State
 from uav_wet_ros import interface as itf
 
 AGENT_BASELINES = ('hover', 'random')  # baselines that decide from the UAV's own view alone
+AGENT_MODES = ('eval', 'train')
+CONTROLLER = 'controller'  # policy: the central controller's actor broadcasts
 
 
 class ActorDecider:
-    """A trained actor: UAV ``k``'s deterministic action from its state and the device map.
+    """A trained actor: UAV ``k``'s action from its state and the device map.
 
     The numpy actor of ``uav-wet evaluate`` (:class:`uav_wet.marl.inference.NumpyActor`; this
     process never imports torch), acting for this UAV alone with its own slice of the stacked
-    weights: the same bits as row k of the in-process (1, U) batch of one episode.
+    weights: in evaluation mode the deterministic action, the same bits as row k of the
+    in-process (1, U) batch of one episode; in training mode a sample of the actor's squashed
+    Gaussian (or, while the controller's learner warms up, a uniform normalised action), drawn
+    from a generator seeded by (``seed``, k).
+
+    The actor comes from a policy file (version 0) and/or the controller's broadcasts
+    (:meth:`set_weights`); it is swapped between two decisions, never during one.
     """
 
-    def __init__(self, path: str, params: Params, k: int):
-        from uav_wet.marl.policy import load_policy
-        self.actor = load_policy(path, params).actor  # UserError on another scenario
-        self.k = k
+    def __init__(self, path: str, params: Params, k: int, explore: bool = False,
+                 seed: int = 0):
+        self.params, self.k, self.explore = params, k, explore
+        self.actor = None
+        self.version, self.run, self.mode = 0, 0, 'actor'
+        self.rng = np.random.default_rng([seed, k])
+        if path:
+            from uav_wet.marl.policy import load_policy
+            self.actor = load_policy(path, params).actor  # UserError on another scenario
+
+    @property
+    def ready(self) -> bool:
+        return self.actor is not None
+
+    def set_weights(self, data: bytes) -> int:
+        """Take a broadcast (:mod:`uav_wet.marl.weights`); returns its version. Refuses
+        (UserError) weights for another scenario; ignores (returns the current version) an older
+        version of the same training run."""
+        from uav_wet.marl.inference import NumpyActor
+        from uav_wet.marl.policy import scenario_mismatch
+        from uav_wet.marl.weights import decode_weights
+
+        w = decode_weights(data)
+        diff = scenario_mismatch(w.config, self.params)
+        if diff:
+            raise UserError(f'actor weights v{w.version} are for another scenario: '
+                            f'{"; ".join(diff)}')
+        if w.run == self.run and w.version <= self.version:
+            return self.version
+        actor = NumpyActor.from_arrays(w.config, w.arrays, f'broadcast v{w.version}')
+        self.actor, self.version, self.run, self.mode = actor, w.version, w.run, w.explore
+        return w.version
 
     def reset(self) -> None:
         """The actor keeps no per-episode state."""
 
     def __call__(self, obs_u: np.ndarray, device_xy: np.ndarray, t: int) -> np.ndarray:
-        return self.actor.act_one(self.k, obs_u, device_xy)
+        if not self.explore:
+            return self.actor.act_one(self.k, obs_u, device_xy)
+        if self.mode == 'uniform':
+            return self.actor.to_env(self.rng.uniform(-1.0, 1.0, 3)).astype(np.float64)
+        return self.actor.sample_one(self.k, obs_u, device_xy, self.rng)[0]
 
 
 class BaselineDecider:
@@ -95,20 +142,33 @@ class UavAgent(Node):
         super().__init__('uav_agent')
         self.params = itf.declare_model_params(self)
         d = partial(itf.declare, self)
-        policy = d('policy', '', 'trained policy path, or a baseline: hover, random')
-        seed = d('seed', 0, 'seed of the random baseline')
+        policy = d('policy', '', "trained policy path, controller (the controller's "
+                   'broadcasts), or a baseline: hover, random')
+        self.mode = d('mode', 'eval', 'eval (deterministic actions) or train (sample from the '
+                      "actor; follow the controller's broadcasts)")
+        weights_topic = d('weights_topic', itf.TRAINING_ACTOR,
+                          "the controller's actor broadcasts")
+        seed = d('seed', 0, 'seed of the random baseline and of exploration')
         given = d('uav_index', -1, 'UAV index k; -1 takes it from the namespace /uav<k>')
         self.stats_path = d('stats_path', '', 'write decision timing (JSON) at exit')
         s = self.params.scenario
         self.k = uav_index(self.get_namespace(), given, s.n_uavs)
         self.obs_dim, self.n_devices = self.params.obs_dim, s.n_devices
+        if self.mode not in AGENT_MODES:
+            raise UserError(f'parameter mode: value {self.mode!r} is not allowed; allowed: '
+                            f'{", ".join(AGENT_MODES)}')
+        if not policy and self.mode == 'train':
+            policy = CONTROLLER
         if not policy:
-            raise UserError('parameter policy is required: a trained policy (folder or file) or '
-                            f'one of {", ".join(AGENT_BASELINES)}')
-        if policy not in AGENT_BASELINES and not Path(policy).exists():
+            raise UserError('parameter policy is required: a trained policy (folder or file), '
+                            f'{CONTROLLER}, or one of {", ".join(AGENT_BASELINES)}')
+        if policy not in (*AGENT_BASELINES, CONTROLLER) and not Path(policy).exists():
             raise UserError(f'policy {policy!r} is neither a baseline this agent can run '
-                            f'({", ".join(AGENT_BASELINES)}) nor an existing policy file or '
-                            'folder')
+                            f'({", ".join(AGENT_BASELINES)}), {CONTROLLER}, nor an existing '
+                            'policy file or folder')
+        if self.mode == 'train' and policy in AGENT_BASELINES:
+            raise UserError(f'mode train needs a learned actor (policy {CONTROLLER} or a policy '
+                            f'file), not the baseline {policy!r}')
         self.devices: dict[tuple[int, int], np.ndarray] = {}
         self.pending: tuple[tuple[int, int, int], np.ndarray] | None = None
         self.last: tuple[int, int, int] | None = None
@@ -124,12 +184,37 @@ class UavAgent(Node):
                                  self._on_devices, itf.qos_latched())
         self.create_subscription(Float64MultiArray, itf.OBSERVATION, self._on_observation,
                                  itf.qos_latched())
+        self.pub_version = self.create_publisher(Int64, itf.POLICY_VERSION, itf.qos_latched())
+        self.weights_refused = 0
         # Loaded after the endpoints exist, so that DDS discovery runs while the policy loads.
         if policy in AGENT_BASELINES:
             self.decide = BaselineDecider(policy, self.params, self.k, seed)
         else:
-            self.decide = ActorDecider(policy, self.params, self.k)
-        self.get_logger().info(f'UAV {self.k} ready, policy {policy}')
+            self.decide = ActorDecider('' if policy == CONTROLLER else policy, self.params,
+                                       self.k, explore=self.mode == 'train', seed=seed)
+            self.pub_version.publish(Int64(data=0))
+        if self.mode == 'train' or policy == CONTROLLER:
+            self.create_subscription(UInt8MultiArray, weights_topic, self._on_weights,
+                                     itf.qos_latched())
+        self.get_logger().info(f'UAV {self.k} ready, policy {policy}, mode {self.mode}')
+
+    def _on_weights(self, msg: UInt8MultiArray) -> None:
+        """A broadcast of the controller: the next decision uses it (single-threaded executor:
+        never in the middle of one)."""
+        before = self.decide.version
+        try:
+            version = self.decide.set_weights(bytes(msg.data))
+        except UserError as exc:
+            self.weights_refused += 1
+            self.get_logger().error(f'{exc}; keeping version {before}')
+            return
+        if version != before:
+            self.pub_version.publish(Int64(data=int(version)))
+            self.get_logger().debug(f'acting with actor version {version}')
+        if self.pending is not None and self.pending[0][:2] in self.devices:
+            tag, obs_u = self.pending
+            self.pending = None
+            self._act(tag, obs_u)
 
     def _on_devices(self, msg: Float64MultiArray) -> None:
         parsed = itf.untag(msg, 2 * self.n_devices)
@@ -141,7 +226,8 @@ class UavAgent(Node):
         self.devices[(run, episode)] = xy.reshape(self.n_devices, 2)
         while len(self.devices) > 2:  # keep the two latest maps (the current and previous)
             del self.devices[next(iter(self.devices))]
-        if self.pending is not None and self.pending[0][:2] == (run, episode):
+        if self.pending is not None and self.pending[0][:2] == (run, episode) and \
+                getattr(self.decide, 'ready', True):
             tag, obs_u = self.pending
             self.pending = None
             self._act(tag, obs_u)
@@ -155,8 +241,9 @@ class UavAgent(Node):
         if self.last is not None and (tag == self.last or (
                 tag[0] == self.last[0] and tag[1:] < self.last[1:])):
             return  # already answered, or older than what was answered
-        if tag[:2] not in self.devices:
-            self.pending = (tag, obs_u)  # the device map of this episode is still on its way
+        if tag[:2] not in self.devices or not getattr(self.decide, 'ready', True):
+            # The device map of this episode, or the first actor weights, are still on the way.
+            self.pending = (tag, obs_u)
             return
         self._act(tag, obs_u)
 
@@ -178,7 +265,9 @@ class UavAgent(Node):
                                        'after process start')
 
     def stats(self) -> dict:
-        return {'uav': self.k, 'decisions': self.decisions,
+        return {'uav': self.k, 'decisions': self.decisions, 'mode': self.mode,
+                'policy_version': getattr(self.decide, 'version', 0),
+                'weights_refused': self.weights_refused,
                 'decision_time': itf.percentiles_ms(self.decision_s),
                 'process_start_wall': self.started_wall,
                 'first_command_wall': self.first_command_wall,

@@ -38,7 +38,7 @@ from rclpy.node import Node
 from rclpy.task import Future
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import BatteryState
-from std_msgs.msg import Float64MultiArray
+from std_msgs.msg import Float64MultiArray, String
 from visualization_msgs.msg import MarkerArray
 
 from uav_wet.errors import UserError
@@ -121,6 +121,8 @@ class WorldSim(Node):
                                                        latched(256))
         self.pub_global_reward = self.create_publisher(Float64MultiArray, itf.GLOBAL_REWARD,
                                                        latched(256))
+        self.pub_digest = self.create_publisher(String, itf.WORLD_DIGEST, latched())
+        self.pub_digest.publish(String(data=self.params.digest()))
         self.pub_clock = self.create_publisher(Clock, itf.CLOCK, stream())
         self.pub_markers = self.create_publisher(MarkerArray, itf.MARKERS, stream())
 

@@ -189,10 +189,12 @@ class Learner:
             actor_arrays(self.agent.actor)
 
 
-def build_learner(args: Args, command: str | None = None) -> Learner:
+def build_learner(args: Args, command: str | None = None,
+                  params: Params | None = None) -> Learner:
     """Check ``args`` and build the learner (seeded by ``args.seed``; see the module
-    docstring). The fixed order: torch's seed, the networks, the buffer, the exploration
-    generator; the collector's environment seed is spawned alongside."""
+    docstring) for the scenario ``params``, by default the file ``args.params``. The fixed
+    order: torch's seed, the networks, the buffer, the exploration generator; the collector's
+    environment seed is spawned alongside."""
     import torch
 
     from uav_wet.marl.buffer import ReplayBuffer
@@ -206,7 +208,7 @@ def build_learner(args: Args, command: str | None = None) -> Learner:
     if args.threads > 0:
         torch.set_num_threads(args.threads)
     method = METHODS[args.method]
-    params = load_params(args.params)
+    params = load_params(args.params) if params is None else params
     env_params = training_params(params, args, method)
     eval_params = params if method.use_hoe else params.replace(reward={'use_hoe': False})
     s = params.scenario

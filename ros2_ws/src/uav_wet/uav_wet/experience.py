@@ -27,7 +27,11 @@ next_z          (U, U)    Z[t+1]
 terminated      ()        always 0 (the episode only ends by its time limit)
 truncated       ()        1 for the last slot t = T-1 (bootstrap through it)
 substituted     (U,)      1 where the world applied the safe action (no valid command in time)
+device_xy       (I, 2)    the episode's device positions, m (the learned actor's input)
 =============== ========= ===================================================================
+
+Version 2 added ``device_xy`` (so that a trainer needs nothing but this file); version-1 files
+are refused by the writer (another header) and read by :func:`read_experience` as they are.
 
 Append-safe: each record is written with one ``write`` on a file opened in append mode, so a
 crash can leave at most one partial record at the end; readers ignore it and the writer cuts it
@@ -49,15 +53,17 @@ from uav_wet.params import Params
 
 MAGIC = b'UWEXP001'
 FORMAT = 'uav-wet experience'
-VERSION = 1
+VERSION = 2
 
 
 def record_fields(n_uavs: int, obs_dim: int) -> list[tuple[str, tuple[int, ...]]]:
     """``(name, shape)`` of every field of a record, in file order."""
     u, m = n_uavs, obs_dim
+    i = (m - 3) // 2
     return [('run', ()), ('episode', ()), ('slot', ()), ('obs', (u, m)), ('action', (u, 3)),
             ('reward', (u,)), ('next_obs', (u, m)), ('z', (u, u)), ('next_z', (u, u)),
-            ('terminated', ()), ('truncated', ()), ('substituted', (u,))]
+            ('terminated', ()), ('truncated', ()), ('substituted', (u,)),
+            ('device_xy', (i, 2))]
 
 
 def make_header(params: Params) -> dict[str, Any]:
