@@ -181,3 +181,71 @@ def test_fastdds_profile_announces_often_and_is_the_nodes_default(monkeypatch):
             monkeypatch.setenv(itf.FASTDDS_PROFILES_ENV, given)
         assert itf.run_node('test', lambda: None, None, ['x']) == 2  # the RuntimeError
         assert os.environ[itf.FASTDDS_PROFILES_ENV] == want
+
+
+def _broadcast(params, version: int, run: int = 1, explore: str = 'actor', seed: int = 0):
+    import torch
+
+    from uav_wet.marl.networks import Actor, ObsConfig
+    from uav_wet.marl.policy import actor_arrays, policy_config
+    from uav_wet.marl.weights import encode_weights
+
+    torch.manual_seed(seed)
+    obs = ObsConfig.from_params(params)
+    actor = Actor(params.scenario.n_uavs, obs.dim, (8, 8), params.scenario.max_speed)
+    config = policy_config(actor, obs, {'params_digest': params.digest()})
+    return encode_weights(config, actor_arrays(actor), version, run, explore)
+
+
+def test_agent_decider_explores_in_training_and_switches_versions():
+    from uav_wet.sim import VecEnv
+    from uav_wet_ros.uav_agent import ActorDecider
+
+    params = load_params(REPO / 'params' / 'paper_test.yaml')
+    env = VecEnv(params, 1, seed=0)
+    obs, dev = env.reset()[0, 1], env.device_xy[0]
+    train = ActorDecider('', params, 1, explore=True, seed=3)
+    assert not train.ready
+    assert train.set_weights(_broadcast(params, 1, explore='uniform')) == 1
+    uniform = np.stack([train(obs, dev, 0) for _ in range(200)])
+    assert uniform[:, 0].min() < 2.0 and uniform[:, 0].max() > 18.0  # speeds over [0, V_max]
+    assert train.set_weights(_broadcast(params, 2)) == 2
+    sampled = np.stack([train(obs, dev, 0) for _ in range(50)])
+    assert np.unique(sampled[:, 0]).size == 50  # a stochastic actor
+    assert train.set_weights(_broadcast(params, 1)) == 2  # an older version of the run: ignored
+    assert train.set_weights(_broadcast(params, 1, run=2)) == 1  # a new training run
+    evaluation = ActorDecider('', params, 1, explore=False)
+    evaluation.set_weights(_broadcast(params, 5))
+    a, b = evaluation(obs, dev, 0), evaluation(obs, dev, 0)
+    np.testing.assert_array_equal(a, b)  # deterministic
+    np.testing.assert_array_equal(a, evaluation.actor.act_one(1, obs, dev))
+    other = params.replace(scenario={'n_devices': 4})
+    with pytest.raises(UserError, match='another scenario'):
+        evaluation.set_weights(_broadcast(other, 6))
+    assert evaluation.version == 5
+
+
+def test_up_train_commands(tmp_path):
+    from uav_wet.up import parse_train_params, ros_literal
+
+    cmds = commands(Config(params_file=str(REPO / 'params' / 'paper_test.yaml'), policy='',
+                           train=True, sims=2, out=str(tmp_path / 'r'),
+                           train_params=['width:=64', 'train-xi2:=1e-6', 'method:=magrl-hoe']))
+    assert sorted(cmds) == ['controller', 'sim0_uav0', 'sim0_uav1', 'sim1_uav0', 'sim1_uav1',
+                            'world0', 'world1']
+    assert '__ns:=/sim1/uav0' in cmds['sim1_uav0'] and 'mode:=train' in cmds['sim1_uav0']
+    w1 = cmds['world1']
+    # The world runs the training reward: xi2 re-weighted, HoE off for the -hoe methods.
+    assert 'reward.xi2:=1.0e-06' in w1 and 'reward.use_hoe:=false' in w1
+    assert '__ns:=/sim1' in w1
+    ctrl = ' '.join(cmds['controller'])
+    assert "sims:=['/sim0', '/sim1']" in ctrl.replace('"', "'")
+    assert 'train.width:=64' in ctrl and 'train.method:="magrl-hoe"' in ctrl
+    assert ros_literal(1e-6) == '1.0e-06' and ros_literal(2.0) == '2.0' and ros_literal(3) == '3'
+    with pytest.raises(UserError, match='NAME:=VALUE'):
+        parse_train_params(['widht:=3'])
+    with pytest.raises(UserError, match='not a valid int'):
+        parse_train_params(['width:=wide'])
+    with pytest.raises(UserError, match='at least 1'):
+        commands(Config(params_file=str(REPO / 'params' / 'paper_test.yaml'), policy='',
+                        train=True, sims=0))

@@ -135,14 +135,19 @@ def training_commands(cfg: Config, params_file: str, params) -> dict[str, list[s
                  '--params-file', params_file, '-p', f'seed:={10_000_000 * (j + 1) + cfg.seed}',
                  '-p', 'mode:=lockstep', '-p', 'wait_for_controller:=true',
                  '-p', 'markers:=false']
+        stats = Path(cfg.stats_dir).resolve() if cfg.stats_dir else None
+        if stats is not None:
+            world += ['-p', f'stats_path:={stats / f"world{j}.json"}']
         for extra in (*reward_over, *cfg.extra_world):
             world += ['-p', extra]
         out[f'world{j}'] = world
         for k in range(u):
-            out[f'sim{j}_uav{k}'] = [
-                str(executable('uav_agent', cfg.install)), '--ros-args', '-r',
-                f'__ns:={ns}/uav{k}', '--params-file', params_file, '-p', 'mode:=train',
-                '-p', 'policy:=controller', '-p', f'seed:={1000 * cfg.seed + j}']
+            agent = [str(executable('uav_agent', cfg.install)), '--ros-args', '-r',
+                     f'__ns:={ns}/uav{k}', '--params-file', params_file, '-p', 'mode:=train',
+                     '-p', 'policy:=controller', '-p', f'seed:={1000 * cfg.seed + j}']
+            if stats is not None:
+                agent += ['-p', f'stats_path:={stats / f"sim{j}_uav{k}.json"}']
+            out[f'sim{j}_uav{k}'] = agent
     ctrl = [str(executable('central_controller', cfg.install)), '--ros-args',
             '--params-file', params_file, '-p', 'mode:=train',
             '-p', f'sims:={ros_literal([f"/sim{j}" for j in range(cfg.sims)])}',

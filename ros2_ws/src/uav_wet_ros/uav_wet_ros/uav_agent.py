@@ -211,6 +211,7 @@ class UavAgent(Node):
         if version != before:
             self.pub_version.publish(Int64(data=int(version)))
             self.get_logger().debug(f'acting with actor version {version}')
+            self.write_stats()
         if self.pending is not None and self.pending[0][:2] in self.devices:
             tag, obs_u = self.pending
             self.pending = None
@@ -274,6 +275,9 @@ class UavAgent(Node):
                 'torch_imported': 'torch' in sys.modules}  # never, since issue 4's start-up
 
     def close(self) -> None:
+        self.write_stats()
+
+    def write_stats(self) -> None:
         if self.stats_path:
             path = Path(self.stats_path)
             path.parent.mkdir(parents=True, exist_ok=True)

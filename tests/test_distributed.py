@@ -1,0 +1,218 @@
+"""Distributed training without a ROS graph: the weights codec, the inverse action map, the
+numpy actor's sampling, and the StreamTrainer (update ratio, checkpoint + experience replay,
+versions, refused settings)."""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from uav_wet.errors import UserError
+from uav_wet.experience import ExperienceWriter
+from uav_wet.marl.distributed import StreamTrainer
+from uav_wet.marl.inference import env_action, normalised_action, NumpyActor
+from uav_wet.marl.networks import Actor, ObsConfig
+from uav_wet.marl.policy import actor_arrays, policy_config
+from uav_wet.marl.train import Args
+from uav_wet.marl.weights import decode_weights, encode_weights
+from uav_wet.params import load_params
+from uav_wet.sim import VecEnv
+
+REPO = Path(__file__).resolve().parents[1]
+PARAMS_FILE = str(REPO / 'params' / 'paper_test.yaml')
+P = load_params(PARAMS_FILE)
+
+
+def small_args(out: Path, **kw) -> Args:
+    base = dict(params=PARAMS_FILE, out=str(out), episodes=40, n_envs=2, width=16, depth=2,
+                global_hidden=16, att_dim=8, learning_starts=150, batch_size=32, eval_every=2,
+                eval_episodes=2, progress=False, tensorboard=False)
+    base.update(kw)
+    return Args(**base)
+
+
+def actor_parts(seed: int = 0, speed_map: str = 'affine'):
+    torch.manual_seed(seed)
+    obs = ObsConfig.from_params(P)
+    actor = Actor(P.scenario.n_uavs, obs.dim, (16, 16), P.scenario.max_speed,
+                  speed_map=speed_map)
+    return actor, obs, policy_config(actor, obs, {'params_digest': P.digest()})
+
+
+def test_weights_round_trip_and_garbage_refused():
+    actor, _, config = actor_parts()
+    arrays = actor_arrays(actor)
+    data = encode_weights(config, arrays, version=7, run=42, explore='uniform')
+    w = decode_weights(data)
+    assert (w.version, w.run, w.explore) == (7, 42, 'uniform')
+    assert w.config == config
+    for k, v in arrays.items():
+        np.testing.assert_array_equal(w.arrays[k], v)
+    with pytest.raises(UserError, match='not an actor-weights message'):
+        decode_weights(b'\x00' * 40)
+    with pytest.raises(ValueError, match='explore'):
+        encode_weights(config, arrays, 1, 1, explore='greedy')
+
+
+@pytest.mark.parametrize('speed_map', ['affine', 'relu', 'cartesian'])
+def test_normalised_action_inverts_env_action(speed_map):
+    rng = np.random.default_rng(0)
+    a = rng.uniform(-1, 1, (500, 3))
+    if speed_map == 'cartesian':  # inside the unit disc the map is one to one
+        a[:, :2] *= 0.99 / np.maximum(np.linalg.norm(a[:, :2], axis=1, keepdims=True), 1.0)
+    if speed_map == 'relu':
+        a[:, 0] = np.abs(a[:, 0])
+    env = env_action(a, 20.0, 1.0, speed_map)
+    back = normalised_action(env, 20.0, 1.0, speed_map)
+    np.testing.assert_allclose(back, a, atol=1e-9)
+    np.testing.assert_allclose(env_action(back, 20.0, 1.0, speed_map), env, atol=1e-9)
+    # The world's safe action (hover, WET off) maps to a normalised action that gives it back.
+    safe = normalised_action(np.array([0.0, 0.0, -1.0]), 20.0, 1.0, speed_map)
+    np.testing.assert_allclose(env_action(safe, 20.0, 1.0, speed_map)[[0, 2]], [0.0, -1.0],
+                               atol=1e-12)
+
+
+def test_numpy_actor_samples_the_training_distribution():
+    actor, obs_cfg, config = actor_parts(1)
+    np_actor = NumpyActor.from_arrays(config, actor_arrays(actor))
+    env = VecEnv(P, 1, seed=3)
+    o = env.reset()
+    dev = env.device_xy
+    k = 1
+    draws = np.stack([np_actor.sample_one(k, o[0, k], dev[0], np.random.default_rng(s))[1]
+                      for s in range(2000)])
+    x = torch.as_tensor(o, dtype=torch.float32)
+    from uav_wet.marl.networks import actor_input
+    feats = actor_input(x, torch.as_tensor(dev, dtype=torch.float32), obs_cfg, 'cpu')
+    mean, log_std = actor(feats.transpose(0, 1))
+    u = np.arctanh(np.clip(draws, -0.999999, 0.999999))  # pre-squash samples
+    np.testing.assert_allclose(u.mean(0), mean[k, 0].detach().numpy(), atol=0.1)
+    np.testing.assert_allclose(u.std(0), log_std[k, 0].exp().detach().numpy(), rtol=0.1)
+    # Same generator state, same draw; the deterministic action is the tanh of the mean.
+    a1 = np_actor.sample_one(k, o[0, k], dev[0], np.random.default_rng(9))
+    a2 = np_actor.sample_one(k, o[0, k], dev[0], np.random.default_rng(9))
+    np.testing.assert_array_equal(a1[0], a2[0])
+    np.testing.assert_allclose(np_actor.act_one(k, o[0, k], dev[0]),
+                               np_actor.to_env(np.tanh(mean[k, 0].detach().numpy())), atol=1e-5)
+
+
+def stream(params, n_episodes: int, seed: int = 0, run: int = 5, first_episode: int = 0):
+    """Experience records of random-action episodes, as the controller's joiner emits them."""
+    env = VecEnv(params, 1, seed=seed, auto_reset=False)
+    rng = np.random.default_rng(seed)
+    u = params.scenario.n_uavs
+    for e in range(first_episode, first_episode + n_episodes):
+        obs, z = env.reset(), env.similarity()
+        dev = env.device_xy[0].copy()
+        for t in range(params.scenario.n_slots):
+            a = np.stack([rng.uniform(0, 20, u), rng.uniform(-3, 3, u), rng.uniform(-1, 1, u)],
+                         -1)[None]
+            o2, r, _, trunc, info = env.step(a)
+            yield {'run': run, 'episode': e, 'slot': t, 'obs': obs[0], 'action': a[0],
+                   'reward': r[0], 'next_obs': o2[0], 'z': z[0],
+                   'next_z': info['similarity'][0], 'terminated': 0.0,
+                   'truncated': float(trunc[0]), 'substituted': np.zeros(u), 'device_xy': dev}
+            obs, z = o2, info['similarity']
+
+
+def batch(rec: dict) -> dict:
+    return {k: np.asarray(v)[None] for k, v in rec.items()}
+
+
+def test_stream_trainer_update_ratio_rows_and_broadcasts(tmp_path):
+    args = small_args(tmp_path / 'run')
+    got = []
+    tr = StreamTrainer(args, tmp_path / 'run' / 'x.uwx', lambda d, v: got.append(
+        (v, decode_weights(d).explore)), publish_every=5, log=lambda m: None)
+    assert got == [(1, 'uniform')]  # the warm-up broadcast, before any experience
+    for rec in stream(P, 4):
+        tr.add_records(batch(rec))
+        tr.work(10)
+    n = 4 * P.scenario.n_slots
+    # train: updates_per_step per vector step of n_envs transitions, from learning_starts on
+    assert tr.updates == int((n - args.learning_starts) * args.updates_per_step / args.n_envs)
+    assert tr.iteration == 2  # one progress row per n_envs finished episodes
+    versions = [v for v, _ in got]
+    assert versions == list(range(1, len(versions) + 1))
+    assert ('actor' in {e for _, e in got}) and got[-1][1] == 'actor'
+    rows = (tmp_path / 'run' / 'progress.csv').read_text().splitlines()
+    assert len(rows) == 3 and rows[2].startswith('2,4,')
+    assert (tmp_path / 'run' / 'best' / 'policy.json').exists()
+
+
+def test_restart_replays_committed_experience_and_versions_grow(tmp_path):
+    out = tmp_path / 'run'
+    args = small_args(out)
+    path = out / 'experience.uwx'
+    tr = StreamTrainer(args, path, None, publish_every=5, log=lambda m: None)
+    w = ExperienceWriter(path, P)
+    recs = list(stream(P, 3))
+    for rec in recs[:200]:
+        w.append(rec)
+        tr.add_records(batch(rec))
+        tr.work(10)
+    tr.checkpoint()
+    ck_state = {k: v.clone() for k, v in tr.lr.agent.state_dict().items()}
+    for rec in recs[200:]:  # committed to the file, then the controller dies
+        w.append(rec)
+        tr.add_records(batch(rec))
+        tr.work(10)
+    v_before = tr.version
+    w.close()
+    del tr
+
+    logs = []
+    tr2 = StreamTrainer(args, path, None, publish_every=5, log=logs.append)
+    assert tr2.resumed and tr2.replayed == 100
+    assert tr2.records == 300 and len(tr2.lr.buffer) == 300  # nothing committed is lost
+    assert tr2.version == v_before + 1  # its first broadcast: above every earlier one
+    # The networks are the checkpoint's (updates after it are lost, experience is not).
+    for k, v in tr2.lr.agent.state_dict().items():
+        assert torch.equal(v, ck_state[k]), k
+    # A run folder with other settings is refused, naming them.
+    with pytest.raises(UserError, match='width'):
+        StreamTrainer(small_args(out, width=32), path, None, log=lambda m: None)
+
+
+def test_stream_trainer_equals_the_update_of_train(tmp_path):
+    """Fed the same transitions in the same groups, the stream learner makes the same updates
+    as uav-wet train's loop (same buffer sampling, same networks): one MAGRL."""
+    from uav_wet.marl.learner import build_learner
+
+    args = small_args(tmp_path / 'a', n_envs=1, learning_starts=50, updates_per_step=1.0,
+                      shaping_k=5.0, shaping_gamma=1.0)
+    recs = list(stream(P, 1))[:120]
+    ref = build_learner(small_args(tmp_path / 'b', n_envs=1, learning_starts=50,
+                                   updates_per_step=1.0, shaping_k=5.0, shaping_gamma=1.0))
+    credit = 0.0
+    for j, rec in enumerate(recs):  # train()'s loop with n_envs = 1 (VecEnv's float32 arrays)
+        b = {k: v.astype(np.float32) for k, v in batch(rec).items()}
+        a_norm = normalised_action(batch(rec)['action'], P.scenario.max_speed).astype(np.float32)
+        phi, phi2 = ref.potential(b['obs'], b['device_xy']), \
+            ref.potential(b['next_obs'], b['device_xy'])
+        ref.buffer.add(b['obs'], a_norm, ref.shaped(b['reward'], phi, phi2), b['next_obs'],
+                       b['z'], b['next_z'], b['terminated'], b['truncated'], b['device_xy'])
+        if j + 1 >= args.learning_starts and len(ref.buffer) >= args.batch_size:
+            credit += 1.0
+            while credit >= 1.0:
+                ref.agent.update(ref.buffer.sample(args.batch_size))
+                credit -= 1.0
+    # Built after the reference ran: both start from torch's seed (the update samples from it).
+    tr = StreamTrainer(args, tmp_path / 'a' / 'x.uwx', None, log=lambda m: None)
+    for rec in recs:
+        tr.add_records(batch(rec))
+        tr.work(10)
+    assert tr.updates == len(recs) - args.learning_starts + 1
+    for k, v in tr.lr.agent.state_dict().items():
+        assert torch.equal(v, ref.agent.state_dict()[k]), k
+
+
+def test_bad_settings_refused(tmp_path):
+    with pytest.raises(UserError, match='publish_every'):
+        StreamTrainer(small_args(tmp_path / 'r'), tmp_path / 'x.uwx', None, publish_every=0)
+    with pytest.raises(UserError, match='method'):
+        StreamTrainer(small_args(tmp_path / 'r', method='sac'), tmp_path / 'x.uwx', None)
+    assert math.isclose(small_args(tmp_path).updates_per_step / 2, 0.5)

@@ -1,0 +1,149 @@
+"""Distributed training over ROS 2 (issue 5) with real nodes on loopback: ``uav-wet up --train``
+with two simulators, a controller killed with SIGKILL and restarted, a world restarted, and a
+world with the wrong reward refused. Small networks (``--train-param width:=16``) keep it short.
+"""
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from uav_wet.experience import read_experience
+from uav_wet.up import commands, Config, ros_env, stop_process, System
+
+pytestmark = pytest.mark.ros
+
+REPO = Path(__file__).resolve().parents[1]
+TEST = str(REPO / 'params' / 'paper_test.yaml')
+SMALL = ['width:=16', 'depth:=2', 'global_hidden:=16', 'att_dim:=8', 'learning_starts:=200',
+         'batch_size:=32', 'n_envs:=2', 'eval_every:=2', 'eval_episodes:=2',
+         'speed_map:=cartesian', 'train_xi2:=1e-6']
+
+
+@pytest.fixture
+def domain(monkeypatch) -> int:
+    d = (os.getpid() + 53) % 100 + 1
+    monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    monkeypatch.setenv('ROS_DOMAIN_ID', str(d))
+    return d
+
+
+def read_json(path: Path) -> dict:
+    try:
+        return json.loads(path.read_text())
+    except (OSError, ValueError):
+        return {}
+
+
+def wait_for(cond, timeout: float, what: str, poll: float = 0.2):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        value = cond()
+        if value:
+            return value
+        time.sleep(poll)
+    raise AssertionError(f'timed out after {timeout} s waiting for {what}')
+
+
+def test_up_train_two_sims(domain, tmp_path):
+    out, stats = tmp_path / 'run', tmp_path / 'stats'
+    cmd = [sys.executable, '-m', 'uav_wet.cli', 'up', '--train', '--sims', '2', '--params-file',
+           TEST, '--out', str(out), '--stats-dir', str(stats), '--log-dir', str(tmp_path / 'l'),
+           *(a for p in [*SMALL, 'episodes:=8'] for a in ('--train-param', p))]
+    res = subprocess.run(cmd, env=ros_env(domain), capture_output=True, text=True, timeout=240)
+    assert res.returncode == 0, res.stderr + (tmp_path / 'l' / 'controller.log').read_text()
+    rows = (out / 'progress.csv').read_text().splitlines()
+    assert len(rows) == 1 + 4  # 8 episodes in rows of n_envs = 2
+    _, x = read_experience(out / 'experience.uwx')
+    assert len(np.unique(x['run'])) == 2  # experience from both simulators
+    assert x['device_xy'].shape[1:] == (3, 2)
+    version = json.loads((out / 'version.json').read_text())['version']
+    ctrl = read_json(stats / 'controller.json')
+    assert ctrl['finished'] and ctrl['version'] == version and version >= 2
+    assert ctrl['refused'] == {'/sim0': 0, '/sim1': 0}
+    assert ctrl['updates'] > 0 and ctrl['transitions'] == ctrl['records']
+    for j in range(2):
+        for k in range(2):
+            agent = read_json(stats / f'sim{j}_uav{k}.json')
+            assert agent['mode'] == 'train' and agent['policy_version'] >= 2
+            assert not agent['torch_imported']
+    for name in ('policy', 'best'):
+        assert (out / name / 'actor.safetensors').exists()
+
+
+def test_controller_killed_and_restarted_resumes(domain, tmp_path):
+    out, stats = tmp_path / 'run', tmp_path / 'stats'
+    cfg = Config(params_file=TEST, policy='', experience='', train=True, sims=1, out=str(out),
+                 stats_dir=str(stats), train_params=[*SMALL, 'episodes:=100000'],
+                 controller_params=['checkpoint_every_s:=2.0', 'publish_every:=5'])
+    cmds = commands(cfg)
+    env = ros_env(domain)
+    system = System(cmds, env, tmp_path / 'logs')
+    ctrl_stats = stats / 'controller.json'
+    try:
+        wait_for(lambda: (out / 'checkpoint.pt').exists()
+                 and read_json(ctrl_stats).get('version', 0) >= 3
+                 and read_json(ctrl_stats).get('updates', 0) > 0, 150, 'a first checkpoint')
+        time.sleep(1.0)
+        ctrl = system.procs['controller']
+        os.killpg(ctrl.pid, signal.SIGKILL)  # a crash: no last checkpoint
+        ctrl.wait(10)
+        v_killed = json.loads((out / 'version.json').read_text())['version']
+        _, x = read_experience(out / 'experience.uwx')
+        committed = len(x['slot'])
+
+        log = open(tmp_path / 'logs' / 'controller2.log', 'w')
+        system.procs['controller'] = subprocess.Popen(
+            cmds['controller'], env=env, stdout=log, stderr=subprocess.STDOUT,
+            start_new_session=True)
+        st = wait_for(lambda: (lambda s: s if s.get('resumed') and s.get('version', 0) > v_killed
+                               else None)(read_json(ctrl_stats)), 90, 'the restarted controller')
+        assert st['transitions'] >= committed  # every committed record is in its buffer
+        assert st['replayed_records'] > 0 or st['records'] >= committed
+        wait_for(lambda: all(read_json(stats / f'sim0_uav{k}.json').get('policy_version', 0)
+                             > v_killed for k in range(2)), 60,
+                 'the agents to act with a version after the restart')
+
+        # A restarted world rejoins: its new run's experience reaches the controller.
+        stop_process(system.procs['world0'], 'world0')
+        runs_before = set(read_experience(out / 'experience.uwx')[1]['run'].tolist())
+        system.procs['world0'] = subprocess.Popen(
+            cmds['world0'], env=env, stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT,
+            start_new_session=True)
+        wait_for(lambda: set(read_experience(out / 'experience.uwx')[1]['run'].tolist())
+                 - runs_before, 90, 'experience from the restarted world')
+    finally:
+        system.stop()
+    text = (tmp_path / 'logs' / 'controller2.log').read_text()
+    assert 'resumed run' in text
+
+
+def test_world_with_another_reward_is_refused(domain, tmp_path):
+    out, stats = tmp_path / 'run', tmp_path / 'stats'
+    cfg = Config(params_file=TEST, policy='', experience='', train=True, sims=1, out=str(out),
+                 stats_dir=str(stats), train_params=[*SMALL, 'episodes:=100000'])
+    cmds = commands(cfg)
+    # The world without the training reward (train_xi2 1e-6) that up --train passes it.
+    world, keep = cmds['world0'], []
+    for i, a in enumerate(world):
+        if a.startswith('reward.') or (a == '-p' and world[i + 1].startswith('reward.')):
+            continue
+        keep.append(a)
+    assert len(keep) < len(world)
+    cmds['world0'] = keep
+    system = System(cmds, ros_env(domain), tmp_path / 'logs')
+    try:
+        st = wait_for(lambda: (lambda s: s if s.get('refused', {}).get('/sim0', 0) > 50
+                               else None)(read_json(stats / 'controller.json')), 120,
+                      'refused experience')
+        assert st['records'] == 0 and st['transitions'] == 0
+    finally:
+        system.stop()
+    assert 'experience is refused' in (tmp_path / 'logs' / 'controller.log').read_text()
