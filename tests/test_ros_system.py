@@ -126,6 +126,7 @@ EXPECTED_TOPICS = {
     '/global/reward': 'std_msgs/msg/Float64MultiArray',
     '/clock': 'rosgraph_msgs/msg/Clock',
     '/markers': 'visualization_msgs/msg/MarkerArray',
+    '/world/params_digest': 'std_msgs/msg/String',
     **{f'/uav{k}/{name}': typ for k in range(2) for name, typ in (
         ('observation', 'std_msgs/msg/Float64MultiArray'),
         ('command', 'std_msgs/msg/Float64MultiArray'),
@@ -154,7 +155,8 @@ def test_graph_realtime_and_sigint(procs, probe, tmp_path):
         names = set(node.get_node_names_and_namespaces())
         return {('world_sim', '/'), ('uav_agent', '/uav0'), ('uav_agent', '/uav1'),
                 ('central_controller', '/')} <= names and node.count_publishers(
-                    '/uav1/command') == 1
+                    '/uav1/command') == 1 and node.count_subscribers('/global/action') == 1 \
+            and EXPECTED_TOPICS.keys() <= dict(node.get_topic_names_and_types()).keys()
     spin_until(ex, graph_ready, 20, 'all four nodes')
     topics = dict(node.get_topic_names_and_types())
     for name, typ in EXPECTED_TOPICS.items():

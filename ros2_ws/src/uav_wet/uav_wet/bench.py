@@ -23,6 +23,7 @@ TARGETS = {
     'sim': 'uav_wet.bench:bench_sim',
     'train': 'uav_wet.marl.magrl:bench_train_cli',
     'ros': 'uav_wet.up:bench_ros',
+    'distributed': 'uav_wet.up:bench_distributed',
 }
 
 REPO = Path(__file__).resolve().parents[4]  # ros2_ws/src/uav_wet/uav_wet/bench.py

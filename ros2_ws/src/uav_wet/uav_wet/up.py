@@ -500,3 +500,72 @@ def bench_ros(args: argparse.Namespace | None = None) -> dict:
         'targets': {'slots_per_s': 100, 'slot_time_p99_ms': 20, 'actor_decision_ms': 1,
                     'first_command_s': 3},
     }
+
+
+def bench_distributed(args: argparse.Namespace | None = None) -> dict:
+    """``uav-wet bench distributed``: experience throughput (slots/s reaching the learner) and
+    the learner's update rate of ``uav-wet up --train`` with N = 1, 2, 4 simulators, on the
+    scenario ``--params`` (the bench default: the training scenario, 4 agents per simulator).
+
+    Each N runs the whole system (N lockstep worlds, N x U exploring agent processes, one
+    training controller with the shipped recipe's network sizes, 128 x 3) from a fresh run
+    folder; once the learner has passed its warm-up (``learning_starts`` transitions) the rates
+    are measured over ``--seconds`` (at least 10) from the controller's 1 Hz counters. The
+    learner owes updates_per_step / n_envs = 1/8 update per transition (as ``uav-wet train``);
+    ``owed_growth_per_s`` > 0 means it cannot keep up and collection runs ahead of it.
+    """
+    from uav_wet.params import load_params
+
+    params_file = str(Path(getattr(args, 'params', None) or REPO / 'params' / 'paper_train.yaml')
+                      .resolve())
+    seconds = max(float(getattr(args, 'seconds', 10.0) or 10.0), 10.0)
+    params = load_params(params_file)
+    env = ros_env(os.getpid() % 100 + 1 if 'ROS_DOMAIN_ID' not in os.environ else None)
+    results = []
+    for n in (1, 2, 4):
+        with tempfile.TemporaryDirectory(prefix='uav-wet-bench-dist-') as tmp:
+            tmp = Path(tmp)
+            cfg = Config(params_file=params_file, policy='', experience='', train=True, sims=n,
+                         out=str(tmp / 'run'), stats_dir=str(tmp / 'stats'),
+                         train_params=['width:=128', 'depth:=3', 'speed_map:=cartesian',
+                                       'learning_starts:=1000', 'episodes:=1000000',
+                                       'eval_every:=0', f'seed:={int(getattr(args, "seed", 0))}'],
+                         controller_params=['checkpoint_every_s:=3600.0'])
+            system = System(commands(cfg), env, tmp / 'logs')
+            stats = tmp / 'stats' / 'controller.json'
+            try:
+                deadline = time.monotonic() + 180
+                while True:
+                    st = _read_json(stats)
+                    if st.get('transitions', 0) >= 1500:
+                        break
+                    if time.monotonic() > deadline or system.procs['controller'].poll() \
+                            is not None:
+                        raise UserError(f'the distributed system with {n} simulators did not '
+                                        'start (logs: ' + str(tmp / 'logs') + ')')
+                    time.sleep(0.5)
+                time.sleep(seconds + 1.5)
+                st = _read_json(stats)
+            finally:
+                system.stop()
+        samples = [s for s in st['samples'] if s[1] >= 1500]
+        (t0, x0, u0), (t1, x1, u1) = samples[0], samples[-1]
+        dt = t1 - t0
+        results.append({'sims': n, 'agent_processes': n * params.scenario.n_uavs,
+                        'seconds': round(dt, 2), 'slots_per_s': round((x1 - x0) / dt, 1),
+                        'updates_per_s': round((u1 - u0) / dt, 2),
+                        'owed_growth_per_s': round(((x1 - x0) / 8 - (u1 - u0)) / dt, 2),
+                        'refused': st.get('refused')})
+    base = results[0]['slots_per_s']
+    for r in results:
+        r['speedup_vs_1'] = round(r['slots_per_s'] / base, 3) if base else None
+    return {'benchmark': 'distributed', 'params': params_file, 'mode': 'lockstep',
+            'network': '128 x 3', 'updates_per_transition': 1 / 8, 'results': results,
+            'machine_cpus': os.cpu_count(), 'targets': {'speedup_2_sims': 1.6}}
+
+
+def _read_json(path: Path) -> dict:
+    try:
+        return json.loads(Path(path).read_text())
+    except (OSError, ValueError):
+        return {}
