@@ -214,3 +214,19 @@ def test_hard_scenario_defeats_greedy_in_most_episodes():
     assert s['all_satisfied_rate'] <= 0.5
     assert s['battery_constraint_rate'] == 1.0
     assert s['h_total_mean'] > 0
+
+
+def test_report_table(tmp_path, capsys):
+    from uav_wet.cli import main
+    from uav_wet.report import ci95
+
+    out = tmp_path / 'r.json'
+    repo = Path(__file__).resolve().parents[1]
+    assert main(['report', '--params', str(repo / 'params' / 'paper_test.yaml'), '--policy',
+                 'greedy', '--policy', 'still=hover', '--episodes', '4', '--seed', '0',
+                 '--json', str(out)]) == 0
+    text = capsys.readouterr().out
+    assert '| greedy | 1.00 | 0.0 +- 0.0 |' in text and '| still | 0.00 |' in text
+    figures = json.loads(out.read_text())
+    assert figures['still']['policy'] == 'hover' and figures['greedy']['episodes'] == 4
+    assert ci95([1.0, 1.0]) == 0.0 and abs(ci95([0.0, 2.0]) - 1.96) < 1e-12

@@ -111,6 +111,15 @@ def test_controller_killed_and_restarted_resumes(domain, tmp_path):
                              > v_killed for k in range(2)), 60,
                  'the agents to act with a version after the restart')
 
+        # A restarted agent rejoins with the latest broadcast (latched).
+        stop_process(system.procs['sim0_uav1'], 'sim0_uav1')
+        (stats / 'sim0_uav1.json').unlink()
+        system.procs['sim0_uav1'] = subprocess.Popen(
+            cmds['sim0_uav1'], env=env, stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT,
+            start_new_session=True)
+        wait_for(lambda: read_json(stats / 'sim0_uav1.json').get('policy_version', 0)
+                 > v_killed, 60, 'the restarted agent to take the latest weights')
+
         # A restarted world rejoins: its new run's experience reaches the controller.
         stop_process(system.procs['world0'], 'world0')
         runs_before = set(read_experience(out / 'experience.uwx')[1]['run'].tolist())

@@ -20,6 +20,7 @@ SUBCOMMANDS = {
     'plot': 'uav_wet.plots',
     'bench': 'uav_wet.bench',
     'up': 'uav_wet.up',
+    'report': 'uav_wet.report',
 }
 
 

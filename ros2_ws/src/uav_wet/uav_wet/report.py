@@ -1,0 +1,84 @@
+"""``uav-wet report``: the README's results table: several policies on one scenario, each over the
+same evaluation episodes (``uav-wet evaluate``), as Markdown rows with 95 % confidence intervals.
+
+Per policy: all-satisfied rate, H_total and HoE area mean +- the 95 % half-width of a normal
+interval (1.96 s / sqrt(n) over the episodes), UAV energy left (mean over episodes of the mean
+final B_u, and the lowest), the share of episodes with every B_u >= B_u^min, and the median slots
+to all satisfied (an episode that never gets there counts as T + 1, CONTRACTS.md).
+"""
+from __future__ import annotations
+
+import argparse
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+HELP = 'Evaluate several policies on one scenario and print the results table (Markdown).'
+COLUMNS = ('policy', 'all satisfied', 'H_total', 'HoE area', 'UAV energy left mean / min [W*s]',
+           'B_u >= B_min', 'slots')
+
+
+def ci95(values: np.ndarray) -> float:
+    """Half-width of the normal 95 % interval of the mean (0 for fewer than 2 values)."""
+    v = np.asarray(values, dtype=np.float64)
+    return float(1.96 * v.std(ddof=1) / math.sqrt(v.size)) if v.size > 1 else 0.0
+
+
+def summarise(result: dict[str, Any], n_slots: int) -> dict[str, float]:
+    """Table figures from the output of :func:`uav_wet.evaluate.evaluate`."""
+    eps = result['episodes']
+    h = np.array([e['h_total'] for e in eps])
+    area = np.array([e['hoe_area'] for e in eps])
+    energy = np.array([np.mean(e['uav_battery_final']) for e in eps])
+    slots = np.array([e['slots_to_all_satisfied'] if e['slots_to_all_satisfied'] is not None
+                      else n_slots + 1 for e in eps])
+    s = result['summary']
+    return {'episodes': len(eps), 'all_satisfied_rate': s['all_satisfied_rate'],
+            'h_total_mean': float(h.mean()), 'h_total_ci95': ci95(h),
+            'hoe_area_mean': float(area.mean()), 'hoe_area_ci95': ci95(area),
+            'uav_energy_mean': float(energy.mean()), 'uav_energy_min': s['uav_battery_final_min'],
+            'battery_constraint_rate': s['battery_constraint_rate'],
+            'slots_median': float(np.median(slots))}
+
+
+def markdown_row(name: str, r: dict[str, float]) -> str:
+    slots = r['slots_median']
+    slots_text = str(int(slots)) if slots.is_integer() else f'{slots:g}'
+    return (f'| {name} | {r["all_satisfied_rate"]:.2f} | {r["h_total_mean"]:.1f} +- '
+            f'{r["h_total_ci95"]:.1f} | {r["hoe_area_mean"]:.1f} +- {r["hoe_area_ci95"]:.1f} | '
+            f'{r["uav_energy_mean"]:.0f} / {r["uav_energy_min"]:.0f} | '
+            f'{r["battery_constraint_rate"]:.2f} | {slots_text} |')
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument('--params', required=True, help='scenario parameter file')
+    p.add_argument('--policy', action='append', required=True, metavar='NAME=PATH_OR_METHOD',
+                   help='a policy folder or baseline, optionally named (repeatable)')
+    p.add_argument('--episodes', type=int, default=100, help='evaluation episodes')
+    p.add_argument('--seed', type=int, default=0, help='episode k starts from seed S + k')
+    p.add_argument('--json', default='', metavar='OUT.json', help='also write the figures here')
+
+
+def run(args: argparse.Namespace) -> int:
+    from uav_wet.evaluate import evaluate
+    from uav_wet.params import load_params
+
+    params = load_params(args.params)
+    rows, figures = [], {}
+    for item in args.policy:
+        name, sep, spec = item.partition('=')
+        if not sep:
+            name, spec = item, item
+        r = summarise(evaluate(params, spec, args.episodes, args.seed), params.scenario.n_slots)
+        figures[name] = {'policy': spec, **r}
+        rows.append(markdown_row(name, r))
+    print(f'{Path(args.params).stem}, {args.episodes} episodes from seed {args.seed}:\n')
+    print('| ' + ' | '.join(COLUMNS) + ' |')
+    print('|---|' + '---:|' * (len(COLUMNS) - 1))
+    print('\n'.join(rows))
+    if args.json:
+        from uav_wet.evaluate import write_json_atomic
+        write_json_atomic(args.json, figures)
+    return 0
