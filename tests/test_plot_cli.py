@@ -59,3 +59,26 @@ def test_episode_plots(tmp_path):
     subprocess.run([*CLI, 'episode', '--params', str(params), '--policy', 'greedy', '--seed',
                     '2', '--out', str(tmp_path)], check=True, capture_output=True)
     assert (tmp_path / 'trajectories.png').exists() and (tmp_path / 'wet_decisions.png').exists()
+
+
+def test_curves_grouped_by_label_with_evaluations(tmp_path):
+    from uav_wet.plots import read_run
+
+    folder = tmp_path / 'run'
+    folder.mkdir()
+    (folder / 'config.json').write_text(json.dumps({'args': {'method': 'magrl'}}))
+    with (folder / 'progress.csv').open('w', newline='') as f:
+        w = csv.DictWriter(f, ['iteration', 'episodes', 'return', 'h_total',
+                               'eval_all_satisfied_rate'])
+        w.writeheader()
+        for it in range(20):
+            w.writerow({'iteration': it + 1, 'episodes': 8 * (it + 1), 'return': it,
+                        'h_total': 100 - it, 'eval_all_satisfied_rate':
+                        it / 20 if it % 5 == 4 else ''})
+    label, cols = read_run(f'distributed={folder}')
+    assert label == 'distributed' and cols['eval_episodes'].tolist() == [40, 80, 120, 160]
+    assert read_run(folder)[0] == 'magrl'
+    out = tmp_path / 'plots'
+    subprocess.run([*CLI, 'curves', f'a={folder}', f'b={folder}', '--out', str(out)],
+                   check=True, capture_output=True)
+    assert (out / 'training_eval.png').stat().st_size > 10_000

@@ -160,11 +160,18 @@ __all__ = ['plot_episode']
 
 # -- training curves (paper Fig. 2) ---------------------------------------------------------------
 def read_run(folder: str | Path) -> tuple[str, dict[str, np.ndarray]]:
-    """A training run folder of ``uav-wet train``: its method (``config.json``) and the columns of
-    ``progress.csv`` that Fig. 2 needs (rows without a finished episode dropped)."""
+    """A training run folder of ``uav-wet train`` (or of the ROS 2 controller in training mode):
+    its method (``config.json``; ``LABEL=FOLDER`` names the group instead) and the columns of
+    ``progress.csv`` that Fig. 2 needs (rows without a finished episode dropped), plus the
+    periodic evaluations (``eval_episodes``, ``eval_all_satisfied_rate``)."""
     import csv
     import json
 
+    label, sep, rest = str(folder).partition('=')
+    if sep and not Path(folder).exists():
+        folder = rest
+    else:
+        label = ''
     folder = Path(folder)
     try:
         config = json.loads((folder / 'config.json').read_text())
@@ -176,7 +183,11 @@ def read_run(folder: str | Path) -> tuple[str, dict[str, np.ndarray]]:
     if not rows:
         raise UserError(f'training run {str(folder)!r} has no finished episode yet')
     cols = {k: np.array([float(r[k]) for r in rows]) for k in ('episodes', 'return', 'h_total')}
-    return str(config.get('args', {}).get('method', folder.name)), cols
+    evals = [r for r in rows if r.get('eval_all_satisfied_rate')]
+    cols['eval_episodes'] = np.array([float(r['episodes']) for r in evals])
+    cols['eval_all_satisfied_rate'] = np.array([float(r['eval_all_satisfied_rate'])
+                                                for r in evals])
+    return label or str(config.get('args', {}).get('method', folder.name)), cols
 
 
 def _mean_ci(curves: list[tuple[np.ndarray, np.ndarray]], grid: np.ndarray,
@@ -220,6 +231,21 @@ def plot_training_curves(runs: list[str | Path], out_dir: str | Path,
         ax.legend(fontsize=8)
         fig.tight_layout()
         paths.append(_save(fig, out / name))
+    if all(c['eval_episodes'].size > 1 for cols in by_method.values() for c in cols):
+        fig, ax = plt.subplots(figsize=(6.4, 4.0))
+        for method, cols in sorted(by_method.items()):
+            end = min(c['eval_episodes'][-1] for c in cols)
+            grid = np.linspace(max(c['eval_episodes'][0] for c in cols), end, 200)
+            mean, half = _mean_ci([(c['eval_episodes'], c['eval_all_satisfied_rate'])
+                                   for c in cols], grid, 1)
+            line, = ax.plot(grid, mean, label=f'{method.upper()} ({len(cols)} runs)')
+            ax.fill_between(grid, mean - half, mean + half, color=line.get_color(), alpha=0.2)
+        ax.set_xlabel('training episode')
+        ax.set_ylabel('all-satisfied rate, deterministic evaluation')
+        ax.set_title('periodic evaluation during training (mean, 95 % CI over runs)')
+        ax.legend(fontsize=8)
+        fig.tight_layout()
+        paths.append(_save(fig, out / 'training_eval.png'))
     return paths
 
 
@@ -231,7 +257,8 @@ def add_arguments(p: Any) -> None:
     sub = p.add_subparsers(dest='what', required=True, metavar='WHAT')
     c = sub.add_parser('curves', help='Fig. 2 from `uav-wet train` run folders (grouped by '
                        'method, mean and 95 %% CI over the runs of each method)')
-    c.add_argument('runs', nargs='+', help='training run folders')
+    c.add_argument('runs', nargs='+', help='training run folders (LABEL=FOLDER groups under '
+                   'LABEL instead of the method)')
     c.add_argument('--out', required=True, help='folder for the PNGs')
     c.add_argument('--window', type=int, default=20, help='moving-average window (rows)')
     e = sub.add_parser('episode', help='Figs. 3-5 of one episode of a policy')
