@@ -16,6 +16,10 @@ counted; the model then keeps the UAV inside the area (``rules.boundary``). Comm
 earlier slot are *late* and dropped, a second command for a slot is a *duplicate*, a message
 without a valid tag is *malformed*: all counted, none stops the world.
 
+The world publishes its parameters' digest (:meth:`uav_wet.params.Params.digest`) on
+``world/params_digest`` (latched), so that a training controller can refuse experience made
+under another reward or scenario.
+
 The episode's initial condition is that of ``uav-wet evaluate`` episode ``seed`` + e
 (:func:`uav_wet.sim.model.initial_condition`). With ``record_path`` the finished episode is
 written in the OUT.npz layout of ``uav-wet replay`` (:class:`uav_wet.replay.Recorder`), and next
