@@ -249,3 +249,18 @@ def test_up_train_commands(tmp_path):
     with pytest.raises(UserError, match='at least 1'):
         commands(Config(params_file=str(REPO / 'params' / 'paper_test.yaml'), policy='',
                         train=True, sims=0))
+
+
+def test_launch_files_compile_and_name_the_executables():
+    """The launch tools are not installable here (ROS2_FROM_PIP.md): at least each launch file
+    compiles and starts the installed executables with the parameters the nodes declare."""
+    launch = REPO / 'ros2_ws' / 'src' / 'uav_wet_bringup' / 'launch'
+    for name in ('system.launch.py', 'train.launch.py'):
+        text = (launch / name).read_text()
+        compile(text, name, 'exec')
+        for exe in ('world_sim', 'uav_agent', 'central_controller'):
+            assert f"executable='{exe}'" in text, (name, exe)
+    train = (launch / 'train.launch.py').read_text()
+    for param in ("'mode': 'train'", "'policy': 'controller'", "'wait_for_controller': True",
+                  "'sims':", "'train.params':"):
+        assert param in train, param
