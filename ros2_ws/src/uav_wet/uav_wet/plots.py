@@ -190,6 +190,11 @@ def read_run(folder: str | Path) -> tuple[str, dict[str, np.ndarray]]:
     return label or str(config.get('args', {}).get('method', folder.name)), cols
 
 
+def _display(name: str) -> str:
+    """Method names as the paper writes them (MAGRL-HOE-G); other labels as given."""
+    return name.upper() if name.startswith('magrl') else name
+
+
 def _mean_ci(curves: list[tuple[np.ndarray, np.ndarray]], grid: np.ndarray,
              window: int) -> tuple[np.ndarray, np.ndarray]:
     """Mean and 95 % confidence half-width (normal approximation, 1.96 s / sqrt(n)) over runs of
@@ -223,7 +228,7 @@ def plot_training_curves(runs: list[str | Path], out_dir: str | Path,
             end = min(c['episodes'][-1] for c in cols)
             grid = np.linspace(max(c['episodes'][0] for c in cols), end, 200)
             mean, half = _mean_ci([(c['episodes'], c[key]) for c in cols], grid, window)
-            line, = ax.plot(grid, mean, label=f'{method.upper()} ({len(cols)} runs)')
+            line, = ax.plot(grid, mean, label=f'{_display(method)} ({len(cols)} runs)')
             ax.fill_between(grid, mean - half, mean + half, color=line.get_color(), alpha=0.2)
         ax.set_xlabel('training episode')
         ax.set_ylabel(label)
@@ -238,7 +243,7 @@ def plot_training_curves(runs: list[str | Path], out_dir: str | Path,
             grid = np.linspace(max(c['eval_episodes'][0] for c in cols), end, 200)
             mean, half = _mean_ci([(c['eval_episodes'], c['eval_all_satisfied_rate'])
                                    for c in cols], grid, 1)
-            line, = ax.plot(grid, mean, label=f'{method.upper()} ({len(cols)} runs)')
+            line, = ax.plot(grid, mean, label=f'{_display(method)} ({len(cols)} runs)')
             ax.fill_between(grid, mean - half, mean + half, color=line.get_color(), alpha=0.2)
         ax.set_xlabel('training episode')
         ax.set_ylabel('all-satisfied rate, deterministic evaluation')
