@@ -512,7 +512,9 @@ def bench_distributed(args: argparse.Namespace | None = None) -> dict:
     folder; once the learner has passed its warm-up (``learning_starts`` transitions) the rates
     are measured over ``--seconds`` (at least 10) from the controller's 1 Hz counters. The
     learner owes updates_per_step / n_envs = 1/8 update per transition (as ``uav-wet train``);
-    ``owed_growth_per_s`` > 0 means it cannot keep up and collection runs ahead of it.
+    ``owed_growth_per_s`` > 0 means it cannot keep up and collection runs ahead of it. The same
+    three systems then run with the learner idle (``updates_per_step 0``: collection only), which
+    shows what the simulators and agents alone can do on this machine's cores.
     """
     from uav_wet.params import load_params
 
@@ -522,14 +524,15 @@ def bench_distributed(args: argparse.Namespace | None = None) -> dict:
     params = load_params(params_file)
     env = ros_env(os.getpid() % 100 + 1 if 'ROS_DOMAIN_ID' not in os.environ else None)
     results = []
-    for n in (1, 2, 4):
+    for learner, n in [(True, 1), (True, 2), (True, 4), (False, 1), (False, 2), (False, 4)]:
         with tempfile.TemporaryDirectory(prefix='uav-wet-bench-dist-') as tmp:
             tmp = Path(tmp)
             cfg = Config(params_file=params_file, policy='', experience='', train=True, sims=n,
                          out=str(tmp / 'run'), stats_dir=str(tmp / 'stats'),
                          train_params=['width:=128', 'depth:=3', 'speed_map:=cartesian',
                                        'learning_starts:=1000', 'episodes:=1000000',
-                                       'eval_every:=0', f'seed:={int(getattr(args, "seed", 0))}'],
+                                       'eval_every:=0', f'seed:={int(getattr(args, "seed", 0))}',
+                                       f'updates_per_step:={1.0 if learner else 0.0}'],
                          controller_params=['checkpoint_every_s:=3600.0'])
             system = System(commands(cfg), env, tmp / 'logs')
             stats = tmp / 'stats' / 'controller.json'
@@ -551,13 +554,16 @@ def bench_distributed(args: argparse.Namespace | None = None) -> dict:
         samples = [s for s in st['samples'] if s[1] >= 1500]
         (t0, x0, u0), (t1, x1, u1) = samples[0], samples[-1]
         dt = t1 - t0
-        results.append({'sims': n, 'agent_processes': n * params.scenario.n_uavs,
+        results.append({'learner': 'on' if learner else 'off (collection only)', 'sims': n,
+                        'agent_processes': n * params.scenario.n_uavs,
                         'seconds': round(dt, 2), 'slots_per_s': round((x1 - x0) / dt, 1),
                         'updates_per_s': round((u1 - u0) / dt, 2),
-                        'owed_growth_per_s': round(((x1 - x0) / 8 - (u1 - u0)) / dt, 2),
+                        'owed_growth_per_s': round(((x1 - x0) / 8 * learner - (u1 - u0)) / dt,
+                                                   2),
                         'refused': st.get('refused')})
-    base = results[0]['slots_per_s']
     for r in results:
+        base = next(b['slots_per_s'] for b in results
+                    if b['learner'] == r['learner'] and b['sims'] == 1)
         r['speedup_vs_1'] = round(r['slots_per_s'] / base, 3) if base else None
     return {'benchmark': 'distributed', 'params': params_file, 'mode': 'lockstep',
             'network': '128 x 3', 'updates_per_transition': 1 / 8, 'results': results,
