@@ -242,6 +242,10 @@ def test_up_train_commands(tmp_path):
     assert "sims:=['/sim0', '/sim1']" in ctrl.replace('"', "'")
     assert 'train.width:=64' in ctrl and 'train.method:="magrl-hoe"' in ctrl
     assert ros_literal(1e-6) == '1.0e-06' and ros_literal(2.0) == '2.0' and ros_literal(3) == '3'
+    seeded = commands(Config(params_file=str(REPO / 'params' / 'paper_test.yaml'), policy='',
+                             train=True, sims=1, seed=3))
+    assert 'seed:=10000003' in seeded['world0'] and 'seed:=3000' in seeded['sim0_uav1']
+    assert 'train.seed:=3' in seeded['controller']  # one seed for the whole run
     with pytest.raises(UserError, match='NAME:=VALUE'):
         parse_train_params(['widht:=3'])
     with pytest.raises(UserError, match='not a valid int'):

@@ -121,6 +121,10 @@ def training_commands(cfg: Config, params_file: str, params) -> dict[str, list[s
     if cfg.sims < 1:
         raise UserError(f'--sims {cfg.sims} is not allowed: at least 1 simulator')
     args = parse_train_params(cfg.train_params)
+    # One seed for the run: --train-param seed:=S if given, else --seed.
+    if not any(t.partition(':=')[0].strip().lstrip('-') == 'seed' for t in cfg.train_params):
+        args.seed = cfg.seed
+    seed = args.seed
     check_args(args)
     env_params = training_params(params, args, METHODS[args.method])
     reward_over = [f'reward.{k}:={ros_literal(v)}'
@@ -132,7 +136,7 @@ def training_commands(cfg: Config, params_file: str, params) -> dict[str, list[s
         ns = f'/sim{j}'
         # Training episodes draw from seeds far from the evaluation ones (0.., 1000000..).
         world = [str(executable('world_sim', cfg.install)), '--ros-args', '-r', f'__ns:={ns}',
-                 '--params-file', params_file, '-p', f'seed:={10_000_000 * (j + 1) + cfg.seed}',
+                 '--params-file', params_file, '-p', f'seed:={10_000_000 * (j + 1) + seed}',
                  '-p', 'mode:=lockstep', '-p', 'wait_for_controller:=true',
                  '-p', 'markers:=false']
         stats = Path(cfg.stats_dir).resolve() if cfg.stats_dir else None
@@ -144,7 +148,7 @@ def training_commands(cfg: Config, params_file: str, params) -> dict[str, list[s
         for k in range(u):
             agent = [str(executable('uav_agent', cfg.install)), '--ros-args', '-r',
                      f'__ns:={ns}/uav{k}', '--params-file', params_file, '-p', 'mode:=train',
-                     '-p', 'policy:=controller', '-p', f'seed:={1000 * cfg.seed + j}']
+                     '-p', 'policy:=controller', '-p', f'seed:={1000 * seed + j}']
             if stats is not None:
                 agent += ['-p', f'stats_path:={stats / f"sim{j}_uav{k}.json"}']
             out[f'sim{j}_uav{k}'] = agent
