@@ -10,12 +10,12 @@ import argparse
 import json
 import os
 from pathlib import Path
-import tempfile
 from typing import Any
 
 import numpy as np
 
 from uav_wet.errors import UserError
+from uav_wet.fileio import atomic_write
 from uav_wet.params import load_params, Params
 from uav_wet.sim.model import initial_condition, InitialCondition
 from uav_wet.sim.vec_env import VecEnv
@@ -149,23 +149,14 @@ def episode_record(record: dict[str, np.ndarray], k: int) -> dict[str, np.ndarra
 
 def write_json_atomic(path: str | Path, data: Any) -> None:
     """Write JSON so that readers never see a partial file (temp file + rename)."""
-    path = Path(path)
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f'.{path.name}.', suffix='.tmp')
-    except OSError as exc:
-        raise UserError(f'cannot write {str(path)!r}: {exc.strerror}') from None
-    try:
-        with os.fdopen(fd, 'w') as f:
+    def write(tmp: str) -> None:
+        with open(tmp, 'w') as f:
             json.dump(data, f, indent=1)
             f.write('\n')
-        os.replace(tmp, path)
+    try:
+        atomic_write(path, write, 0o644)
     except OSError as exc:
-        os.unlink(tmp)
         raise UserError(f'cannot write {str(path)!r}: {exc.strerror}') from None
-    except BaseException:
-        os.unlink(tmp)
-        raise
 
 
 def format_summary(summary: dict[str, Any], params: Params) -> str:

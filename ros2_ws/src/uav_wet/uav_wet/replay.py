@@ -6,14 +6,13 @@ with one environment, in float64. File formats are those of CONTRACTS.md.
 from __future__ import annotations
 
 import argparse
-import os
 from pathlib import Path
-import tempfile
 import zipfile
 
 import numpy as np
 
 from uav_wet.errors import UserError
+from uav_wet.fileio import atomic_write
 from uav_wet.params import load_params, Params
 from uav_wet.sim.model import InitialCondition, Model
 
@@ -96,16 +95,10 @@ def _load_npz(path: str, what: str, keys: dict[str, tuple[int, ...]]) -> dict[st
 
 def save_npz_atomic(path: str | Path, arrays: dict[str, np.ndarray]) -> None:
     """Write an .npz so that readers never see a partial file (temp file + rename)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f'.{path.name}.', suffix='.tmp')
-    try:
-        with os.fdopen(fd, 'wb') as f:
+    def write(tmp: str) -> None:
+        with open(tmp, 'wb') as f:  # a file object: np.savez would append .npz to a name
             np.savez(f, **arrays)
-        os.replace(tmp, path)
-    except BaseException:
-        os.unlink(tmp)
-        raise
+    atomic_write(path, write, 0o644)
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:

@@ -40,13 +40,13 @@ import json
 import math
 import os
 from pathlib import Path
-import tempfile
 import time
 from typing import Any
 
 import numpy as np
 
 from uav_wet.errors import UserError
+from uav_wet.fileio import atomic_write
 from uav_wet.marl.inference import normalised_action
 from uav_wet.marl.learner import build_learner, RESUMABLE
 
@@ -64,17 +64,6 @@ class _Episode:
         self.hoe_sum = np.zeros(n_devices)
         self.ret = 0.0
         self.all_sat = -1
-
-
-def _atomic_write(path: Path, write: Callable[[str], None]) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f'.{path.name}.')
-    os.close(fd)
-    try:
-        write(tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 class StreamTrainer:
@@ -196,7 +185,7 @@ class StreamTrainer:
                          'last_eval': self.last_eval, 'best_eval': self.best_eval,
                          'done_episodes': self.done_episodes},
         }
-        _atomic_write(self.out / CHECKPOINT, lambda tmp: torch.save(state, tmp))
+        atomic_write(self.out / CHECKPOINT, lambda tmp: torch.save(state, tmp))
         self.last_ckpt = time.perf_counter()
 
     def maybe_checkpoint(self) -> bool:
@@ -367,7 +356,7 @@ class StreamTrainer:
         config, arrays = self.lr.actor_message_parts()
         data = encode_weights({**config, 'updates': self.updates}, arrays, self.version,
                               self.run, self.explore)
-        _atomic_write(self.out / VERSION_FILE, lambda tmp: Path(tmp).write_text(
+        atomic_write(self.out / VERSION_FILE, lambda tmp: Path(tmp).write_text(
             json.dumps({'run': self.run, 'version': self.version, 'updates': self.updates})))
         if self.publish_cb is not None:
             self.publish_cb(data, self.version)

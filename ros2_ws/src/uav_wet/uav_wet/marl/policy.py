@@ -19,15 +19,14 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 import json
-import os
 from pathlib import Path
-import tempfile
 from typing import Any, TYPE_CHECKING
 
 import numpy as np
 from safetensors.numpy import save_file
 
 from uav_wet.errors import UserError
+from uav_wet.fileio import atomic_write
 from uav_wet.marl.inference import (
     CONFIG,
     FORMAT,
@@ -79,15 +78,7 @@ def policy_config(actor: Actor, obs_config: ObsConfig, info: dict[str, Any]) -> 
 
 
 def _atomic(path: Path, write: Any) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f'.{path.name}.')
-    os.close(fd)
-    try:
-        write(tmp)
-        os.chmod(tmp, 0o644)  # mkstemp's 0600 would hide shipped policies from other users
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    atomic_write(path, write, 0o644)  # mkstemp's 0600 would hide shipped policies from others
 
 
 def _build_actor(config: dict[str, Any], arrays: dict[str, np.ndarray], where: str) -> Actor:

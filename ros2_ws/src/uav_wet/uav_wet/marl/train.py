@@ -21,17 +21,16 @@ from dataclasses import asdict, dataclass, fields
 import inspect
 import json
 import math
-import os
 from pathlib import Path
 import shlex
 import sys
-import tempfile
 import time
 from typing import Any
 
 import numpy as np
 
 from uav_wet.errors import UserError
+from uav_wet.fileio import atomic_write
 from uav_wet.marl.learner import build_learner, RESUMABLE, shaping_potential  # noqa: F401
 
 HELP = 'Train MAGRL or an ablation (magrl-hoe, magrl-g, magrl-hoe-g) on a scenario.'
@@ -216,14 +215,7 @@ def eval_score(summary: dict[str, float]) -> list[float]:
 def _atomic_torch_save(obj: Any, path: Path) -> None:
     import torch
 
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f'.{path.name}.')
-    os.close(fd)
-    try:
-        torch.save(obj, tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    atomic_write(path, lambda tmp: torch.save(obj, tmp))
 
 
 def _rewrite_csv(path: Path, last_iteration: int) -> None:

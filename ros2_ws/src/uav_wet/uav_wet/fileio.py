@@ -1,0 +1,27 @@
+"""Atomic file writes: every file uav-wet writes for others to read (episodes, JSON results,
+policies, checkpoints, weight versions) goes through :func:`atomic_write`."""
+from __future__ import annotations
+
+from collections.abc import Callable
+import os
+from pathlib import Path
+import tempfile
+
+
+def atomic_write(path: str | Path, write: Callable[[str], None], mode: int | None = None) -> Path:
+    """Write ``path`` by calling ``write(tmp)`` on a temporary file in the same folder and then
+    renaming it over ``path``, so that a reader never sees a partial file and a crash leaves the
+    old one. ``mode`` sets the permissions (the temporary file's are 0600). Creates the folder."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f'.{path.name}.', suffix='.tmp')
+    os.close(fd)
+    try:
+        write(tmp)
+        if mode is not None:
+            os.chmod(tmp, mode)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
