@@ -7,7 +7,6 @@ the ROS 2 world node uses for its ``seed`` parameter. The JSON layout is that of
 from __future__ import annotations
 
 import argparse
-import json
 import os
 from pathlib import Path
 from typing import Any
@@ -15,7 +14,7 @@ from typing import Any
 import numpy as np
 
 from uav_wet.errors import UserError
-from uav_wet.fileio import atomic_write
+from uav_wet.fileio import write_json
 from uav_wet.params import load_params, Params
 from uav_wet.sim.model import initial_condition, InitialCondition
 from uav_wet.sim.vec_env import VecEnv
@@ -149,12 +148,8 @@ def episode_record(record: dict[str, np.ndarray], k: int) -> dict[str, np.ndarra
 
 def write_json_atomic(path: str | Path, data: Any) -> None:
     """Write JSON so that readers never see a partial file (temp file + rename)."""
-    def write(tmp: str) -> None:
-        with open(tmp, 'w') as f:
-            json.dump(data, f, indent=1)
-            f.write('\n')
     try:
-        atomic_write(path, write, 0o644)
+        write_json(path, data)
     except OSError as exc:
         raise UserError(f'cannot write {str(path)!r}: {exc.strerror}') from None
 

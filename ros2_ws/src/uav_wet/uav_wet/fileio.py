@@ -1,8 +1,9 @@
 """Atomic file writes: every file uav-wet writes for others to read (episodes, JSON results,
-policies, checkpoints, weight versions) goes through :func:`atomic_write`."""
+policies, checkpoints, weight versions, node statistics) goes through :func:`atomic_write`."""
 from __future__ import annotations
 
 from collections.abc import Callable
+import json
 import os
 from pathlib import Path
 import tempfile
@@ -25,3 +26,12 @@ def atomic_write(path: str | Path, write: Callable[[str], None], mode: int | Non
         Path(tmp).unlink(missing_ok=True)
         raise
     return path
+
+
+def write_json(path: str | Path, data: object, indent: int | None = 1) -> Path:
+    """``data`` as JSON (and a newline) at ``path``, atomically (:func:`atomic_write`, 0644)."""
+    def write(tmp: str) -> None:
+        with open(tmp, 'w') as f:
+            json.dump(data, f, indent=indent)
+            f.write('\n')
+    return atomic_write(path, write, 0o644)

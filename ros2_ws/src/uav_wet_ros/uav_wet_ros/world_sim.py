@@ -30,7 +30,6 @@ from __future__ import annotations
 
 from collections import deque
 from functools import partial
-import json
 import math
 from pathlib import Path
 import time
@@ -46,6 +45,7 @@ from std_msgs.msg import Float64MultiArray, String
 from visualization_msgs.msg import MarkerArray
 
 from uav_wet.errors import UserError
+from uav_wet.fileio import write_json
 from uav_wet.replay import Recorder, save_npz_atomic
 from uav_wet.sim.model import initial_condition, InitialCondition, Model
 from uav_wet_ros import interface as itf
@@ -405,11 +405,7 @@ class WorldSim(Node):
     def write_stats(self) -> None:
         if not self.stats_path:
             return
-        path = Path(self.stats_path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(f'.{path.name}.tmp')
-        tmp.write_text(json.dumps(self.stats(), indent=1) + '\n')
-        tmp.replace(path)
+        write_json(self.stats_path, self.stats())
 
     def close(self) -> None:
         self.write_stats()

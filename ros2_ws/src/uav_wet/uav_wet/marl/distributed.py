@@ -46,7 +46,7 @@ from typing import Any
 import numpy as np
 
 from uav_wet.errors import UserError
-from uav_wet.fileio import atomic_write
+from uav_wet.fileio import atomic_write, write_json
 from uav_wet.marl.inference import normalised_action
 from uav_wet.marl.learner import build_learner, RESUMABLE
 
@@ -356,8 +356,8 @@ class StreamTrainer:
         config, arrays = self.lr.actor_message_parts()
         data = encode_weights({**config, 'updates': self.updates}, arrays, self.version,
                               self.run, self.explore)
-        atomic_write(self.out / VERSION_FILE, lambda tmp: Path(tmp).write_text(
-            json.dumps({'run': self.run, 'version': self.version, 'updates': self.updates})))
+        write_json(self.out / VERSION_FILE,
+                   {'run': self.run, 'version': self.version, 'updates': self.updates})
         if self.publish_cb is not None:
             self.publish_cb(data, self.version)
 
