@@ -25,10 +25,10 @@ refused (counted, logged). With ``exit_when_done`` the node exits 0 once the run
 """
 from __future__ import annotations
 
+from collections import deque
 from collections.abc import Callable
 from dataclasses import fields
 from functools import partial
-import json
 from pathlib import Path
 import queue
 import threading
@@ -42,6 +42,7 @@ from std_msgs.msg import Float64MultiArray, Int64, MultiArrayDimension, String, 
 
 from uav_wet.errors import UserError
 from uav_wet.experience import ExperienceWriter
+from uav_wet.fileio import write_json
 from uav_wet.sim import physics as ph
 from uav_wet_ros import interface as itf
 
@@ -207,7 +208,8 @@ class CentralController(Node):
         self.finished = Future()
         self.trainer = None
         self.expected_digest: str | None = None
-        self.samples: list[tuple[float, int, int]] = []  # (wall, transitions, updates)
+        # (wall, transitions, updates) once a second: the last 10 minutes
+        self.samples: deque[tuple[float, int, int]] = deque(maxlen=600)
         self.lock = threading.Lock()
         self.stop_event = threading.Event()
         self.learner_error: BaseException | None = None
@@ -292,12 +294,8 @@ class CentralController(Node):
             with self.lock:
                 st.update(self.trainer.stats())
             self.samples.append((now, st['transitions'], st['updates']))
-            st['samples'] = self.samples[-600:]
-        path = Path(self.stats_path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(f'.{path.name}.tmp')
-        tmp.write_text(json.dumps(st) + '\n')
-        tmp.replace(path)
+            st['samples'] = list(self.samples)
+        write_json(self.stats_path, st, indent=None)
 
     def close(self) -> None:
         if self.trainer is not None:

@@ -21,7 +21,6 @@ from __future__ import annotations
 
 from collections import deque
 from functools import partial
-import json
 from pathlib import Path
 import re
 import sys
@@ -32,6 +31,7 @@ from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray, Int64, UInt8MultiArray
 
 from uav_wet.errors import UserError
+from uav_wet.fileio import write_json
 from uav_wet.params import Params
 from uav_wet.sim.model import State
 from uav_wet_ros import interface as itf
@@ -103,6 +103,8 @@ class BaselineDecider:
     """``hover`` or ``random`` of ``uav_wet.marl.baselines``, asked for all U UAVs of one
     environment (so the random stream matches ``uav-wet evaluate``) with this UAV's view in every
     row; row k is this UAV's action."""
+
+    ready = True  # acts from the start (the actor decider waits for its first weights)
 
     def __init__(self, name: str, params: Params, k: int, seed: int):
         from uav_wet.marl.baselines import make_baseline
@@ -228,7 +230,7 @@ class UavAgent(Node):
         while len(self.devices) > 2:  # keep the two latest maps (the current and previous)
             del self.devices[next(iter(self.devices))]
         if self.pending is not None and self.pending[0][:2] == (run, episode) and \
-                getattr(self.decide, 'ready', True):
+                self.decide.ready:
             tag, obs_u = self.pending
             self.pending = None
             self._act(tag, obs_u)
@@ -242,7 +244,7 @@ class UavAgent(Node):
         if self.last is not None and (tag == self.last or (
                 tag[0] == self.last[0] and tag[1:] < self.last[1:])):
             return  # already answered, or older than what was answered
-        if tag[:2] not in self.devices or not getattr(self.decide, 'ready', True):
+        if tag[:2] not in self.devices or not self.decide.ready:
             # The device map of this episode, or the first actor weights, are still on the way.
             self.pending = (tag, obs_u)
             return
@@ -279,11 +281,7 @@ class UavAgent(Node):
 
     def write_stats(self) -> None:
         if self.stats_path:
-            path = Path(self.stats_path)
-            path.parent.mkdir(parents=True, exist_ok=True)
-            tmp = path.with_name(f'.{path.name}.tmp')
-            tmp.write_text(json.dumps(self.stats(), indent=1) + '\n')
-            tmp.replace(path)
+            write_json(self.stats_path, self.stats())
 
 
 def main(args: list[str] | None = None) -> int:
