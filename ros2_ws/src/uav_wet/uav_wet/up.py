@@ -86,6 +86,7 @@ def parse_train_params(items: list[str]):
     with dashes work too), each value of its field's type; a clear error otherwise."""
     from dataclasses import fields as dc_fields
 
+    from uav_wet.marl.distributed import SET_BY_CONTROLLER
     from uav_wet.marl.train import Args
 
     types = {f.name: str(f.type) for f in dc_fields(Args)}
@@ -93,10 +94,8 @@ def parse_train_params(items: list[str]):
     for item in items:
         name, sep, text = item.partition(':=')
         name = name.strip().lstrip('-').replace('-', '_')
-        if not sep or name not in types or name in ('out', 'resume', 'progress',
-                                                     'tensorboard'):
-            allowed = ', '.join(n for n in types
-                                if n not in ('out', 'resume', 'progress', 'tensorboard'))
+        if not sep or name not in types or name in SET_BY_CONTROLLER:
+            allowed = ', '.join(n for n in types if n not in SET_BY_CONTROLLER)
             raise UserError(f'--train-param {item!r}: expected NAME:=VALUE with NAME one of '
                             f'{allowed}')
         typ = types[name]
@@ -115,6 +114,7 @@ def parse_train_params(items: list[str]):
 def training_commands(cfg: Config, params_file: str, params) -> dict[str, list[str]]:
     """``--train``: N worlds in /sim<j> with the training reward, U exploring agents in each,
     one training controller (see :mod:`uav_wet_ros.central_controller`)."""
+    from uav_wet.marl.distributed import SET_BY_CONTROLLER
     from uav_wet.marl.learner import check_args, training_params
     from uav_wet.marl.magrl import METHODS
 
@@ -159,7 +159,7 @@ def training_commands(cfg: Config, params_file: str, params) -> dict[str, list[s
             '-p', f'train.params:={ros_literal(params_file)}']
     defaults = parse_train_params([])
     for name, value in vars(args).items():
-        if name in ('out', 'resume', 'progress', 'tensorboard', 'params'):
+        if name in SET_BY_CONTROLLER or name == 'params':  # params: set above
             continue
         if value != getattr(defaults, name):
             ctrl += ['-p', f'train.{name}:={ros_literal(value)}']

@@ -167,12 +167,13 @@ class SlotJoiner:
 def train_args(node: Node, out: str) -> Any:
     """An :class:`uav_wet.marl.train.Args` from parameters ``train.<field>`` (defaults as
     ``uav-wet train``'s)."""
+    from uav_wet.marl.distributed import SET_BY_CONTROLLER
     from uav_wet.marl.train import Args, field_help
 
     helps = field_help()
     values: dict[str, Any] = {}
     for f in fields(Args):
-        if f.name in ('out', 'resume', 'progress', 'tensorboard'):
+        if f.name in SET_BY_CONTROLLER:
             continue
         values[f.name] = itf.declare(node, f'train.{f.name}', f.default,
                                      f'uav-wet train --{f.name.replace("_", "-")}: '

@@ -51,6 +51,9 @@ from uav_wet.marl.inference import normalised_action
 from uav_wet.marl.learner import build_learner, RESUMABLE
 
 CHECKPOINT = 'checkpoint.pt'
+# Fields of train.Args the controller sets itself (its out folder; resumes by itself; no bar,
+# no TensorBoard): not parameters of the node, not --train-param of uav-wet up.
+SET_BY_CONTROLLER = ('out', 'resume', 'progress', 'tensorboard')
 VERSION_FILE = 'version.json'
 PROGRESS = 'progress.csv'
 
@@ -375,4 +378,4 @@ class StreamTrainer:
         self.checkpoint()
 
 
-__all__ = ['CHECKPOINT', 'PROGRESS', 'StreamTrainer', 'VERSION_FILE']
+__all__ = ['CHECKPOINT', 'PROGRESS', 'SET_BY_CONTROLLER', 'StreamTrainer', 'VERSION_FILE']
