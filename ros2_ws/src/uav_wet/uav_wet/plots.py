@@ -199,13 +199,15 @@ def _mean_ci(curves: list[tuple[np.ndarray, np.ndarray]], grid: np.ndarray,
              window: int) -> tuple[np.ndarray, np.ndarray]:
     """Mean and 95 % confidence half-width (normal approximation, 1.96 s / sqrt(n)) over runs of
     the moving-average-smoothed curves, interpolated onto ``grid``."""
+    from uav_wet.report import ci95
+
     ys = []
     for x, y in curves:
         k = max(1, min(window, len(y)))
         smooth = np.convolve(y, np.ones(k) / k, mode='valid')
         ys.append(np.interp(grid, x[k - 1:], smooth))
     ys = np.array(ys)
-    half = 1.96 * ys.std(axis=0, ddof=1) / np.sqrt(len(ys)) if len(ys) > 1 else 0.0 * ys[0]
+    half = ci95(ys, axis=0)
     return ys.mean(axis=0), half
 
 

@@ -20,10 +20,15 @@ COLUMNS = ('policy', 'all satisfied', 'H_total', 'HoE area', 'UAV energy left me
            'B_u >= B_min', 'slots')
 
 
-def ci95(values: np.ndarray) -> float:
-    """Half-width of the normal 95 % interval of the mean (0 for fewer than 2 values)."""
+def ci95(values: np.ndarray, axis: int | None = None) -> Any:
+    """Half-width of the normal 95 % interval of the mean, 1.96 s / sqrt(n), over all values
+    (a float) or along ``axis`` (an array); 0 where there are fewer than 2 values."""
     v = np.asarray(values, dtype=np.float64)
-    return float(1.96 * v.std(ddof=1) / math.sqrt(v.size)) if v.size > 1 else 0.0
+    n = v.size if axis is None else v.shape[axis]
+    if n < 2:
+        return 0.0 if axis is None else np.zeros(np.delete(v.shape, axis))
+    half = 1.96 * v.std(axis=axis, ddof=1) / math.sqrt(n)
+    return float(half) if axis is None else half
 
 
 def summarise(result: dict[str, Any], n_slots: int) -> dict[str, float]:
