@@ -6,7 +6,8 @@ import pytest
 import torch
 
 from uav_wet.errors import UserError
-from uav_wet.marl.train import Args, shaping_potential, train
+from uav_wet.marl.learner import shaping_potential
+from uav_wet.marl.train import Args, train
 from uav_wet.params import load_params
 
 ROOT = Path(__file__).resolve().parents[1]

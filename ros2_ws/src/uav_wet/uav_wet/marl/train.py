@@ -31,7 +31,7 @@ import numpy as np
 
 from uav_wet.errors import UserError
 from uav_wet.fileio import atomic_write
-from uav_wet.marl.learner import build_learner, RESUMABLE, shaping_potential  # noqa: F401
+from uav_wet.marl.learner import build_learner, RESUMABLE
 
 HELP = 'Train MAGRL or an ablation (magrl-hoe, magrl-g, magrl-hoe-g) on a scenario.'
 
