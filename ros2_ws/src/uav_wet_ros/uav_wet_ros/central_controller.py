@@ -64,6 +64,7 @@ class SlotJoiner:
         self.n_uavs, self.n_slots = node.params.scenario.n_uavs, node.params.scenario.n_slots
         self.n_devices = node.params.scenario.n_devices
         self.obs: dict[Tag, np.ndarray] = {}
+        self.z: dict[Tag, np.ndarray] = {}  # Z of each o, computed once (it is Z[t] and Z[t+1])
         self.act: dict[Tag, np.ndarray] = {}
         self.rew: dict[Tag, np.ndarray] = {}
         self.devices: dict[tuple[int, int], np.ndarray] = {}
@@ -113,6 +114,9 @@ class SlotJoiner:
             return
         tag, data = parsed
         store[tag] = data.reshape(shape)
+        if store is self.obs:
+            self.z[tag] = ph.similarity(ph.pairwise_sq_dist(store[tag][None, :, 0:2]),
+                                        self.params.reward.similarity_rho2)[0]
         run, episode, t = tag
         self._complete((run, episode, t))
         if store is self.obs:
@@ -131,12 +135,12 @@ class SlotJoiner:
             if self.digest is None:
                 return
             self.refused += 1
-            self.act.pop(tag), self.rew.pop(tag), self.obs.pop(tag)
+            for store in (self.act, self.rew, self.obs, self.z):
+                store.pop(tag)
             return
         o, o2 = self.obs[tag], self.obs[nxt]
         act, rew = self.act.pop(tag), self.rew.pop(tag)
-        rho2 = self.params.reward.similarity_rho2
-        z, z2 = (ph.similarity(ph.pairwise_sq_dist(x[None, :, 0:2]), rho2)[0] for x in (o, o2))
+        z, z2 = self.z[tag], self.z[nxt]
         last = t + 1 >= self.n_slots
         self.emit({'run': run, 'episode': episode, 'slot': t, 'obs': o, 'action': act[:, :3],
                    'reward': rew, 'next_obs': o2, 'z': z, 'next_z': z2, 'terminated': 0.0,
@@ -144,9 +148,10 @@ class SlotJoiner:
                    'device_xy': self.devices[(run, episode)]})
         key = (run, episode)
         self.returns[key] = self.returns.get(key, 0.0) + float(rew.mean())
-        del self.obs[tag]  # o[t+1] stays: it is the o of slot t + 1
+        del self.obs[tag], self.z[tag]  # o[t+1] stays: it is the o of slot t + 1
         if last:
             self.obs.pop(nxt, None)
+            self.z.pop(nxt, None)
             self.node.get_logger().info(
                 f'{self.sim + " " if self.sim else ""}episode {episode} of run {run} recorded: '
                 f'team return {self.returns.pop(key):.4f}, {self.node.writer.count} records '
@@ -155,7 +160,7 @@ class SlotJoiner:
 
     def _prune(self, run: int, episode: int, t: int) -> None:
         """Forget parts of slots that can no longer complete (older episodes, lost messages)."""
-        for store in (self.obs, self.act, self.rew):
+        for store in (self.obs, self.z, self.act, self.rew):
             for old in [k for k in store if k[0] == run and (k[1], k[2]) < (episode, t - 1)]:
                 del store[old]
             if len(store) > 4 * self.n_slots:  # an earlier world run's leftovers
