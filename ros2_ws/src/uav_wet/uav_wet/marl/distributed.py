@@ -356,9 +356,8 @@ class StreamTrainer:
         from uav_wet.marl.weights import encode_weights
 
         self.version += 1
-        config, arrays = self.lr.actor_message_parts()
-        data = encode_weights({**config, 'updates': self.updates}, arrays, self.version,
-                              self.run, self.explore)
+        config, arrays = self.lr.actor_message_parts(self.updates)
+        data = encode_weights(config, arrays, self.version, self.run, self.explore)
         write_json(self.out / VERSION_FILE,
                    {'run': self.run, 'version': self.version, 'updates': self.updates})
         if self.publish_cb is not None:

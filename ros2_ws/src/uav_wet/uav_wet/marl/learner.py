@@ -181,10 +181,11 @@ class Learner:
                      'updates': updates, 'training_time_s': round(train_s, 1), 'eval': ev,
                      'eval_seeds': [self.eval_seeds[0], self.eval_seeds[-1]]})
 
-    def actor_message_parts(self) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
-        """The policy config and the actor's arrays, as a broadcast carries them."""
+    def actor_message_parts(self, updates: int) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+        """The policy config (recording ``updates``) and the actor's arrays, as a broadcast
+        carries them."""
         from uav_wet.marl.policy import actor_arrays, policy_config
-        info = {**self.policy_info(), 'updates': None}
+        info = {**self.policy_info(), 'updates': updates}
         return policy_config(self.agent.actor, self.obs_config, info), \
             actor_arrays(self.agent.actor)
 
