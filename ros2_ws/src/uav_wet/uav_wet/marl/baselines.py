@@ -21,7 +21,7 @@ from uav_wet.params import Params
 from uav_wet.sim import physics as ph
 from uav_wet.sim.model import State
 
-BASELINES = ('random', 'hover', 'greedy')
+BASELINES = ('random', 'hover', 'greedy', 'planner')
 
 # Small HoE added to every score so that all-zero HoE (initial_hoe: 0 at t = 0) still ranks
 # devices by distance; negligible next to the H_i >= 1 of every unsatisfied device after t = 0.
@@ -382,6 +382,9 @@ _CLASSES = {'random': RandomPolicy, 'hover': HoverPolicy, 'greedy': GreedyPolicy
 def make_baseline(name: str, params: Params, seed: int = 0):
     """The baseline policy ``name`` (one of :data:`BASELINES`) for ``params``; ``seed`` drives
     the random policy's draws."""
+    if name == 'planner':  # its own module (it imports this one)
+        from uav_wet.marl.planner import PlannerPolicy
+        return PlannerPolicy(params, seed)
     if name not in _CLASSES:
         raise UserError(f'unknown baseline {name!r}; allowed: {", ".join(BASELINES)}')
     return _CLASSES[name](params, seed)

@@ -1,0 +1,79 @@
+"""Torch modules of the device-choice actor and its critics (training only; deployment runs
+:class:`uav_wet.marl.choice.ChoiceActor` in numpy on the same weights)."""
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+import torch
+from torch import nn
+
+from uav_wet.marl.choice import forward, network_shapes
+
+
+class ChoiceNet(nn.Module):
+    """One choice network (:func:`uav_wet.marl.choice.forward` on torch tensors).
+
+    ``out_per_token`` 2 gives the actor's option logits and the critics' per-option values
+    (WET off, on per target); 1 with ``pooled_head`` gives a state value from the pooled
+    embedding (the V-networks). Linear weights start as ``nn.Linear``'s (uniform
+    +-1/sqrt(fan_in)), the output layers 100x smaller so that the first policy is near uniform.
+    """
+
+    def __init__(self, hidden: int = 64, out_per_token: int = 2):
+        super().__init__()
+        self.hidden = hidden
+        self.out_per_token = out_per_token
+        self.shapes = network_shapes(hidden, out_per_token)
+        self.params = nn.ParameterDict()
+        for name, shape in self.shapes.items():
+            key = name.replace('.', '_')
+            if name.startswith('ln'):
+                value = torch.ones(shape) if name.endswith('.g') else torch.zeros(shape)
+            else:
+                fan_in = shape[0] if len(shape) == 2 else self._fan_in(name)
+                bound = 1.0 / math.sqrt(fan_in)
+                if name.startswith(('head2', 'loit2')):
+                    bound *= 0.01
+                value = torch.empty(shape).uniform_(-bound, bound)
+            self.params[key] = nn.Parameter(value)
+
+    def _fan_in(self, name: str) -> int:
+        return self.shapes[name.replace('.b', '.w')][0]
+
+    def weights(self) -> dict[str, torch.Tensor]:
+        return {name: self.params[name.replace('.', '_')] for name in self.shapes}
+
+    def forward(self, tok: torch.Tensor, ctx: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """(per-option outputs (..., K), pooled embedding (..., hidden))."""
+        return forward(self.weights(), tok, ctx, torch)
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        """Weights as float32 numpy arrays under their dotted names (policy files)."""
+        return {name: np.ascontiguousarray(p.detach().cpu().float().numpy())
+                for name, p in self.weights().items()}
+
+    def load_arrays(self, arrays: dict[str, Any]) -> None:
+        with torch.no_grad():
+            for name, p in self.weights().items():
+                p.copy_(torch.as_tensor(np.asarray(arrays[name]), dtype=p.dtype))
+
+
+class ValueHead(nn.Module):
+    """A state value from a choice network's pooled embedding and per-option outputs."""
+
+    def __init__(self, hidden: int = 64):
+        super().__init__()
+        self.body = ChoiceNet(hidden, 1)
+        self.fc = nn.Linear(2 * hidden, 1)
+
+    def forward(self, tok: torch.Tensor, ctx: torch.Tensor) -> torch.Tensor:
+        out, pooled = self.body(tok, ctx)
+        loiter = out[..., -1:]
+        best = out.max(dim=-1, keepdim=True).values
+        h = torch.cat([pooled, torch.relu(pooled)], dim=-1)
+        return (self.fc(h) + loiter + best).squeeze(-1)
+
+
+__all__ = ['ChoiceNet', 'ValueHead']
