@@ -12,11 +12,11 @@ import torch
 
 from uav_wet.errors import UserError
 from uav_wet.experience import ExperienceWriter
+from uav_wet.marl.config import Args
 from uav_wet.marl.distributed import StreamTrainer
 from uav_wet.marl.inference import env_action, normalised_action, NumpyActor
 from uav_wet.marl.networks import Actor, ObsConfig
 from uav_wet.marl.policy import actor_arrays, policy_config
-from uav_wet.marl.train import Args
 from uav_wet.marl.weights import decode_weights, encode_weights
 from uav_wet.params import load_params
 from uav_wet.sim import VecEnv

@@ -5,7 +5,8 @@ import pytest
 import torch
 
 from uav_wet.marl.buffer import ReplayBuffer
-from uav_wet.marl.magrl import bench_train, Magrl, MagrlConfig, METHODS, polyak_update
+from uav_wet.marl.config import Args
+from uav_wet.marl.magrl import bench_train, Magrl, METHODS, polyak_update
 from uav_wet.marl.networks import ObsConfig
 from uav_wet.params import Params
 from uav_wet.sim import VecEnv
@@ -34,8 +35,9 @@ def _filled_buffer(n_steps=30, n_envs=4, seed=0):
 
 def _learner(global_training=True, seed=0, **kw):
     torch.manual_seed(seed)
-    cfg = MagrlConfig(global_training=global_training, **{**TINY, **kw})
-    return Magrl(ObsConfig.from_params(P), cfg, P.scenario.max_speed)
+    cfg = Args(**{**TINY, **kw})
+    return Magrl(ObsConfig.from_params(P), cfg, P.scenario.max_speed,
+                 global_training=global_training)
 
 
 def test_buffer_shapes_wraparound_and_state_round_trip():
@@ -108,17 +110,17 @@ def test_act_shapes_and_ranges():
     learner = _learner()
     env = VecEnv(P, 6, seed=3)
     obs = env.reset()
-    action, norm = learner.act(obs, env.device_xy)
-    assert action.shape == (6, 2, 3) and norm.shape == (6, 2, 3)
+    action, norm, option = learner.act(obs, env.device_xy)
+    assert action.shape == (6, 2, 3) and norm.shape == (6, 2, 3) and option is None
     assert (action[..., 0] >= 0).all() and (action[..., 0] <= 20).all()
-    det1, _ = learner.act(obs, env.device_xy, deterministic=True)
-    det2, _ = learner.act(obs, env.device_xy, deterministic=True)
+    det1, _, _ = learner.act(obs, env.device_xy, deterministic=True)
+    det2, _, _ = learner.act(obs, env.device_xy, deterministic=True)
     np.testing.assert_array_equal(det1, det2)
 
 
 def test_loop_learner_matches_batched_shapes():
     torch.manual_seed(0)
-    cfg = MagrlConfig(**TINY)
+    cfg = Args(**TINY)
     loop = Magrl(ObsConfig.from_params(P), cfg, 20.0, batched=False)
     assert len(loop.locals) == 2
     stats = loop.update(_filled_buffer(10).sample(16))

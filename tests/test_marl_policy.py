@@ -7,7 +7,8 @@ import pytest
 import torch
 
 from uav_wet.errors import UserError
-from uav_wet.marl.magrl import Magrl, MagrlConfig
+from uav_wet.marl.config import Args
+from uav_wet.marl.magrl import Magrl
 from uav_wet.marl.networks import ObsConfig
 from uav_wet.marl.policy import load_actor, load_policy, save_policy
 from uav_wet.params import Params
@@ -21,8 +22,8 @@ P = Params()
 @pytest.fixture(scope='module')
 def saved(tmp_path_factory):
     torch.manual_seed(0)
-    learner = Magrl(ObsConfig.from_params(P), MagrlConfig(width=64, depth=4, att_dim=8,
-                                                          global_hidden=16), 20.0)
+    learner = Magrl(ObsConfig.from_params(P), Args(width=64, depth=4, att_dim=8,
+                                                   global_hidden=16), 20.0)
     folder = tmp_path_factory.mktemp('pol') / 'policy'
     save_policy(folder, learner.actor, learner.obs_config,
                 {'params_digest': P.digest(), 'method': 'magrl', 'seed': 0,
@@ -50,7 +51,7 @@ def test_save_load_same_action(saved, which):
     obs = env.reset()
     policy.reset(7)
     got = policy.act(obs, env.state)
-    want, _ = learner.act(obs, env.device_xy, deterministic=True)
+    want, _, _ = learner.act(obs, env.device_xy, deterministic=True)
     assert got.shape == (7, 2, 3) and got.dtype == np.float64
     np.testing.assert_allclose(got, want, rtol=1e-6, atol=1e-6)
     # The policy interface drives the environment.

@@ -6,8 +6,9 @@ import pytest
 import torch
 
 from uav_wet.errors import UserError
+from uav_wet.marl.config import Args
 from uav_wet.marl.learner import shaping_potential
-from uav_wet.marl.train import Args, train
+from uav_wet.marl.train import train
 from uav_wet.params import load_params
 
 ROOT = Path(__file__).resolve().parents[1]

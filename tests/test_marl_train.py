@@ -7,8 +7,10 @@ import torch
 
 from uav_wet.cli import build_parser
 from uav_wet.errors import UserError
+from uav_wet.marl.config import Args, args_from, args_with, field_help, load_recipe
 from uav_wet.marl.policy import load_policy
-from uav_wet.marl.train import Args, CSV_COLUMNS, field_help, train
+from uav_wet.marl.run import CSV_COLUMNS
+from uav_wet.marl.train import train
 from uav_wet.params import dump_params, Params
 
 torch.set_num_threads(1)
@@ -80,9 +82,36 @@ def test_every_field_has_help_and_a_flag():
     assert set(helps) == set(names)
     ns = build_parser().parse_args(['train', '--batch-size', '64', '--no-tensorboard',
                                     '--method', 'magrl-g', '--gamma', '0.9'])
-    assert ns.batch_size == 64 and ns.tensorboard is False and ns.method == 'magrl-g'
-    assert ns.gamma == 0.9 and ns.epsilon == 0.8 and ns.tau == 0.999
-    assert ns.buffer_size == 2 ** 17 and ns.lr == 2e-4 and ns.actor_lr == 3e-4
+    args = args_from(ns)
+    assert args.batch_size == 64 and args.tensorboard is False and args.method == 'magrl-g'
+    assert args.gamma == 0.9 and args.epsilon == 0.8 and args.tau == 0.999
+    assert args.buffer_size == 2 ** 17 and args.lr == 2e-4 and args.actor_lr == 3e-4
+
+
+def test_recipe_then_flags_then_set(tmp_path):
+    recipe = tmp_path / 'mine.yaml'
+    recipe.write_text('description: a test\nwidth: 32\ngamma: 0.5\nepisodes: 40\n'
+                      'critic_norm: true\n')
+    ns = build_parser().parse_args(['train', '--recipe', str(recipe), '--gamma', '0.7',
+                                    '--set', 'episodes=80', '--set', 'lr=1e-3'])
+    args = args_from(ns)
+    assert (args.width, args.gamma, args.episodes, args.lr) == (32, 0.7, 80, 1e-3)
+    assert args.critic_norm is True and args.recipe == 'mine' and args.depth == 4
+    for bad, word in (('--set=nope=1', 'unknown setting'), ('--set=width=wide', 'int'),
+                      ('--set=width', 'KEY=VALUE')):
+        with pytest.raises(UserError, match=word):
+            args_from(build_parser().parse_args(['train', bad]))
+    with pytest.raises(UserError, match='unknown recipe'):
+        args_from(build_parser().parse_args(['train', '--recipe', 'no-such-recipe']))
+    recipe.write_text('width: [1, 2]\n')
+    with pytest.raises(UserError, match='width must be int'):
+        load_recipe(str(recipe))
+
+
+@pytest.mark.parametrize('name', ['paper', 'smoke', 'choice', 'mlp_shaped'])
+def test_shipped_recipes_load(name):
+    args = args_with(name, out='x')
+    assert args.recipe == name and args.out == 'x'
 
 
 def test_bad_settings_are_user_errors(tmp_path, params_file):

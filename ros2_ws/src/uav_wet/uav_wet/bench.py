@@ -9,13 +9,13 @@ import argparse
 import importlib
 import json
 import os
-from pathlib import Path
 import platform
 import time
 
 import numpy as np
 
 from uav_wet.errors import UserError
+from uav_wet.paths import REPO
 
 HELP = 'Speed benchmarks (prints figures; JSON with --json).'
 
@@ -26,7 +26,6 @@ TARGETS = {
     'distributed': 'uav_wet.up:bench_distributed',
 }
 
-REPO = Path(__file__).resolve().parents[4]  # ros2_ws/src/uav_wet/uav_wet/bench.py
 
 
 def machine() -> dict:

@@ -66,7 +66,7 @@ def _median(values: np.ndarray) -> int | float:
 
 
 def evaluate(params: Params, policy: Any, episodes: int, seed: int,
-             record: bool = False) -> dict[str, Any]:
+             record: bool = False, returns: bool = False) -> dict[str, Any]:
     """Roll ``policy`` out for ``episodes`` episodes, episode k from seed ``seed`` + k.
 
     ``policy`` is a policy object (``reset(n_envs)``, ``act(obs, state)``), a baseline name or a
@@ -75,6 +75,8 @@ def evaluate(params: Params, policy: Any, episodes: int, seed: int,
     ``uav_xy`` (N, T+1, U, 2) m, ``uav_battery`` (N, T+1, U) W*s, ``device_battery`` (N, T+1, I)
     mW*s, ``harvested`` (N, T, I) mW*s, ``hoe`` (N, T+1, I), ``wet`` (N, T, U) 0/1, ``reward``
     and ``penalty`` (N, T, U), ``device_xy`` (N, I, 2) m (:func:`episode_record` slices one).
+    With ``returns`` the summary also holds ``return_mean``, the mean r_ac = (1/U) sum_t sum_u
+    r_u[t] of the paper's Fig. 2a (training's evaluations; not in the JSON of CONTRACTS.md).
     """
     if isinstance(episodes, bool) or not isinstance(episodes, (int, np.integer)) or episodes < 1:
         raise UserError(f'episodes must be an integer >= 1, got {episodes!r}')
@@ -131,6 +133,8 @@ def evaluate(params: Params, policy: Any, episodes: int, seed: int,
         'uav_battery_final_min': float(battery.min()),
         'battery_constraint_rate': float((battery >= e.uav_battery_min).all(axis=1).mean()),
     }
+    if returns:
+        summary['return_mean'] = float(info['episode_return'].mean())
     out: dict[str, Any] = {'episodes': rows, 'summary': summary}
     if record:
         arrays = {k: np.stack(v, axis=1) for k, v in rec.items()}

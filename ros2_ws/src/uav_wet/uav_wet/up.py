@@ -23,10 +23,11 @@ import time
 from typing import IO
 
 from uav_wet.errors import UserError
+from uav_wet.paths import REPO
 
 HELP = 'Start the ROS 2 system: world_sim, one uav_agent per UAV, central_controller.'
 
-REPO = Path(__file__).resolve().parents[4]  # ros2_ws/src/uav_wet/uav_wet/up.py
+
 INSTALL = REPO / 'ros2_ws' / 'install'
 EXECUTABLES = ('world_sim', 'uav_agent', 'central_controller')
 
@@ -82,12 +83,12 @@ def ros_literal(value: object) -> str:
 
 
 def parse_train_params(items: list[str]):
-    """:class:`uav_wet.marl.train.Args` from ``NAME:=VALUE`` items (``width:=64``; flag names
+    """:class:`uav_wet.marl.config.Args` from ``NAME:=VALUE`` items (``width:=64``; flag names
     with dashes work too), each value of its field's type; a clear error otherwise."""
     from dataclasses import fields as dc_fields
 
+    from uav_wet.marl.config import Args
     from uav_wet.marl.distributed import SET_BY_CONTROLLER
-    from uav_wet.marl.train import Args
 
     types = {f.name: str(f.type) for f in dc_fields(Args)}
     values: dict[str, object] = {}

@@ -16,7 +16,7 @@ publishes the actor every ``publish_every`` updates on ``training/actor``
 (std_msgs/UInt8MultiArray, latched: the safetensors bytes of :mod:`uav_wet.marl.weights`, with
 the version in the metadata) and the version alone on ``training/version`` (std_msgs/Int64,
 latched). Settings of the run are parameters ``train.<name>`` (every field of
-:class:`uav_wet.marl.train.Args`, e.g. ``train.width``); the run folder is ``out``. A restarted
+:class:`uav_wet.marl.config.Args`, e.g. ``train.width``); the run folder is ``out``. A restarted
 controller continues from ``out/checkpoint.pt``. The worlds must run the training reward
 (``reward.*`` overrides of ``train_xi0``/``train_xi2``/the -hoe methods): each publishes its
 parameter digest on ``world/params_digest``, and experience from a world with another digest is
@@ -170,10 +170,10 @@ class SlotJoiner:
 
 
 def train_args(node: Node, out: str) -> Any:
-    """An :class:`uav_wet.marl.train.Args` from parameters ``train.<field>`` (defaults as
+    """An :class:`uav_wet.marl.config.Args` from parameters ``train.<field>`` (defaults as
     ``uav-wet train``'s)."""
+    from uav_wet.marl.config import Args, field_help
     from uav_wet.marl.distributed import SET_BY_CONTROLLER
-    from uav_wet.marl.train import Args, field_help
 
     helps = field_help()
     values: dict[str, Any] = {}

@@ -25,9 +25,12 @@ class Batch(NamedTuple):
     terminated: torch.Tensor  # (B,) 1.0 where o[t+1] is terminal (never in this model)
     truncated: torch.Tensor  # (B,) 1.0 where the time limit ended the episode at t+1
     device_xy: torch.Tensor  # (B, I, 2) m
+    option: torch.Tensor  # (B, U) the choice actor's option of a[t] (-1: an mlp actor's action)
+    t: torch.Tensor  # (B,) slot index of o[t]
+    demo: torch.Tensor  # (B,) 1.0 where the sample comes from the demonstration buffer
 
 
-_FIELDS = Batch._fields
+_FIELDS = Batch._fields[:-1]  # stored; ``demo`` is set by the sampler
 
 
 class ReplayBuffer:
@@ -50,6 +53,8 @@ class ReplayBuffer:
             'terminated': np.zeros(capacity, f32),
             'truncated': np.zeros(capacity, f32),
             'device_xy': np.zeros((capacity, i, 2), f32),
+            'option': np.full((capacity, u), -1.0, f32),
+            't': np.zeros(capacity, f32),
         }
         self.pos = 0
         self.size = 0
@@ -60,12 +65,16 @@ class ReplayBuffer:
 
     def add(self, obs: np.ndarray, action: np.ndarray, reward: np.ndarray, next_obs: np.ndarray,
             z: np.ndarray, next_z: np.ndarray, terminated: np.ndarray, truncated: np.ndarray,
-            device_xy: np.ndarray) -> None:
-        """Store a batch of n transitions (one per environment), arrays with n first."""
+            device_xy: np.ndarray, option: np.ndarray | None = None,
+            t: np.ndarray | None = None) -> None:
+        """Store a batch of n transitions (one per environment), arrays with n first;
+        ``option`` (n, U) and the slot ``t`` (n,) where the learner needs them."""
         n = len(reward)
         idx = (self.pos + np.arange(n)) % self.capacity
+        option = np.full((n, self.data['option'].shape[1]), -1.0) if option is None else option
+        t = np.zeros(n) if t is None else t
         for name, value in zip(_FIELDS, (obs, action, reward, next_obs, z, next_z, terminated,
-                                         truncated, device_xy)):
+                                         truncated, device_xy, option, t)):
             self.data[name][idx] = value
         self.pos = int((self.pos + n) % self.capacity)
         self.size = int(min(self.size + n, self.capacity))
@@ -75,7 +84,8 @@ class ReplayBuffer:
         if self.size == 0:
             raise ValueError('cannot sample from an empty replay buffer')
         idx = self.rng.integers(0, self.size, batch_size)
-        return Batch(*(torch.from_numpy(self.data[name][idx]) for name in _FIELDS))
+        return Batch(*(torch.from_numpy(self.data[name][idx]) for name in _FIELDS),
+                     torch.zeros(batch_size))
 
     def state_dict(self) -> dict[str, Any]:
         """The filled part, position and sampler state, as tensors and plain values (a checkpoint
@@ -93,6 +103,8 @@ class ReplayBuffer:
             raise ValueError(f'replay capacity {state["capacity"]} in the checkpoint differs '
                              f'from {self.capacity}')
         for k, v in state['data'].items():
+            if k not in self.data:
+                raise ValueError(f'replay field {k} of the checkpoint is unknown')
             arr = v.numpy()
             if arr.shape[1:] != self.data[k].shape[1:]:
                 raise ValueError(f'replay field {k} has shape {arr.shape[1:]} in the checkpoint, '
@@ -103,4 +115,11 @@ class ReplayBuffer:
         self.rng.bit_generator.state = state['rng']
 
 
-__all__ = ['Batch', 'ReplayBuffer']
+def mixed(online: Batch, demo: Batch) -> Batch:
+    """One mini-batch of online and demonstration samples (RLPD's symmetric sampling), the
+    demonstration rows flagged in ``demo``."""
+    flags = torch.cat([torch.zeros(len(online.reward)), torch.ones(len(demo.reward))])
+    return Batch(*(torch.cat([a, b]) for a, b in zip(online[:-1], demo[:-1])), flags)
+
+
+__all__ = ['Batch', 'ReplayBuffer', 'mixed']

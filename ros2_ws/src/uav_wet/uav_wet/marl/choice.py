@@ -200,10 +200,13 @@ def choice_features(obs: np.ndarray, device_xy: np.ndarray, t: np.ndarray,
 
 
 # -- the network, in numpy or torch ---------------------------------------------------------------
-def network_shapes(hidden: int, out_per_token: int) -> dict[str, tuple[int, ...]]:
-    """Parameter names and shapes of one choice network (actor: 2 outputs per token)."""
+def network_shapes(hidden: int, out_per_token: int,
+                   norm: bool = False) -> dict[str, tuple[int, ...]]:
+    """Parameter names and shapes of one choice network (actor: 2 outputs per token);
+    ``norm`` adds LayerNorms after the device embedding and in the heads (RLPD's critics)."""
     h = hidden
-    return {
+    extra = {'ln0.g': (h,), 'ln0.b': (h,), 'ln2.g': (h,), 'ln2.b': (h,)} if norm else {}
+    return {**extra,
         'dev1.w': (DEVICE_FEATURES, h), 'dev1.b': (h,),
         'dev2.w': (h, h), 'dev2.b': (h,),
         'ctx.w': (CONTEXT_FEATURES, h), 'ctx.b': (h,),
@@ -217,17 +220,16 @@ def network_shapes(hidden: int, out_per_token: int) -> dict[str, tuple[int, ...]
 
 
 def _relu(x: Any, xp: Any) -> Any:
-    return xp.maximum(x, xp.zeros_like(x)) if xp is not np else np.maximum(x, 0.0)
+    return np.maximum(x, 0.0) if xp is np else xp.relu(x)
 
 
 def _layer_norm(x: Any, g: Any, b: Any, xp: Any) -> Any:
+    """LayerNorm over the last axis (biased variance, eps 1e-5, as torch's)."""
     if xp is np:
         mu = x.mean(axis=-1, keepdims=True)
         var = ((x - mu) ** 2).mean(axis=-1, keepdims=True)
-    else:
-        mu = x.mean(dim=-1, keepdim=True)
-        var = ((x - mu) ** 2).mean(dim=-1, keepdim=True)
-    return (x - mu) / xp.sqrt(var + 1e-5) * g + b
+        return (x - mu) / np.sqrt(var + 1e-5) * g + b
+    return xp.nn.functional.layer_norm(x, x.shape[-1:], g, b, 1e-5)
 
 
 def _softmax(x: Any, xp: Any) -> Any:
@@ -247,8 +249,11 @@ def forward(w: dict[str, Any], tok: Any, ctx: Any, xp: Any = np) -> tuple[Any, A
     (..., I, 19) and contexts ``ctx`` (..., 8). The outputs of device j come first (k per
     token), the loiter target's last; for the actor k = 2 (WET off, on) and the outputs are the
     option logits in the order o = 2 j + c."""
+    norm = 'ln0.g' in w
     e = _relu(tok @ w['dev1.w'] + w['dev1.b'], xp)
     e = e @ w['dev2.w'] + w['dev2.b']
+    if norm:
+        e = _layer_norm(e, w['ln0.g'], w['ln0.b'], xp)
     c = ctx @ w['ctx.w'] + w['ctx.b']
     h = _relu(e + c[..., None, :], xp)
     # One self-attention layer over the devices (single head), residual, layer norm.
@@ -256,7 +261,10 @@ def forward(w: dict[str, Any], tok: Any, ctx: Any, xp: Any = np) -> tuple[Any, A
     kt = k.swapaxes(-1, -2) if xp is np else k.transpose(-1, -2)
     a = _softmax((q @ kt) * (1.0 / math.sqrt(q.shape[-1])), xp)
     h = _layer_norm(h + (a @ v) @ w['att.o'], w['ln1.g'], w['ln1.b'], xp)
-    dev_out = _relu(h @ w['head1.w'] + w['head1.b'], xp) @ w['head2.w'] + w['head2.b']
+    z = h @ w['head1.w'] + w['head1.b']
+    if norm:
+        z = _layer_norm(z, w['ln2.g'], w['ln2.b'], xp)
+    dev_out = _relu(z, xp) @ w['head2.w'] + w['head2.b']
     pooled = _mean_tokens(h, xp)
     both = xp.concatenate([_relu(c, xp), pooled], -1) if xp is np else \
         xp.cat([_relu(c, xp), pooled], dim=-1)

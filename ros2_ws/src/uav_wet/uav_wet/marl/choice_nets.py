@@ -16,16 +16,16 @@ class ChoiceNet(nn.Module):
     """One choice network (:func:`uav_wet.marl.choice.forward` on torch tensors).
 
     ``out_per_token`` 2 gives the actor's option logits and the critics' per-option values
-    (WET off, on per target); 1 with ``pooled_head`` gives a state value from the pooled
-    embedding (the V-networks). Linear weights start as ``nn.Linear``'s (uniform
+    (WET off, on per target); 1 gives one value per target (the V-networks take their
+    maximum). Linear weights start as ``nn.Linear``'s (uniform
     +-1/sqrt(fan_in)), the output layers 100x smaller so that the first policy is near uniform.
     """
 
-    def __init__(self, hidden: int = 64, out_per_token: int = 2):
+    def __init__(self, hidden: int = 64, out_per_token: int = 2, norm: bool = False):
         super().__init__()
         self.hidden = hidden
         self.out_per_token = out_per_token
-        self.shapes = network_shapes(hidden, out_per_token)
+        self.shapes = network_shapes(hidden, out_per_token, norm)
         self.params = nn.ParameterDict()
         for name, shape in self.shapes.items():
             key = name.replace('.', '_')
@@ -60,20 +60,4 @@ class ChoiceNet(nn.Module):
                 p.copy_(torch.as_tensor(np.asarray(arrays[name]), dtype=p.dtype))
 
 
-class ValueHead(nn.Module):
-    """A state value from a choice network's pooled embedding and per-option outputs."""
-
-    def __init__(self, hidden: int = 64):
-        super().__init__()
-        self.body = ChoiceNet(hidden, 1)
-        self.fc = nn.Linear(2 * hidden, 1)
-
-    def forward(self, tok: torch.Tensor, ctx: torch.Tensor) -> torch.Tensor:
-        out, pooled = self.body(tok, ctx)
-        loiter = out[..., -1:]
-        best = out.max(dim=-1, keepdim=True).values
-        h = torch.cat([pooled, torch.relu(pooled)], dim=-1)
-        return (self.fc(h) + loiter + best).squeeze(-1)
-
-
-__all__ = ['ChoiceNet', 'ValueHead']
+__all__ = ['ChoiceNet']

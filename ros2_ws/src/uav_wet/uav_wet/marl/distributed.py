@@ -24,6 +24,11 @@ Differences, inherent in acting over a network: the agents act with weights up t
 ``publish_every`` updates old (train's collection uses the latest), and the world's episodes come
 one after the other instead of ``n_envs`` at once.
 
+The run folder, its rows, evaluation, ``best/``, ``policy/`` and checkpoints are those of
+:class:`uav_wet.marl.run.TrainingRun`, the same object ``uav-wet train`` feeds; demonstrations
+and DAgger rounds, where the settings ask for them, run here before the first broadcast (the
+agents wait for it).
+
 Persistence: ``checkpoint.pt`` (networks, optimiser, temperatures, replay buffer, generators,
 counters, the weight version) is written atomically every ``checkpoint_every_s`` seconds and at
 the end. It records how many records of the experience file it holds; a restarted trainer loads
@@ -34,10 +39,7 @@ the learner), so no committed experience is lost. The weight version is also wri
 from __future__ import annotations
 
 from collections.abc import Callable
-import csv
-from dataclasses import asdict
 import json
-import math
 import os
 from pathlib import Path
 import time
@@ -46,16 +48,13 @@ from typing import Any
 import numpy as np
 
 from uav_wet.errors import UserError
-from uav_wet.fileio import atomic_write, write_json
-from uav_wet.marl.inference import normalised_action
-from uav_wet.marl.learner import build_learner, RESUMABLE
+from uav_wet.fileio import write_json
+from uav_wet.marl.run import CHECKPOINT, PROGRESS, TrainingRun
 
-CHECKPOINT = 'checkpoint.pt'
-# Fields of train.Args the controller sets itself (its out folder; resumes by itself; no bar,
+# Fields of Args the controller sets itself (its out folder; resumes by itself; no bar,
 # no TensorBoard): not parameters of the node, not --train-param of uav-wet up.
 SET_BY_CONTROLLER = ('out', 'resume', 'progress', 'tensorboard')
 VERSION_FILE = 'version.json'
-PROGRESS = 'progress.csv'
 
 
 class _Episode:
@@ -70,7 +69,7 @@ class _Episode:
 
 
 class StreamTrainer:
-    """See the module docstring. ``args`` is an :class:`~uav_wet.marl.train.Args` (its ``out``
+    """See the module docstring. ``args`` is an :class:`~uav_wet.marl.config.Args` (its ``out``
     is the run folder); ``publish(data, version)`` sends a weight broadcast; ``params`` (a
     :class:`~uav_wet.params.Params`) replaces loading ``args.params``."""
 
@@ -78,9 +77,7 @@ class StreamTrainer:
                  publish: Callable[[bytes, int], None] | None = None, publish_every: int = 10,
                  checkpoint_every_s: float = 30.0, log: Callable[[str], None] = print,
                  command: str | None = None, params: Any = None):
-        import torch
-
-        from uav_wet.marl.train import _rewrite_csv, CSV_COLUMNS
+        from uav_wet.marl.imitation import collect_demonstrations, Dagger, run_dagger
 
         if publish_every < 1:
             raise UserError(f'publish_every must be >= 1 update, got {publish_every}')
@@ -92,103 +89,82 @@ class StreamTrainer:
         self.publish_every = int(publish_every)
         self.checkpoint_every_s = float(checkpoint_every_s)
         self.log = log
-        self.lr = build_learner(args, command, params)
-        self.columns = CSV_COLUMNS
+        self.run = TrainingRun(args, command, params, collector='ros2 experience stream',
+                               resume=None, checkpoint_rows=False, log=log)
+        self.lr = self.run.lr
         p = self.lr.params
         self.n_devices, self.n_slots = p.scenario.n_devices, p.scenario.n_slots
         self.threshold = p.energy.device_threshold
-        a = self.lr.agent.actor
-        self.action_map = (a.max_speed, a.heading_scale, a.speed_map)
-        self.n_iter = math.ceil(args.episodes / args.n_envs)
         self.experience_path = Path(experience_path)
-
-        # counters (all in the checkpoint)
-        self.global_step = 0  # transitions received
-        self.updates = 0
-        self.credit = 0.0
         self.version = 0
-        self.run = int.from_bytes(os.urandom(4), 'little') & 0x7FFFFFFF or 1
+        self.run_id = int.from_bytes(os.urandom(4), 'little') & 0x7FFFFFFF or 1
         self.records = 0  # experience-file records this learner holds
-        self.iteration = 0
-        self.time_before = 0.0
-        self.best_score: list[float] | None = None
-        self.last_eval: dict[str, float] | None = None
-        self.best_eval: dict[str, float] | None = None
-        self.done_episodes: list[dict[str, float]] = []  # finished, not yet in a row
         self.episodes: dict[tuple[int, int], _Episode] = {}
-        self.sums: dict[str, Any] = {}
-        self.n_stat = 0
-        self.finished = False
-        self.resumed = False
         self.replayed = 0
-        self.explore = 'uniform'
+        dagger = Dagger(self.lr) if args.dagger_iterations > 0 else None
 
-        self.out.mkdir(parents=True, exist_ok=True)
-        ckpt = self.out / CHECKPOINT
-        if ckpt.exists():
-            self._load(torch.load(ckpt, weights_only=True, map_location=self.lr.agent.device))
-            _rewrite_csv(self.out / PROGRESS, self.iteration)
-            self.resumed = True
-        else:
-            with (self.out / PROGRESS).open('w', newline='') as f:
-                csv.DictWriter(f, CSV_COLUMNS).writeheader()
+        def collector_state() -> dict[str, Any]:
+            return {'version': self.version, 'run': self.run_id, 'records': self.records,
+                    **(dagger.state() if dagger is not None else {})}
+
+        self.run.collector_state = collector_state
+        if self.run.resumed:
+            ex = self.run.extra
+            self.version, self.run_id, self.records = ex['version'], ex['run'], ex['records']
+            if dagger is not None:
+                dagger.load(ex)
         vfile = self.out / VERSION_FILE
         if vfile.exists():
             try:
                 v = json.loads(vfile.read_text())
-                if int(v.get('run', -1)) == self.run:
+                if int(v.get('run', -1)) == self.run_id:
                     self.version = max(self.version, int(v['version']))
             except (ValueError, KeyError, TypeError):
                 log(f'{vfile} unreadable; weight versions continue from the checkpoint')
-        (self.out / 'config.json').write_text(json.dumps(
-            {'args': asdict(args), 'command': command, 'collector': 'ros2 experience stream',
-             'params_digest': p.digest(), 'train_params_digest': self.lr.env_params.digest(),
-             'obs': self.lr.obs_config.to_dict()}, indent=2) + '\n')
+        if self.lr.demo_buffer is not None and len(self.lr.demo_buffer) == 0:
+            log(f'{collect_demonstrations(self.lr)} demonstration transitions stored')
+        if dagger is not None and not dagger.done:
+            run_dagger(self.run, dagger, lambda fig, row, _: log(
+                f'DAgger round {fig["round"]}: {fig["states"]} states, accuracy '
+                f'{fig["accuracy"]:.3f}'))
         self._replay_file()
-        self.t0 = time.perf_counter()
         self.last_ckpt = time.perf_counter()
         self.explore = 'actor' if self.learning else 'uniform'
         self.publish()
 
+    # -- the run's state, as the node reads it ---------------------------------------------------
+    @property
+    def finished(self) -> bool:
+        return self.run.finished
+
+    @property
+    def learning(self) -> bool:
+        return self.run.learning
+
+    @property
+    def resumed(self) -> bool:
+        return self.run.resumed
+
+    @property
+    def updates(self) -> int:
+        return self.run.updates
+
+    @property
+    def global_step(self) -> int:
+        return self.run.global_step
+
+    @property
+    def iteration(self) -> int:
+        return self.run.iteration
+
+    @property
+    def train_s(self) -> float:
+        return self.run.train_s
+
     # -- persistence ------------------------------------------------------------------------------
-    def _load(self, ck: dict[str, Any]) -> None:
-        import torch
-
-        old = ck['args']
-        diff = [k for k, v in asdict(self.args).items()
-                if k not in RESUMABLE and old.get(k) != v]
-        if diff:
-            raise UserError(f'{self.out / CHECKPOINT} was written with other settings: ' +
-                            ', '.join(f'{k} ({old.get(k)!r} vs {getattr(self.args, k)!r})'
-                                      for k in diff) + '; choose another out folder')
-        self.lr.agent.load_checkpoint_state(ck['agent'])
-        self.lr.buffer.load_state_dict(ck['buffer'])
-        self.lr.explore_rng.bit_generator.state = ck['explore_rng']
-        torch.set_rng_state(ck['torch_rng'])
-        p = ck['progress']
-        for k in ('global_step', 'updates', 'credit', 'version', 'run', 'records', 'iteration',
-                  'best_score', 'last_eval', 'best_eval', 'done_episodes'):
-            setattr(self, k, p[k])
-        self.time_before = p['time_s']
-
     def checkpoint(self) -> None:
         """Write ``checkpoint.pt`` atomically (the state as of the last record taken in)."""
-        import torch
-
-        state = {
-            'args': asdict(self.args),
-            'agent': self.lr.agent.checkpoint_state(),
-            'buffer': self.lr.buffer.state_dict(),
-            'explore_rng': self.lr.explore_rng.bit_generator.state,
-            'torch_rng': torch.get_rng_state(),
-            'progress': {'global_step': self.global_step, 'updates': self.updates,
-                         'credit': self.credit, 'version': self.version, 'run': self.run,
-                         'records': self.records, 'iteration': self.iteration,
-                         'time_s': self.train_s, 'best_score': self.best_score,
-                         'last_eval': self.last_eval, 'best_eval': self.best_eval,
-                         'done_episodes': self.done_episodes},
-        }
-        atomic_write(self.out / CHECKPOINT, lambda tmp: torch.save(state, tmp))
+        self.run.checkpoint()
         self.last_ckpt = time.perf_counter()
 
     def maybe_checkpoint(self) -> bool:
@@ -222,33 +198,23 @@ class StreamTrainer:
             self.log(f'took in {self.replayed} records of {self.experience_path} written after '
                      'the checkpoint')
 
-    @property
-    def train_s(self) -> float:
-        start = getattr(self, 't0', None)
-        return self.time_before + (time.perf_counter() - start if start is not None else 0.0)
-
-    @property
-    def learning(self) -> bool:
-        return self.global_step >= self.args.learning_starts
-
     # -- experience -------------------------------------------------------------------------------
     def add_records(self, recs: dict[str, np.ndarray]) -> None:
         """Take in n experience records (fields of :mod:`uav_wet.experience`, n first)."""
         n = len(recs['slot'])
         if n == 0:
             return
-        a_norm = normalised_action(recs['action'], *self.action_map)
         f32 = np.float32
-        self.lr.add(recs['obs'].astype(f32), a_norm.astype(f32), recs['reward'].astype(f32),
-                    recs['next_obs'].astype(f32), recs['z'].astype(f32),
-                    recs['next_z'].astype(f32), recs['terminated'].astype(f32),
-                    recs['truncated'].astype(f32), recs['device_xy'].astype(f32))
+        a_norm, option = self.lr.stored_action(recs['action'], recs['obs'], recs['device_xy'])
         was_learning = self.learning
+        self.run.add_stream(recs['obs'].astype(f32), a_norm.astype(f32),
+                            recs['reward'].astype(f32), recs['next_obs'].astype(f32),
+                            recs['z'].astype(f32), recs['next_z'].astype(f32),
+                            recs['terminated'].astype(f32), recs['truncated'].astype(f32),
+                            recs['device_xy'].astype(f32), option=option,
+                            t=recs['slot'].astype(f32))
+        self.records += n
         for j in range(n):
-            self.global_step += 1
-            self.records += 1
-            if self.learning and len(self.lr.buffer) >= self.args.batch_size:
-                self.credit += self.lr.updates_per_transition()
             self._episode_stats({k: v[j] for k, v in recs.items()})
         if self.learning and not was_learning:
             self.explore = 'actor'
@@ -273,83 +239,35 @@ class StreamTrainer:
         if r['truncated'] > 0 or t + 1 >= self.n_slots:
             del self.episodes[key]
             if not ep.partial:
-                self.done_episodes.append({
-                    'return': ep.ret, 'h_total': float(ep.hoe_sum[~sat].sum()),
-                    'hoe_area': float(ep.hoe_sum.sum()), 'all_satisfied': float(sat.all()),
-                    'uav_battery_min': float(nxt[:, 2 + 2 * i].min()),
-                    'slots': float(ep.all_sat if ep.all_sat >= 0 else self.n_slots + 1)})
-            if len(self.done_episodes) >= self.args.n_envs:
-                self._row()
+                for row in self.run.end_episodes([{
+                        'return': ep.ret, 'h_total': float(ep.hoe_sum[~sat].sum()),
+                        'hoe_area': float(ep.hoe_sum.sum()), 'all_satisfied': float(sat.all()),
+                        'uav_battery_min': float(nxt[:, 2 + 2 * i].min()),
+                        'slots': float(ep.all_sat if ep.all_sat >= 0 else self.n_slots + 1)}]):
+                    self._log_row(row)
         if len(self.episodes) > 64:  # episodes whose end never came (a world stopped)
             for k in list(self.episodes)[:len(self.episodes) - 32]:
                 del self.episodes[k]
 
-    def _row(self) -> None:
-        """One progress.csv row per n_envs finished episodes (train's iteration)."""
-        eps, self.done_episodes = self.done_episodes[:self.args.n_envs], \
-            self.done_episodes[self.args.n_envs:]
-        self.iteration += 1
-        mean = {k: float(np.mean([e[k] for e in eps])) for k in eps[0]}
-        row: dict[str, Any] = {
-            'iteration': self.iteration, 'episodes': self.iteration * self.args.n_envs,
-            'env_steps': self.global_step, 'updates': self.updates,
-            'time_s': round(self.train_s, 2), 'return': mean['return'],
-            'h_total': mean['h_total'], 'hoe_area': mean['hoe_area'],
-            'all_satisfied': mean['all_satisfied'],
-            'uav_battery_min': float(min(e['uav_battery_min'] for e in eps)),
-            'slots_to_all_satisfied': float(np.median([e['slots'] for e in eps])),
-        }
-        for k, v in self.sums.items():
-            row[k] = float(v) / max(self.n_stat, 1)
-        self.sums, self.n_stat = {}, 0
-        limit = self.args.max_minutes > 0 and self.train_s >= 60.0 * self.args.max_minutes
-        last = self.iteration >= self.n_iter or limit
-        a = self.args
-        if (a.eval_every > 0 and self.iteration % a.eval_every == 0) or last:
-            from uav_wet.marl.train import eval_score
-            self.last_eval = self.lr.evaluate()
-            row.update({f'eval_{k}': v for k, v in self.last_eval.items()})
-            score = eval_score(self.last_eval)
-            if self.best_score is None or score > self.best_score:
-                self.best_score, self.best_eval = score, self.last_eval
-                self._write_policy(self.out / 'best')
-        with (self.out / PROGRESS).open('a', newline='') as f:
-            csv.DictWriter(f, self.columns).writerow(row)
-        self.log(f'iteration {self.iteration}: {self.iteration * a.n_envs} episodes, '
-                 f'{self.updates} updates, return {row["return"]:.2f}, H_total '
+    def _log_row(self, row: dict[str, Any]) -> None:
+        ev = self.run.last_eval if 'eval_all_satisfied_rate' in row else None
+        self.log(f'iteration {row["iteration"]}: {row["episodes"]} episodes, '
+                 f'{row["updates"]} updates, return {row["return"]:.2f}, H_total '
                  f'{row["h_total"]:.0f}, all satisfied {row["all_satisfied"]:.2f}'
-                 + (f', eval all satisfied {self.last_eval["all_satisfied_rate"]:.2f}'
-                    if 'eval_all_satisfied_rate' in row else ''))
-        if (a.checkpoint_every > 0 and self.iteration % a.checkpoint_every == 0) or last:
-            self._write_policy(self.out / 'policy')
-        if last:
-            self.finished = True
-            self.checkpoint()
-
-    def _write_policy(self, folder: Path) -> None:
-        self.lr.write_policy(folder, self.iteration, self.iteration * self.args.n_envs,
-                             self.updates, self.train_s, self.last_eval)
+                 + (f', eval all satisfied {ev["all_satisfied_rate"]:.2f}' if ev else ''))
 
     # -- learning ---------------------------------------------------------------------------------
     def owed(self) -> int:
         """Updates the experience so far asks for and that are not done yet."""
-        return int(self.credit) if not self.finished else 0
+        return self.run.owed()
 
     def work(self, max_updates: int = 1) -> int:
-        """Up to ``max_updates`` owed updates (each ``agent.update(buffer.sample(batch))``, as in
+        """Up to ``max_updates`` owed updates (each ``agent.update`` of a sampled batch, as in
         train); broadcasts every ``publish_every`` updates. Returns how many it made."""
-        k = 0
-        while k < max_updates and self.credit >= 1.0 and not self.finished:
-            st = self.lr.agent.update(self.lr.buffer.sample(self.args.batch_size))
-            self.credit -= 1.0
-            self.updates += 1
-            self.n_stat += 1
-            k += 1
-            for name, v in st.items():
-                self.sums[name] = self.sums[name] + v if name in self.sums else v
-            if self.updates % self.publish_every == 0:
+        def after(updates: int) -> None:
+            if updates % self.publish_every == 0:
                 self.publish()
-        return k
+        return self.run.learn(max_updates, after)
 
     def publish(self) -> None:
         """Broadcast the current actor as the next version (and record the version)."""
@@ -357,24 +275,25 @@ class StreamTrainer:
 
         self.version += 1
         config, arrays = self.lr.actor_message_parts(self.updates)
-        data = encode_weights(config, arrays, self.version, self.run, self.explore)
+        data = encode_weights(config, arrays, self.version, self.run_id, self.explore)
         write_json(self.out / VERSION_FILE,
-                   {'run': self.run, 'version': self.version, 'updates': self.updates})
+                   {'run': self.run_id, 'version': self.version, 'updates': self.updates})
         if self.publish_cb is not None:
             self.publish_cb(data, self.version)
 
     def stats(self) -> dict[str, Any]:
         return {'transitions': self.global_step, 'records': self.records,
                 'updates': self.updates, 'owed_updates': self.owed(), 'version': self.version,
-                'run': self.run, 'iteration': self.iteration, 'buffer': len(self.lr.buffer),
+                'run': self.run_id, 'iteration': self.iteration, 'buffer': len(self.lr.buffer),
                 'resumed': self.resumed, 'replayed_records': self.replayed,
                 'explore': self.explore, 'finished': self.finished,
                 'train_s': round(self.train_s, 2)}
 
     def close(self) -> None:
         """The last checkpoint and policy/ (also after a SIGINT)."""
-        self._write_policy(self.out / 'policy')
+        self.run.write_policy(self.out / 'policy')
         self.checkpoint()
+        self.run.close()
 
 
 __all__ = ['CHECKPOINT', 'PROGRESS', 'SET_BY_CONTROLLER', 'StreamTrainer', 'VERSION_FILE']

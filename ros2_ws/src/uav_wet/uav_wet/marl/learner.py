@@ -1,14 +1,14 @@
 """The learner of a training run, shared by ``uav-wet train`` and the ROS 2 central controller.
 
-:func:`build_learner` checks an :class:`~uav_wet.marl.train.Args` and builds, in one fixed
+:func:`build_learner` checks an :class:`~uav_wet.marl.config.Args` and builds, in one fixed
 order (so a seed gives the same networks everywhere), the scenario parameters (the evaluation
-ones and the training-reward ones), the actor input, the :class:`~uav_wet.marl.magrl.Magrl`
-networks with their update, the replay buffer and the exploration generator. Both collectors
-(VecEnv in :func:`uav_wet.marl.train.train`, the ROS 2 experience stream in
-:mod:`uav_wet_ros.central_controller`) then run the same arithmetic: :meth:`Learner.add`
-(training reward with the optional shaping, into the buffer), :meth:`Learner.owed` (how many
-updates the experience so far asks for) and ``agent.update(buffer.sample(batch_size))``,
-:meth:`Learner.evaluate` and :meth:`Learner.write_policy`.
+ones and the training-reward ones), the actor's agent (:class:`~uav_wet.marl.magrl.Magrl` for
+the paper's mlp actor, :class:`~uav_wet.marl.choice_learner.ChoiceMagrl` for the choice
+actor) with its update, the replay buffer, the exploration generator and, with
+``demo_episodes``, a buffer of the demonstrator's episodes (RLPD). Both collectors (VecEnv in
+:func:`uav_wet.marl.train.train`, the ROS 2 experience stream in
+:mod:`uav_wet.marl.distributed`) then run the same arithmetic through
+:class:`uav_wet.marl.run.TrainingRun`.
 """
 from __future__ import annotations
 
@@ -20,16 +20,16 @@ from typing import Any, TYPE_CHECKING
 import numpy as np
 
 from uav_wet.errors import UserError
+from uav_wet.marl.config import RESUMABLE
 
 if TYPE_CHECKING:
-    from uav_wet.marl.buffer import ReplayBuffer
-    from uav_wet.marl.magrl import Magrl, Method
-    from uav_wet.marl.networks import ObsConfig
-    from uav_wet.marl.train import Args
+    from uav_wet.marl.buffer import Batch, ReplayBuffer
+    from uav_wet.marl.config import Args
+    from uav_wet.marl.magrl import Method
     from uav_wet.params import Params
 
-# Settings that may change when a run is resumed (they do not alter what is computed).
-RESUMABLE = {'episodes', 'resume', 'max_minutes', 'progress', 'tensorboard', 'threads', 'out'}
+ACTORS = ('mlp', 'choice')
+DEMONSTRATORS = ('planner', 'greedy')
 
 
 def check_args(args: Args) -> None:
@@ -41,6 +41,17 @@ def check_args(args: Args) -> None:
         raise UserError(f'unknown method {args.method!r}; allowed: {", ".join(METHODS)}')
     if args.obs_mode not in OBS_MODES:
         raise UserError(f'unknown obs_mode {args.obs_mode!r}; allowed: {", ".join(OBS_MODES)}')
+    if args.actor not in ACTORS:
+        raise UserError(f'unknown actor {args.actor!r}; allowed: {", ".join(ACTORS)}')
+    if args.demonstrator not in DEMONSTRATORS:
+        raise UserError(f'unknown demonstrator {args.demonstrator!r}; allowed: '
+                        f'{", ".join(DEMONSTRATORS)}')
+    if args.actor == 'choice' and args.demonstrator != 'planner' and \
+            (args.dagger_iterations > 0 or args.demo_episodes > 0):
+        raise UserError("the choice actor learns from the planner's options: --demonstrator "
+                        "planner (greedy's actions are not options)")
+    if args.actor == 'mlp' and args.dagger_iterations > 0:
+        raise UserError('--dagger-iterations needs --actor choice (DAgger labels options)')
     if args.shaping_k < 0 or args.shaping_charge < 0:
         raise UserError(f'--shaping-k and --shaping-charge must be >= 0, got {args.shaping_k} and '
                         f'{args.shaping_charge}')
@@ -51,16 +62,45 @@ def check_args(args: Args) -> None:
         raise UserError(f'unknown speed_map {args.speed_map!r}; allowed: '
                         f'{", ".join(SPEED_MAPS)}')
     for name in ('episodes', 'n_envs', 'batch_size', 'buffer_size', 'width', 'depth',
-                 'att_dim', 'global_hidden', 'eval_episodes'):
+                 'att_dim', 'global_hidden', 'eval_episodes', 'choice_hidden', 'dagger_envs',
+                 'dagger_batch'):
         if getattr(args, name) < 1:
             raise UserError(f'--{name.replace("_", "-")} must be >= 1, got '
+                            f'{getattr(args, name)}')
+    for name in ('demo_episodes', 'dagger_iterations', 'dagger_updates'):
+        if getattr(args, name) < 0:
+            raise UserError(f'--{name.replace("_", "-")} must be >= 0, got '
                             f'{getattr(args, name)}')
     if not 0.0 < args.epsilon <= 1.0:
         raise UserError(f'--epsilon must be in (0, 1], got {args.epsilon}')
     if not 0.0 <= args.tau < 1.0:
         raise UserError(f'--tau must be in [0, 1), got {args.tau}')
+    if not 0.0 <= args.demo_ratio < 1.0:
+        raise UserError(f'--demo-ratio must be in [0, 1), got {args.demo_ratio}')
+    if not 0.0 <= args.choice_entropy < 1.0:
+        raise UserError(f'--choice-entropy must be in [0, 1), got {args.choice_entropy}')
+    if args.bc_weight < 0 or not math.isfinite(args.bc_weight):
+        raise UserError(f'--bc-weight must be a number >= 0, got {args.bc_weight}')
     if args.updates_per_step < 0 or not math.isfinite(args.updates_per_step):
         raise UserError(f'--updates-per-step must be a number >= 0, got {args.updates_per_step}')
+    device_counts(args)
+
+
+def device_counts(args: Args) -> list[int]:
+    """The extra device counts of ``--device-counts`` (checked)."""
+    if not args.device_counts.strip():
+        return []
+    try:
+        counts = [int(v) for v in args.device_counts.split(',') if v.strip()]
+    except ValueError:
+        raise UserError(f'--device-counts must be comma-separated integers, got '
+                        f'{args.device_counts!r}') from None
+    if any(c < 1 for c in counts):
+        raise UserError(f'--device-counts must be >= 1 each, got {args.device_counts!r}')
+    if counts and args.actor != 'choice':
+        raise UserError('--device-counts needs --actor choice (only it serves any number of '
+                        'devices)')
+    return counts
 
 
 def training_params(params: Params, args: Args, method: Method) -> Params:
@@ -87,7 +127,7 @@ def shaping_potential(obs: np.ndarray, device_xy: np.ndarray, params: Any, k: fl
     paper's reward unchanged; the evaluation reward and statistics are never shaped.
     """
     s = params.scenario
-    n_dev, thr = s.n_devices, params.energy.device_threshold
+    n_dev, thr = (obs.shape[-1] - 3) // 2, params.energy.device_threshold
     b = obs[:, 0, 2 + n_dev:2 + 2 * n_dev]  # (n, I) device batteries, the same for every UAV
     unsat = b < thr
     deficit = np.clip(1.0 - b / thr, 0.0, 1.0).sum(axis=-1)[:, None]
@@ -99,20 +139,22 @@ def shaping_potential(obs: np.ndarray, device_xy: np.ndarray, params: Any, k: fl
 
 @dataclass
 class Learner:
-    """Everything of a training run but its collector (see the module docstring)."""
+    """Everything of a training run but its collector and its run folder."""
 
     args: Args
     method: Method
     params: Params  # the scenario as given: evaluation, policy files
     env_params: Params  # the training reward's (what the collector's environments must use)
     eval_params: Params  # params, or its use_hoe = false form for the -hoe methods
-    obs_config: ObsConfig
-    agent: Magrl
+    obs_config: Any  # ObsConfig (mlp actor) or ChoiceConfig (choice actor)
+    agent: Any  # Magrl or ChoiceMagrl
     buffer: ReplayBuffer
     explore_rng: np.random.Generator
     env_seed: int  # seed of train()'s VecEnv
     eval_seeds: list[int]
     command: str | None = None
+    demo_buffer: ReplayBuffer | None = None
+    demo_seed: int = 0  # seed of the demonstrator's episodes
 
     # -- experience ------------------------------------------------------------------------------
     @property
@@ -138,22 +180,53 @@ class Learner:
 
     def add(self, obs: np.ndarray, a_norm: np.ndarray, reward: np.ndarray,
             next_obs: np.ndarray, z: np.ndarray, next_z: np.ndarray, terminated: np.ndarray,
-            truncated: np.ndarray, device_xy: np.ndarray) -> None:
-        """Store n transitions (n first), the reward shaped here when shaping is on (the
-        potentials from the stored states, as :func:`uav_wet.marl.train.train` computes them)."""
-        if self.shaping:
+            truncated: np.ndarray, device_xy: np.ndarray, option: np.ndarray | None = None,
+            t: np.ndarray | None = None, buffer: ReplayBuffer | None = None,
+            shaped: bool = False) -> None:
+        """Store n transitions (n first) in the replay buffer (or ``buffer``), the reward
+        shaped here when shaping is on and it is not ``shaped`` already (the potentials from the
+        stored states, as :func:`uav_wet.marl.train.train` computes them)."""
+        if self.shaping and not shaped:
             reward = self.shaped(reward, self.potential(obs, device_xy),
                                  self.potential(next_obs, device_xy))
-        self.buffer.add(obs, a_norm, reward, next_obs, z, next_z, terminated, truncated,
-                        device_xy)
+        (self.buffer if buffer is None else buffer).add(
+            obs, a_norm, reward, next_obs, z, next_z, terminated, truncated, device_xy, option, t)
 
-    def uniform_action(self, n: int) -> tuple[np.ndarray, np.ndarray]:
-        """Warm-up actions (before ``learning_starts``): uniform normalised ones and their
-        environment form, ``(env (n, U, 3), normalised (n, U, 3))``."""
+    def sample(self) -> Batch:
+        """A mini-batch: online samples, and with a demonstration buffer ``demo_ratio`` of it
+        from there (RLPD's symmetric sampling at 0.5)."""
+        from uav_wet.marl.buffer import mixed
+
+        b = self.args.batch_size
+        if self.demo_buffer is None or len(self.demo_buffer) == 0:
+            return self.buffer.sample(b)
+        k = int(round(b * self.args.demo_ratio))
+        return mixed(self.buffer.sample(b - k), self.demo_buffer.sample(k))
+
+    def uniform_action(self, obs: np.ndarray,
+                       device_xy: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+        """Warm-up actions (before ``learning_starts``) for n environments: ``(env (n, U, 3),
+        normalised (n, U, 3), option (n, U) or None)``; uniform normalised actions for the mlp
+        actor, uniform options for the choice actor."""
+        if self.args.actor == 'choice':
+            return self.agent.uniform_options(self.explore_rng, obs, device_xy)
         import torch
 
+        n = np.asarray(obs).shape[0]
         a_norm = self.explore_rng.uniform(-1.0, 1.0, (n, self.obs_config.n_uavs, 3))
-        return self.agent.actor.to_env(torch.from_numpy(a_norm)).numpy(), a_norm
+        return self.agent.actor.to_env(torch.from_numpy(a_norm)).numpy(), a_norm, None
+
+    def stored_action(self, env_action: np.ndarray, obs: np.ndarray,
+                      device_xy: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
+        """``(normalised action, option or None)`` to store for environment actions a world
+        applied (the ROS 2 stream): the mlp actor's inverse action map, or for the choice actor
+        the option whose action it is (the nearest one, for a substituted safe action)."""
+        if self.args.actor == 'choice':
+            from uav_wet.marl.choice_learner import nearest_option
+            return nearest_option(env_action, obs, device_xy, self.obs_config)
+        from uav_wet.marl.inference import normalised_action
+        a = self.agent.actor
+        return normalised_action(env_action, a.max_speed, a.heading_scale, a.speed_map), None
 
     def updates_per_transition(self) -> float:
         """``uav-wet train`` makes ``updates_per_step`` updates per vector step of ``n_envs``
@@ -161,33 +234,49 @@ class Learner:
         return self.args.updates_per_step / self.args.n_envs
 
     # -- evaluation and policy files -------------------------------------------------------------
+    def deployed_policy(self) -> Any:
+        """The current actor as ``uav-wet evaluate`` and the ROS 2 agents run it (numpy)."""
+        from uav_wet.marl.policy import agent_policy_config, deployed_actor, MagrlPolicy
+
+        config = agent_policy_config(self.agent, self.params, self.policy_info())
+        return MagrlPolicy(deployed_actor(config, self.agent.policy_arrays(), 'learner'))
+
     def evaluate(self) -> dict[str, float]:
-        """Deterministic evaluation on the run's evaluation seeds (``evaluate_agent``)."""
-        from uav_wet.marl.train import evaluate_agent
-        return evaluate_agent(self.agent, self.eval_params, self.eval_seeds)
+        """Deterministic evaluation of the deployed actor on the run's evaluation seeds, by
+        :func:`uav_wet.evaluate.evaluate` (the one evaluator)."""
+        from uav_wet.evaluate import evaluate
+
+        summary = evaluate(self.eval_params, self.deployed_policy(), len(self.eval_seeds),
+                           self.eval_seeds[0], returns=True)['summary']
+        return {k: float(summary[k]) for k in EVAL_KEYS}
 
     def policy_info(self) -> dict[str, Any]:
         a = self.args
         return {'params_digest': self.params.digest(),
                 'train_params_digest': self.env_params.digest(), 'method': a.method,
-                'seed': a.seed, 'command': self.command, 'params_file': a.params,
+                'recipe': a.recipe, 'seed': a.seed, 'command': self.command,
+                'params_file': a.params,
                 'hyperparameters': {k: v for k, v in asdict(a).items() if k not in RESUMABLE}}
 
     def write_policy(self, folder: Path, iteration: int, episodes: int, updates: int,
                      train_s: float, ev: dict[str, float] | None) -> None:
-        from uav_wet.marl.policy import save_policy
-        save_policy(folder, self.agent.actor, self.obs_config,
-                    {**self.policy_info(), 'iterations': iteration, 'episodes': episodes,
-                     'updates': updates, 'training_time_s': round(train_s, 1), 'eval': ev,
-                     'eval_seeds': [self.eval_seeds[0], self.eval_seeds[-1]]})
+        from uav_wet.marl.policy import save_agent_policy
+        save_agent_policy(folder, self.agent, self.params,
+                          {**self.policy_info(), 'iterations': iteration, 'episodes': episodes,
+                           'updates': updates, 'training_time_s': round(train_s, 1), 'eval': ev,
+                           'eval_seeds': [self.eval_seeds[0], self.eval_seeds[-1]]})
 
     def actor_message_parts(self, updates: int) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
         """The policy config (recording ``updates``) and the actor's arrays, as a broadcast
         carries them."""
-        from uav_wet.marl.policy import actor_arrays, policy_config
+        from uav_wet.marl.policy import agent_policy_config
         info = {**self.policy_info(), 'updates': updates}
-        return policy_config(self.agent.actor, self.obs_config, info), \
-            actor_arrays(self.agent.actor)
+        return agent_policy_config(self.agent, self.params, info), self.agent.policy_arrays()
+
+
+# The evaluation figures of progress.csv (eval_<key>) and of policy files.
+EVAL_KEYS = ('all_satisfied_rate', 'battery_constraint_rate', 'h_total_mean', 'hoe_area_mean',
+             'return_mean', 'slots_to_all_satisfied_median', 'uav_battery_final_min')
 
 
 def build_learner(args: Args, command: str | None = None,
@@ -195,11 +284,11 @@ def build_learner(args: Args, command: str | None = None,
     """Check ``args`` and build the learner (seeded by ``args.seed``; see the module
     docstring) for the scenario ``params``, by default the file ``args.params``. The fixed
     order: torch's seed, the networks, the buffer, the exploration generator; the collector's
-    environment seed is spawned alongside."""
+    environment seed and the demonstrations' seed are spawned alongside."""
     import torch
 
     from uav_wet.marl.buffer import ReplayBuffer
-    from uav_wet.marl.magrl import Magrl, MagrlConfig, METHODS
+    from uav_wet.marl.magrl import Magrl, METHODS
     from uav_wet.marl.networks import ObsConfig
     from uav_wet.params import load_params
 
@@ -214,24 +303,51 @@ def build_learner(args: Args, command: str | None = None,
     eval_params = params if method.use_hoe else params.replace(reward={'use_hoe': False})
     s = params.scenario
 
-    seeds = np.random.SeedSequence(args.seed).spawn(3)
+    seeds = np.random.SeedSequence(args.seed).spawn(4)
     torch.manual_seed(args.seed)
-    obs_cfg = ObsConfig.from_params(params, args.obs_mode, args.near_scale)
-    mcfg = MagrlConfig(gamma=args.gamma, epsilon=args.epsilon, tau=args.tau, lr=args.lr,
-                       actor_lr=args.actor_lr, alpha_lr=args.alpha_lr,
-                       init_alpha=args.init_alpha, target_entropy=args.target_entropy,
-                       width=args.width, depth=args.depth, att_dim=args.att_dim,
-                       global_hidden=args.global_hidden, global_training=method.global_training,
-                       heading_scale=args.heading_scale, speed_map=args.speed_map)
-    agent = Magrl(obs_cfg, mcfg, s.max_speed, args.device)
+    if args.actor == 'choice':
+        from uav_wet.marl.choice import ChoiceConfig
+        from uav_wet.marl.choice_learner import ChoiceMagrl
+        obs_cfg: Any = ChoiceConfig.from_params(params)
+        agent: Any = ChoiceMagrl(obs_cfg, args, method.global_training, args.device)
+    else:
+        obs_cfg = ObsConfig.from_params(params, args.obs_mode, args.near_scale)
+        agent = Magrl(obs_cfg, args, s.max_speed, args.device,
+                      global_training=method.global_training)
     buffer = ReplayBuffer(args.buffer_size, s.n_uavs, s.n_devices,
                           seed=int(seeds[0].generate_state(1)[0]))
     explore_rng = np.random.default_rng(seeds[1])
     env_seed = int(seeds[2].generate_state(1)[0])
     eval_seeds = list(range(args.eval_seed, args.eval_seed + args.eval_episodes))
-    return Learner(args, method, params, env_params, eval_params, obs_cfg, agent, buffer,
-                   explore_rng, env_seed, eval_seeds, command)
+    demo_seed = int(seeds[3].generate_state(1)[0])
+    demo_buffer = None
+    if args.demo_episodes > 0:
+        demo_buffer = ReplayBuffer(max(args.demo_episodes * s.n_slots, 1), s.n_uavs, s.n_devices,
+                                   seed=demo_seed)
+    lr = Learner(args, method, params, env_params, eval_params, obs_cfg, agent, buffer,
+                 explore_rng, env_seed, eval_seeds, command, demo_buffer, demo_seed)
+    if args.init_policy:
+        init_actor(lr, args.init_policy)
+    return lr
 
 
-__all__ = ['Learner', 'RESUMABLE', 'build_learner', 'check_args', 'shaping_potential',
-           'training_params']
+def init_actor(lr: Learner, path: str) -> None:
+    """Load the actor of the policy at ``path`` into the learner (same kind and sizes)."""
+    from uav_wet.marl.inference import read_policy
+    from uav_wet.marl.policy import actor_kind
+
+    config, arrays, _ = read_policy(path)
+    if actor_kind(config) != lr.args.actor:
+        raise UserError(f'--init-policy {path!r} holds a {actor_kind(config)} actor, this run '
+                        f'trains a {lr.args.actor} actor')
+    want = lr.agent.policy_arrays()
+    bad = [k for k in want if k not in arrays or tuple(arrays[k].shape) != want[k].shape]
+    bad += [k for k in arrays if k not in want]
+    if bad:
+        raise UserError(f"--init-policy {path!r}: its actor does not have this run's sizes "
+                        f'({", ".join(sorted(bad)[:4])} differ)')
+    lr.agent.load_actor_arrays(arrays)
+
+
+__all__ = ['ACTORS', 'DEMONSTRATORS', 'EVAL_KEYS', 'Learner', 'build_learner', 'check_args',
+           'device_counts', 'init_actor', 'shaping_potential', 'training_params']

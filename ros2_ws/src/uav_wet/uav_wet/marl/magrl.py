@@ -17,7 +17,8 @@ Central controller:
   Q_G  -> r_team + gamma V_G1(o'),  r_team = mean_u r_u (MODEL.md)                           (19)
   V_G1 <- tau V_G1 + (1 - tau) V_G0
 
-Choices where the paper is silent, each a :class:`MagrlConfig` field: Q_G in (15) is evaluated
+Choices where the paper is silent (the settings are those of
+:class:`uav_wet.marl.config.Args`): Q_G in (15) is evaluated
 at the stored joint action (o_k, a_k) of the same sample; the expectations over a' use one
 reparameterised sample of every actor; the targets bootstrap through truncation (the time limit)
 and stop only at termination (never, in this model). All losses of one step are formed from the
@@ -66,27 +67,6 @@ METHODS = {
 }
 
 
-@dataclass(frozen=True)
-class MagrlConfig:
-    """Hyperparameters of the update (paper values where it gives them)."""
-
-    gamma: float = 0.985  # discount (paper Table II)
-    epsilon: float = 0.8  # weight of the local target in y_Lj (paper Table II); 1 without Q_G
-    tau: float = 0.999  # soft-update weight of the old target (paper Table II, as printed)
-    lr: float = 2e-4  # critics' learning rate (paper Sec. V)
-    actor_lr: float = 3e-4  # Actor_L's learning rate (paper Sec. V)
-    alpha_lr: float = 2e-4  # temperature's learning rate (paper Table II)
-    init_alpha: float = 0.05  # initial temperature (paper silent)
-    target_entropy: float = -3.0  # -dim(A) (MODEL.md)
-    width: int = 256  # local networks' hidden width (paper Sec. V)
-    depth: int = 4  # local networks' linear layers (paper: 4 layers)
-    att_dim: int = 64  # width of o~, the attention block's value dimension (paper silent)
-    global_hidden: int = 256  # global networks' hidden FC width (paper silent)
-    global_training: bool = True  # false: magrl-g / magrl-hoe-g (eps forced to 1)
-    heading_scale: float = 1.0  # actor heading = wrap(k pi a) (networks.Actor; paper: k = 1)
-    speed_map: str = 'affine'  # actor speed map, 'affine' or 'relu' (networks.Actor)
-
-
 class LocalNets(nn.Module):
     """The five local networks and the temperature of ``n`` UAVs, stacked."""
 
@@ -120,6 +100,26 @@ def polyak_update(target: list[torch.Tensor], online: list[torch.Tensor], tau: f
     torch._foreach_lerp_(target, online, 1.0 - tau)
 
 
+def global_losses(vg: torch.Tensor, vg_target: torch.Tensor, qg_sa: torch.Tensor,
+                  qg_target: torch.Tensor, losses: list[torch.Tensor],
+                  stats: dict[str, torch.Tensor]) -> None:
+    """The central controller's losses, eqs. (18) and (19), appended to ``losses``."""
+    vg_loss = 0.5 * (vg - vg_target).pow(2).mean()
+    qg_loss = 0.5 * (qg_sa - qg_target).pow(2).mean()
+    losses += [vg_loss, qg_loss]
+    stats['vg_loss'] = vg_loss.detach()
+    stats['qg_loss'] = qg_loss.detach()
+
+
+def gradient_step(optimizer: torch.optim.Optimizer, losses: list[torch.Tensor],
+                  targets: list[torch.Tensor], online: list[torch.Tensor], tau: float) -> None:
+    """One backward pass over the summed losses, the optimiser step and the soft updates."""
+    optimizer.zero_grad(set_to_none=True)
+    torch.stack(losses).sum().backward()
+    optimizer.step()
+    polyak_update(targets, online, tau)
+
+
 class Magrl(nn.Module):
     """All networks of MAGRL for one scenario, their optimiser and the update of Algorithm 1.
 
@@ -128,12 +128,20 @@ class Magrl(nn.Module):
     same networks and losses; only for the speed benchmark).
     """
 
-    def __init__(self, obs_config: ObsConfig, config: MagrlConfig, max_speed: float,
-                 device: str | torch.device = 'cpu', batched: bool = True):
+    kind = 'mlp'
+
+    def __init__(self, obs_config: ObsConfig, config: Any, max_speed: float,
+                 device: str | torch.device = 'cpu', batched: bool = True,
+                 global_training: bool = True):
+        """``config``: the training settings (:class:`uav_wet.marl.config.Args`: gamma,
+        epsilon, tau, the learning rates, init_alpha, target_entropy, width, depth, att_dim,
+        global_hidden, heading_scale, speed_map, bc_weight); ``global_training`` false for the -g
+        methods."""
         super().__init__()
         self.obs_config = obs_config
         self.config = config
         self.batched = batched
+        self.global_training = global_training
         self.device = torch.device(device)
         u = obs_config.n_uavs
         f = obs_config.dim
@@ -148,8 +156,8 @@ class Magrl(nn.Module):
                                         for _ in range(u))
             self.slices = [slice(k, k + 1) for k in range(u)]
         self.glob = GlobalNets(u, f, config.att_dim, config.global_hidden) \
-            if config.global_training else None
-        self.epsilon = config.epsilon if config.global_training else 1.0
+            if global_training else None
+        self.epsilon = config.epsilon if global_training else 1.0
         self.to(self.device)
         groups = [
             {'params': [p for ln in self.locals for p in ln.actor.parameters()],
@@ -180,9 +188,10 @@ class Magrl(nn.Module):
         return actor_input(obs, device_xy, self.obs_config, self.device)
 
     @torch.no_grad()
-    def act(self, obs: np.ndarray, device_xy: np.ndarray,
-            deterministic: bool = False) -> tuple[np.ndarray, np.ndarray]:
-        """Actions for observations (n, U, M): ``(env_action (n, U, 3), normalised (n, U, 3))``.
+    def act(self, obs: np.ndarray, device_xy: np.ndarray, t: Any = None,
+            deterministic: bool = False) -> tuple[np.ndarray, np.ndarray, None]:
+        """Actions for observations (n, U, M): ``(env_action (n, U, 3), normalised (n, U, 3),
+        None)`` (no options; ``t`` unused: the paper's actor sees no clock).
 
         Stochastic actions draw from torch's global generator (seeded by ``train``).
         """
@@ -190,7 +199,7 @@ class Magrl(nn.Module):
         actor = self.actor
         a = actor.deterministic(x) if deterministic else actor.sample(x)[0]
         return (actor.to_env(a).transpose(0, 1).cpu().numpy(),
-                a.transpose(0, 1).cpu().numpy())
+                a.transpose(0, 1).cpu().numpy(), None)
 
     def update(self, batch: Batch) -> dict[str, torch.Tensor]:
         """One gradient step of every network on ``batch`` and the soft updates (Algorithm 1,
@@ -222,22 +231,24 @@ class Magrl(nn.Module):
         stats = {k: v / n_parts if k in ('alpha', 'entropy', 'q_mean') else v
                  for k, v in stats.items()}
 
+        if getattr(cfg, 'bc_weight', 0.0) > 0 and bool((b.demo > 0.5).any()):
+            # Behaviour cloning toward the demonstrator's normalised action (demo rows only).
+            demo = b.demo > 0.5
+            a_det = torch.cat([nets.actor.deterministic(xl[sl]) for nets, sl in
+                               zip(self.locals, self.slices)], dim=0).transpose(0, 1)
+            bc = (a_det[demo] - b.action[demo]).pow(2).sum(-1).mean()
+            losses.append(cfg.bc_weight * bc)
+            stats['bc_loss'] = bc.detach()
+
         if self.glob is not None:
             a_pi = torch.cat(a_pi_parts, dim=0).transpose(0, 1)  # (B, U, 3)
             with torch.no_grad():
                 vg_target = self.glob.q(x, b.z, a_pi)  # E_{a'~pi} Q_G(o, a'), eq. (18)
                 r_team = b.reward.mean(dim=1)  # MODEL.md: the team reward is the mean of r_u
                 qg_target = r_team + cfg.gamma * not_term * self.glob.v_target(x_next, b.next_z)
-            vg_loss = 0.5 * (self.glob.v(x, b.z) - vg_target).pow(2).mean()
-            qg_loss = 0.5 * (qg_sa - qg_target).pow(2).mean()  # eq. (19)
-            losses += [vg_loss, qg_loss]
-            stats['vg_loss'] = vg_loss.detach()
-            stats['qg_loss'] = qg_loss.detach()
+            global_losses(self.glob.v(x, b.z), vg_target, qg_sa, qg_target, losses, stats)
 
-        self.optimizer.zero_grad(set_to_none=True)
-        torch.stack(losses).sum().backward()
-        self.optimizer.step()
-        polyak_update(self._targets, self._online, cfg.tau)
+        gradient_step(self.optimizer, losses, self._targets, self._online, cfg.tau)
         return stats
 
     def _local_losses(self, nets: LocalNets, x: torch.Tensor, a: torch.Tensor, r: torch.Tensor,
@@ -272,6 +283,18 @@ class Magrl(nn.Module):
                  'q_mean': q.detach().mean()}
         return v_loss + q_loss + actor_loss + alpha_loss, a_pi.detach(), stats
 
+    def policy_arrays(self) -> dict[str, np.ndarray]:
+        from uav_wet.marl.policy import actor_arrays
+        return actor_arrays(self.actor)
+
+    def policy_parts(self) -> dict[str, Any]:
+        """What a policy config records of the actor."""
+        return {'obs': self.obs_config.to_dict(), 'actor': self.actor.config()}
+
+    def load_actor_arrays(self, arrays: dict[str, np.ndarray]) -> None:
+        self.actor.load_state_dict({k: torch.from_numpy(np.asarray(v)) for k, v in
+                                    arrays.items()})
+
     def checkpoint_state(self) -> dict[str, Any]:
         """Networks, targets and optimiser state (tensors and plain values)."""
         return {'nets': self.state_dict(), 'optimizer': self.optimizer.state_dict()}
@@ -291,12 +314,13 @@ def bench_train(device: str = 'cpu', seconds: float = 3.0, n_uavs: int = 4, n_de
     shapes (4 UAVs, 6 devices, 400 m, paper network sizes by default).
     """
     from uav_wet.marl.buffer import ReplayBuffer
+    from uav_wet.marl.config import Args
     from uav_wet.params import Params
 
     params = Params().replace(scenario={'n_uavs': n_uavs, 'n_devices': n_devices,
                                         'area': [400.0, 400.0]})
     obs_cfg = ObsConfig.from_params(params)
-    cfg = MagrlConfig(width=width, depth=depth)
+    cfg = Args(width=width, depth=depth)
     rng = np.random.default_rng(0)
     buf = ReplayBuffer(4 * batch_size, n_uavs, n_devices, seed=0)
     n = 4 * batch_size
@@ -343,5 +367,6 @@ def bench_train_cli(args: Any) -> dict[str, Any]:
     return bench_train(seconds=float(getattr(args, 'seconds', 3.0)))
 
 
-__all__ = ['METHODS', 'Magrl', 'MagrlConfig', 'Method', 'bench_train', 'bench_train_cli',
+__all__ = ['METHODS', 'Magrl', 'Method', 'bench_train', 'bench_train_cli', 'global_losses',
+           'gradient_step',
            'polyak_update']

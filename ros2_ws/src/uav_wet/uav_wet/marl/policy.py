@@ -1,16 +1,20 @@
-"""Policy files: a trained ``Actor_L`` of every UAV that loads without unpickling anything.
+"""Policy files: a trained actor of every UAV that loads without unpickling anything.
 
-A policy is a folder holding ``actor.safetensors`` (the stacked actor's state_dict; its metadata
-repeats the JSON config, so the file alone suffices) and ``policy.json``, which records the
-scenario it was trained for (U, I, area, T and the parameter file's digest), the actor input
-(``obs_mode`` and its scales), the network sizes, the method, seed, command and training time.
+A policy is a folder holding ``actor.safetensors`` (the actor's weights; its metadata repeats the
+JSON config, so the file alone suffices) and ``policy.json``, which records the scenario it was
+trained for (U, I, area, T and the parameter file's digest), the actor (``actor.kind``: ``mlp``,
+the paper's stacked ``Actor_L`` with its input ``obs``, or ``choice``, the device-choice actor of
+:mod:`uav_wet.marl.choice` with its constants under ``choice``), the network sizes, the method,
+recipe, seed, command and training time.
 
 * :func:`load_policy` (``uav-wet evaluate`` and the ROS 2 agent node): the policy interface
   ``reset(n_envs)`` / ``act(obs, state) -> action`` over the numpy actor
-  :class:`~uav_wet.marl.inference.NumpyActor` (deterministic actions tanh(mean); ``.actor``
-  also acts for one UAV); a scenario that differs from the recorded one is a
-  :class:`~uav_wet.errors.UserError` naming what differs.
-* :func:`save_policy` and :func:`load_actor` (training, tests): the torch ``Actor`` module.
+  (:func:`deployed_actor`: :class:`~uav_wet.marl.inference.NumpyActor`, deterministic actions
+  tanh(mean), or :class:`~uav_wet.marl.choice.ChoiceActor`, the best option); a scenario that
+  differs from the recorded one is a :class:`~uav_wet.errors.UserError` naming what differs
+  (a choice actor serves any number of devices).
+* :func:`save_agent_policy` (training), :func:`save_policy` and :func:`load_actor` (the torch
+  mlp ``Actor``, tests).
 
 Importing this module, and everything :func:`load_policy` does, needs no torch (the agent
 process never loads it); torch is imported inside :func:`save_policy` and :func:`load_actor`.
@@ -43,14 +47,26 @@ if TYPE_CHECKING:
 
 def save_policy(folder: str | Path, actor: Actor, obs_config: ObsConfig,
                 info: dict[str, Any]) -> Path:
-    """Write ``folder/actor.safetensors`` and ``folder/policy.json`` atomically (each file is
-    written to a temporary name and renamed). ``info`` must hold ``params_digest`` and may hold
-    ``method``, ``seed``, ``command``, ``training_time_s`` and anything else JSON-able."""
+    """Write ``folder/actor.safetensors`` and ``folder/policy.json`` of an mlp ``Actor``
+    atomically (each file is written to a temporary name and renamed). ``info`` must hold
+    ``params_digest`` and may hold ``method``, ``seed``, ``command``, ``training_time_s`` and
+    anything else JSON-able."""
+    return write_policy_files(folder, policy_config(actor, obs_config, info), actor_arrays(actor))
+
+
+def save_agent_policy(folder: str | Path, agent: Any, params: Any,
+                      info: dict[str, Any]) -> Path:
+    """The policy files of a learner's actor (:class:`~uav_wet.marl.magrl.Magrl` or
+    :class:`~uav_wet.marl.choice_learner.ChoiceMagrl`) for the scenario ``params``."""
+    return write_policy_files(folder, agent_policy_config(agent, params, info),
+                              agent.policy_arrays())
+
+
+def write_policy_files(folder: str | Path, config: dict[str, Any],
+                       arrays: dict[str, np.ndarray]) -> Path:
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
-    config = policy_config(actor, obs_config, info)
     text = json.dumps(config, indent=2, sort_keys=False) + '\n'
-    arrays = actor_arrays(actor)
     _atomic(folder / WEIGHTS, lambda p: save_file(arrays, p, metadata={'config': text}))
     _atomic(folder / CONFIG, lambda p: Path(p).write_text(text))
     return folder
@@ -62,19 +78,26 @@ def actor_arrays(actor: Actor) -> dict[str, np.ndarray]:
             for k, v in actor.state_dict().items()}
 
 
+def _config(parts: dict[str, Any], scenario: dict[str, Any],
+            info: dict[str, Any]) -> dict[str, Any]:
+    return {'format': FORMAT, 'version': VERSION, 'weights': WEIGHTS,
+            'scenario': {**scenario, 'params_digest': info['params_digest']}, **parts,
+            **{k: v for k, v in info.items() if k != 'params_digest'}}
+
+
 def policy_config(actor: Actor, obs_config: ObsConfig, info: dict[str, Any]) -> dict[str, Any]:
-    """The JSON config of a policy file (see :func:`save_policy` for ``info``)."""
-    return {
-        'format': FORMAT,
-        'version': VERSION,
-        'weights': WEIGHTS,
-        'scenario': {'n_uavs': obs_config.n_uavs, 'n_devices': obs_config.n_devices,
-                     'area': list(obs_config.area), 'n_slots': obs_config.n_slots,
-                     'params_digest': info['params_digest']},
-        'obs': obs_config.to_dict(),
-        'actor': actor.config(),
-        **{k: v for k, v in info.items() if k != 'params_digest'},
-    }
+    """The JSON config of an mlp actor's policy file (see :func:`save_policy` for ``info``)."""
+    return _config({'obs': obs_config.to_dict(), 'actor': actor.config()},
+                   {'n_uavs': obs_config.n_uavs, 'n_devices': obs_config.n_devices,
+                    'area': list(obs_config.area), 'n_slots': obs_config.n_slots}, info)
+
+
+def agent_policy_config(agent: Any, params: Any, info: dict[str, Any]) -> dict[str, Any]:
+    """The JSON config of a learner's actor for the scenario ``params``."""
+    s = params.scenario
+    return _config(agent.policy_parts(),
+                   {'n_uavs': s.n_uavs, 'n_devices': s.n_devices,
+                    'area': [float(v) for v in s.area], 'n_slots': s.n_slots}, info)
 
 
 def _atomic(path: Path, write: Any) -> None:
@@ -118,40 +141,72 @@ def load_actor(path: str | Path) -> LoadedActor:
     return LoadedActor(_build_actor(config, arrays, str(w_path)), obs_config, config)
 
 
-class MagrlPolicy:
-    """The policy interface of ``uav-wet evaluate`` over a numpy actor (stateless)."""
+def actor_kind(config: dict[str, Any]) -> str:
+    """``mlp`` (the paper's Actor_L) or ``choice`` (the device-choice actor)."""
+    actor = config.get('actor')
+    return str(actor.get('kind', 'mlp')) if isinstance(actor, dict) else 'mlp'
 
-    def __init__(self, actor: NumpyActor):
+
+def deployed_actor(config: dict[str, Any], arrays: dict[str, np.ndarray],
+                   where: str = 'policy') -> Any:
+    """The numpy actor of a policy config and its arrays: :class:`NumpyActor` or
+    :class:`~uav_wet.marl.choice.ChoiceActor` (no torch)."""
+    kind = actor_kind(config)
+    if kind == 'choice':
+        from uav_wet.marl.choice import ChoiceActor
+        return ChoiceActor.from_arrays(config, arrays, where)
+    if kind != 'mlp':
+        raise UserError(f'policy {where!r} has an unknown actor kind {kind!r} (mlp, choice)')
+    return NumpyActor.from_arrays(config, arrays, where)
+
+
+class MagrlPolicy:
+    """The policy interface of ``uav-wet evaluate`` over a deployed (numpy) actor, stateless."""
+
+    def __init__(self, actor: Any):
         self.actor = actor
         self.config = actor.config
+        self.kind = 'choice' if hasattr(actor, 'choose') else 'mlp'
 
     def reset(self, n_envs: int) -> None:
         """Start ``n_envs`` episodes (the actor keeps no per-episode state)."""
 
     def act(self, obs: np.ndarray, state: Any) -> np.ndarray:
-        """Actions (n, U, 3) for observations (n, U, 2I+3); ``state.device_xy`` (n, I, 2)."""
+        """Actions (n, U, 3) for observations (n, U, 2I+3); ``state.device_xy`` (n, I, 2) and,
+        for the choice actor, the slot ``state.t`` (n,)."""
+        if self.kind == 'choice':
+            return self.actor.act(obs, state.device_xy, state.t)
         return self.actor.act(obs, state.device_xy)
 
 
 def scenario_mismatch(config: dict[str, Any], params: Any) -> list[str]:
-    """What differs between a policy's recorded scenario and ``params``, one phrase per item."""
+    """What differs between a policy's recorded scenario and ``params``, one phrase per item.
+
+    A choice actor serves any number of devices: for it the device count is not compared, and
+    the digest is that of ``params`` with the recorded device count."""
     rec = config['scenario']
     s = params.scenario
+    choice = actor_kind(config) == 'choice'
     out = []
     for key, mine in (('n_uavs', s.n_uavs), ('n_devices', s.n_devices)):
+        if key == 'n_devices' and choice:
+            continue
         if int(rec[key]) != mine:
             out.append(f'{key} {rec[key]} (policy) vs {mine} (parameters)')
     if [float(v) for v in rec['area']] != [float(v) for v in s.area]:
         out.append(f'area {list(rec["area"])} (policy) vs {list(s.area)} (parameters)')
-    if rec['params_digest'] != params.digest():
-        out.append(f'params digest {rec["params_digest"]} (policy) vs {params.digest()} '
-                   f'(parameters)')
+    digest = params.digest()
+    if choice and int(rec['n_devices']) != s.n_devices:
+        digest = params.replace(scenario={'n_devices': int(rec['n_devices'])}).digest()
+    if rec['params_digest'] != digest:
+        out.append(f'params digest {rec["params_digest"]} (policy) vs {digest} (parameters)')
     return out
 
 
 def load_policy(path: str | Path, params: Any, strict: bool = True) -> MagrlPolicy:
-    """A policy for ``params``'s scenario. Refuses (``UserError``) one trained for other U, I or
-    area; with ``strict`` (the default) also one whose parameter digest differs."""
+    """A policy for ``params``'s scenario. Refuses (``UserError``) one trained for other U, I
+    (except a choice actor, which serves any I) or area; with ``strict`` (the default) also one
+    whose parameter digest differs."""
     config, arrays, w_path = read_policy(path)
     diff = scenario_mismatch(config, params)
     if not strict:
@@ -159,8 +214,9 @@ def load_policy(path: str | Path, params: Any, strict: bool = True) -> MagrlPoli
     if diff:
         raise UserError(f'policy {str(path)!r} was trained for a different scenario: '
                         f'{"; ".join(diff)}')
-    return MagrlPolicy(NumpyActor.from_arrays(config, arrays, str(w_path)))
+    return MagrlPolicy(deployed_actor(config, arrays, str(w_path)))
 
 
-__all__ = ['LoadedActor', 'MagrlPolicy', 'actor_arrays', 'load_actor', 'load_policy',
-           'policy_config', 'save_policy', 'scenario_mismatch']
+__all__ = ['LoadedActor', 'MagrlPolicy', 'actor_arrays', 'actor_kind', 'agent_policy_config',
+           'deployed_actor', 'load_actor', 'load_policy', 'policy_config', 'save_agent_policy',
+           'save_policy', 'scenario_mismatch', 'write_policy_files']
