@@ -103,6 +103,30 @@ def spin_until(ex, cond, timeout: float, what: str) -> None:
         ex.spin_once(timeout_sec=0.02)
 
 
+def make_choice_actor(params, folder: Path, seed: int = 0) -> str:
+    """An untrained device-choice actor (random weights choose varied devices)."""
+    import torch
+
+    from uav_wet.marl.choice import ChoiceConfig
+    from uav_wet.marl.choice_nets import ChoiceNet
+    from uav_wet.marl.policy import write_policy_files
+    torch.manual_seed(seed)
+    net = ChoiceNet(32, 2)
+    with torch.no_grad():
+        for name, p in net.weights().items():
+            if name.startswith(('head2', 'loit2')):
+                p.normal_(0.0, 1.0)  # not near-uniform: the choices must differ
+    s = params.scenario
+    config = {'format': 'uav-wet-policy', 'version': 1, 'weights': 'actor.safetensors',
+              'scenario': {'n_uavs': s.n_uavs, 'n_devices': s.n_devices,
+                           'area': list(s.area), 'n_slots': s.n_slots,
+                           'params_digest': params.digest()},
+              'actor': {'kind': 'choice', 'hidden': 32, 'n_agents': s.n_uavs},
+              'choice': ChoiceConfig.from_params(params).to_dict(), 'method': 'test'}
+    write_policy_files(folder, config, net.arrays())
+    return str(folder)
+
+
 def make_actor(params, folder: Path, seed: int = 0) -> str:
     """An untrained actor of the shipped size (equivalence does not need a good one)."""
     import torch
@@ -195,7 +219,7 @@ def test_graph_realtime_and_sigint(procs, probe, tmp_path):
 SHIPPED = REPO / 'policies' / 'paper_test'
 
 
-@pytest.mark.parametrize('policy', ['random', 'actor', 'shipped'])
+@pytest.mark.parametrize('policy', ['random', 'actor', 'shipped', 'choice', 'planner'])
 def test_lockstep_equals_evaluate(policy, domain, tmp_path):
     """Same seed and policy: the recorded OUT.npz equals ``uav_wet.evaluate`` (one episode) bit
     for bit; its inputs file replays to it; the controller's records are the same slots."""
@@ -205,6 +229,7 @@ def test_lockstep_equals_evaluate(policy, domain, tmp_path):
     if policy == 'shipped' and not SHIPPED.exists():
         pytest.skip(f'{SHIPPED} is not shipped yet')
     spec = {'actor': lambda: make_actor(params, tmp_path / 'actor'),
+            'choice': lambda: make_choice_actor(params, tmp_path / 'choice'),
             'shipped': lambda: str(SHIPPED)}.get(policy, lambda: policy)()
     cfg = Config(params_file=TEST, policy=spec, seed=seed, exit_after_episode=True,
                  record=str(tmp_path / 'ep.npz'), experience=str(tmp_path / 'x.uwx'),

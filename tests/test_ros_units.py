@@ -207,16 +207,16 @@ def test_agent_decider_explores_in_training_and_switches_versions():
     train = ActorDecider('', params, 1, explore=True, seed=3)
     assert not train.ready
     assert train.set_weights(_broadcast(params, 1, explore='uniform')) == 1
-    uniform = np.stack([train(obs, dev, 0) for _ in range(200)])
+    uniform = np.stack([train(obs, dev, 0, None) for _ in range(200)])
     assert uniform[:, 0].min() < 2.0 and uniform[:, 0].max() > 18.0  # speeds over [0, V_max]
     assert train.set_weights(_broadcast(params, 2)) == 2
-    sampled = np.stack([train(obs, dev, 0) for _ in range(50)])
+    sampled = np.stack([train(obs, dev, 0, None) for _ in range(50)])
     assert np.unique(sampled[:, 0]).size == 50  # a stochastic actor
     assert train.set_weights(_broadcast(params, 1)) == 2  # an older version of the run: ignored
     assert train.set_weights(_broadcast(params, 1, run=2)) == 1  # a new training run
     evaluation = ActorDecider('', params, 1, explore=False)
     evaluation.set_weights(_broadcast(params, 5))
-    a, b = evaluation(obs, dev, 0), evaluation(obs, dev, 0)
+    a, b = evaluation(obs, dev, 0, None), evaluation(obs, dev, 0, None)
     np.testing.assert_array_equal(a, b)  # deterministic
     np.testing.assert_array_equal(a, evaluation.actor.act_one(1, obs, dev))
     other = params.replace(scenario={'n_devices': 4})
@@ -246,6 +246,11 @@ def test_up_train_commands(tmp_path):
                              train=True, sims=1, seed=3))
     assert 'seed:=10000003' in seeded['world0'] and 'seed:=3000' in seeded['sim0_uav1']
     assert 'train.seed:=3' in seeded['controller']  # one seed for the whole run
+    recipe = commands(Config(params_file=str(REPO / 'params' / 'paper_test.yaml'), policy='',
+                             train=True, sims=1, recipe='smoke', train_params=['width:=24']))
+    ctrl = ' '.join(recipe['controller'])
+    assert 'train.actor:="choice"' in ctrl and 'train.choice_hidden:=16' in ctrl
+    assert 'train.width:=24' in ctrl and 'train.recipe:="smoke"' in ctrl
     with pytest.raises(UserError, match='NAME:=VALUE'):
         parse_train_params(['widht:=3'])
     with pytest.raises(UserError, match='not a valid int'):

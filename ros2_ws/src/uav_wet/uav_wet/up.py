@@ -61,6 +61,7 @@ class Config:
     sims: int = 1  # simulators (namespaces /sim0 .. /sim<N-1>), with --train
     out: str = 'runs/distributed'  # the controller's run folder, with --train
     train_params: list[str] = field(default_factory=list)  # NAME:=VALUE of uav-wet train's Args
+    recipe: str = ''  # a recipe of uav-wet train (recipes/<name>.yaml), under train_params
     controller_params: list[str] = field(default_factory=list)  # more -p for the controller
 
 
@@ -82,12 +83,13 @@ def ros_literal(value: object) -> str:
     return str(value)
 
 
-def parse_train_params(items: list[str]):
-    """:class:`uav_wet.marl.config.Args` from ``NAME:=VALUE`` items (``width:=64``; flag names
-    with dashes work too), each value of its field's type; a clear error otherwise."""
+def parse_train_params(items: list[str], recipe: str = ''):
+    """:class:`uav_wet.marl.config.Args` from a recipe (``--recipe``, as ``uav-wet train
+    --recipe``) and ``NAME:=VALUE`` items on top (``width:=64``; flag names with dashes work
+    too), each value of its field's type; a clear error otherwise."""
     from dataclasses import fields as dc_fields
 
-    from uav_wet.marl.config import Args
+    from uav_wet.marl.config import Args, args_with, convert
     from uav_wet.marl.distributed import SET_BY_CONTROLLER
 
     types = {f.name: str(f.type) for f in dc_fields(Args)}
@@ -99,17 +101,12 @@ def parse_train_params(items: list[str]):
             allowed = ', '.join(n for n in types if n not in SET_BY_CONTROLLER)
             raise UserError(f'--train-param {item!r}: expected NAME:=VALUE with NAME one of '
                             f'{allowed}')
-        typ = types[name]
         try:
-            if typ == 'bool':
-                if text.lower() not in ('true', 'false'):
-                    raise ValueError(text)
-                values[name] = text.lower() == 'true'
-            else:
-                values[name] = {'int': int, 'float': float}.get(typ, str)(text)
-        except ValueError:
-            raise UserError(f'--train-param {item!r}: {text!r} is not a valid {typ}') from None
-    return Args(**values)
+            values[name] = convert(name, text, f'--train-param {item!r}')
+        except UserError:
+            raise UserError(f'--train-param {item!r}: {text!r} is not a valid '
+                            f'{types[name]}') from None
+    return args_with(recipe or None, **values)
 
 
 def training_commands(cfg: Config, params_file: str, params) -> dict[str, list[str]]:
@@ -121,7 +118,7 @@ def training_commands(cfg: Config, params_file: str, params) -> dict[str, list[s
 
     if cfg.sims < 1:
         raise UserError(f'--sims {cfg.sims} is not allowed: at least 1 simulator')
-    args = parse_train_params(cfg.train_params)
+    args = parse_train_params(cfg.train_params, cfg.recipe)
     # One seed for the run: --train-param seed:=S if given, else --seed.
     if not any(t.partition(':=')[0].strip().lstrip('-') == 'seed' for t in cfg.train_params):
         args.seed = cfg.seed
@@ -346,8 +343,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument('--params-file', default=str(REPO / 'params' / 'paper_test.yaml'),
                    help='scenario parameter file (default params/paper_test.yaml)')
     p.add_argument('--policy', default='',
-                   help='trained policy folder or file, or a baseline: hover, random '
-                   '(required without --train)')
+                   help='trained policy folder or file, or a baseline: hover, random, '
+                   'greedy, planner (required without --train)')
     p.add_argument('--n-uavs', type=int, help='UAV processes (default: scenario.n_uavs)')
     p.add_argument('--seed', type=int, default=0, help='episode seed (as uav-wet evaluate)')
     p.add_argument('--mode', choices=('lockstep', 'realtime'), default='lockstep')
@@ -362,13 +359,16 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument('--log-dir', default='', help='write per-node logs here instead of stdout')
     p.add_argument('--world-param', action='append', default=[], metavar='NAME:=VALUE',
                    help='another world_sim parameter, e.g. slot_timeout:=0.5 (repeatable)')
-    t = p.add_argument_group('distributed training (issue 5)')
+    t = p.add_argument_group('distributed training')
     t.add_argument('--train', action='store_true',
                    help='train: --sims worlds with exploring agents and a learning controller; '
                    'ends when the run has its episodes (train-param episodes, max_minutes)')
     t.add_argument('--sims', type=int, default=1, help='simulators /sim0 .. /sim<N-1>')
     t.add_argument('--out', default='runs/distributed',
                    help="the controller's run folder (a restart continues it)")
+    t.add_argument('--recipe', default='', metavar='NAME',
+                   help='a recipe of uav-wet train (recipes/NAME.yaml or a YAML file); '
+                   '--train-param items override it')
     t.add_argument('--train-param', action='append', default=[], metavar='NAME:=VALUE',
                    help='a setting of uav-wet train, e.g. width:=64 or method:=magrl-g '
                    '(repeatable)')
@@ -379,13 +379,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     if not args.train and not args.policy:
         raise UserError('--policy is required (a trained policy folder or file, or hover, '
-                        'random), unless --train')
+                        'random, greedy, planner), unless --train')
     cfg = Config(params_file=args.params_file, policy=args.policy, n_uavs=args.n_uavs,
                  seed=args.seed, mode=args.mode, record=args.record,
                  exit_after_episode=args.exit_after_episode, episodes=args.episodes,
                  experience=args.experience, stats_dir=args.stats_dir,
                  extra_world=args.world_param, train=args.train, sims=args.sims, out=args.out,
-                 train_params=args.train_param, controller_params=args.controller_param)
+                 train_params=args.train_param, recipe=args.recipe,
+                 controller_params=args.controller_param)
     cmds = commands(cfg)
     # Ctrl-C and SIGTERM (docker, systemd) both stop the system cleanly, also when started in
     # the background of a script, where SIGINT arrives ignored (ROS2_FROM_PIP.md).

@@ -30,7 +30,8 @@ def generate_launch_description():
     return LaunchDescription([
         DeclareLaunchArgument('params_file', description='scenario parameter file (YAML)'),
         DeclareLaunchArgument('policy',
-                              description='trained policy folder or file, or hover / random'),
+                              description='trained policy folder or file, or a baseline: '
+                              'hover, random, greedy, planner'),
         DeclareLaunchArgument('n_uavs', default_value='2',
                               description='agent processes; scenario.n_uavs of params_file'),
         DeclareLaunchArgument('seed', default_value='0', description='episode seed'),

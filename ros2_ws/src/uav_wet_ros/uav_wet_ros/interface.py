@@ -11,6 +11,8 @@ topic                        type                                     data
 ``iot/positions``            std_msgs/Float64MultiArray (latched)     tag + x_1, y_1, .. (I x 2)
 ``uav<k>/device_positions``  std_msgs/Float64MultiArray (latched)     the same, for agent k
 ``uav<k>/observation``       std_msgs/Float64MultiArray (latched)     tag + s_u (M = 2I + 3)
+``uav<k>/team_state``        std_msgs/Float64MultiArray (latched)     tag + every UAV's x, y, B_u
+                                                                      (U x 3), for agent k
 ``uav<k>/command``           std_msgs/Float64MultiArray (latched)     tag + speed m/s, heading rad,
                                                                       wet_raw (WET on iff >= 0)
 ``uav<k>/pose``              geometry_msgs/PoseStamped, frame world   x, y, altitude; yaw = heading
@@ -68,6 +70,7 @@ DEVICE_BATTERY = 'iot/battery'
 DEVICE_POSITIONS = 'iot/positions'
 DEVICE_POSITIONS_UAV = 'device_positions'  # the same map, under each UAV's namespace
 OBSERVATION = 'observation'
+TEAM_STATE = 'team_state'  # every UAV's [x, y, B_u] of the slot, under each UAV's namespace
 COMMAND = 'command'
 POSE = 'pose'
 BATTERY = 'battery'

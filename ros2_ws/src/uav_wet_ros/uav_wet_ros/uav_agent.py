@@ -5,10 +5,13 @@ Subscribes to its own ``observation`` (the tagged local state s_u of slot t) and
 and publishes ``command`` = ``[run, episode, slot, speed, heading, wet_raw]`` for that slot.
 
 Parameter ``policy``: a trained policy (folder or file of ``uav_wet.marl.policy``; refused at
-start if it was trained for another scenario) or a baseline that needs only the UAV's own view,
-``hover`` or ``random`` (seeded by ``seed``). The actor is the numpy actor ``uav-wet evaluate``
-runs (no torch in this process), on this UAV's slice of the weights, bit for bit its row of the
-in-process (1, U) batch, so a lockstep episode over ROS 2 reproduces the in-process one.
+start if it was trained for another scenario) or a baseline, ``hover``, ``random`` (seeded by
+``seed``), ``greedy`` or ``planner``. The actor is the numpy actor ``uav-wet evaluate`` runs (no
+torch in this process), bit for bit its row of the in-process (1, U) batch, so a lockstep
+episode over ROS 2 reproduces the in-process one. The choice actor, greedy and the planner also
+read ``team_state`` (every UAV's position and battery in the slot, tagged like the observation)
+and act once it has arrived too; every agent of a greedy or planner team computes the same joint
+decision from the same inputs and applies its own row.
 
 Parameter ``mode``: ``eval`` (deterministic actions, the default) or ``train`` (issue 5: sample
 from the actor, and follow the central controller's versioned actor broadcasts on
@@ -36,20 +39,23 @@ from uav_wet.params import Params
 from uav_wet.sim.model import State
 from uav_wet_ros import interface as itf
 
-AGENT_BASELINES = ('hover', 'random')  # baselines that decide from the UAV's own view alone
+AGENT_BASELINES = ('hover', 'random', 'greedy', 'planner')  # every baseline of uav-wet evaluate
+TEAM_BASELINES = ('greedy', 'planner')  # these read the team's positions and batteries
 AGENT_MODES = ('eval', 'train')
 CONTROLLER = 'controller'  # policy: the central controller's actor broadcasts
 
 
 class ActorDecider:
-    """A trained actor: UAV ``k``'s action from its state and the device map.
+    """A trained actor: UAV ``k``'s action from its state, the device map, the slot and (for
+    the choice actor) the team's positions.
 
-    The numpy actor of ``uav-wet evaluate`` (:class:`uav_wet.marl.inference.NumpyActor`; this
-    process never imports torch), acting for this UAV alone with its own slice of the stacked
-    weights: in evaluation mode the deterministic action, the same bits as row k of the
-    in-process (1, U) batch of one episode; in training mode a sample of the actor's squashed
-    Gaussian (or, while the controller's learner warms up, a uniform normalised action), drawn
-    from a generator seeded by (``seed``, k).
+    The numpy actor of ``uav-wet evaluate`` (:func:`uav_wet.marl.policy.deployed_actor`: the
+    paper's mlp ``NumpyActor`` or the device-choice ``ChoiceActor``; this process never imports
+    torch), acting for this UAV alone: in evaluation mode the deterministic action, the same
+    bits as row k of the in-process (1, U) batch of one episode; in training mode a sample of
+    the actor (the mlp actor's squashed Gaussian, the choice actor's option distribution) or,
+    while the controller's learner warms up, a uniform one, drawn from a generator seeded by
+    (``seed``, k).
 
     The actor comes from a policy file (version 0) and/or the controller's broadcasts
     (:meth:`set_weights`); it is swapped between two decisions, never during one.
@@ -69,12 +75,16 @@ class ActorDecider:
     def ready(self) -> bool:
         return self.actor is not None
 
+    @property
+    def needs_team(self) -> bool:
+        """The choice actor reads the other UAVs' positions (``team_state``)."""
+        return hasattr(self.actor, 'choose')
+
     def set_weights(self, data: bytes) -> int:
         """Take a broadcast (:mod:`uav_wet.marl.weights`); returns its version. Refuses
         (UserError) weights for another scenario; ignores (returns the current version) an older
         version of the same training run."""
-        from uav_wet.marl.inference import NumpyActor
-        from uav_wet.marl.policy import scenario_mismatch
+        from uav_wet.marl.policy import deployed_actor, scenario_mismatch
         from uav_wet.marl.weights import decode_weights
 
         w = decode_weights(data)
@@ -84,39 +94,62 @@ class ActorDecider:
                             f'{"; ".join(diff)}')
         if w.run == self.run and w.version <= self.version:
             return self.version
-        actor = NumpyActor.from_arrays(w.config, w.arrays, f'broadcast v{w.version}')
+        actor = deployed_actor(w.config, w.arrays, f'broadcast v{w.version}')
         self.actor, self.version, self.run, self.mode = actor, w.version, w.run, w.explore
         return w.version
 
     def reset(self) -> None:
         """The actor keeps no per-episode state."""
 
-    def __call__(self, obs_u: np.ndarray, device_xy: np.ndarray, t: int) -> np.ndarray:
+    def __call__(self, obs_u: np.ndarray, device_xy: np.ndarray, t: int,
+                 team: np.ndarray | None) -> np.ndarray:
+        if self.needs_team:
+            return self._choose(obs_u, device_xy, t, team)
         if not self.explore:
             return self.actor.act_one(self.k, obs_u, device_xy)
         if self.mode == 'uniform':
             return self.actor.to_env(self.rng.uniform(-1.0, 1.0, 3)).astype(np.float64)
         return self.actor.sample_one(self.k, obs_u, device_xy, self.rng)[0]
 
+    def _choose(self, obs_u: np.ndarray, device_xy: np.ndarray, t: int,
+                team: np.ndarray) -> np.ndarray:
+        from uav_wet.marl.options import n_options, option_env_action
+
+        xy = team[:, 0:2]
+        if not self.explore:
+            return self.actor.act_one(self.k, obs_u, xy, device_xy, t)
+        if self.mode == 'uniform':  # the learner's warm-up: uniform options, as train draws
+            option = self.rng.integers(0, n_options(device_xy.shape[0]))
+            return option_env_action(np.array([[option]]), obs_u[None, None, 0:2],
+                                     device_xy[None], self.actor.cfg.options)[0, 0]
+        return self.actor.sample_one(self.k, obs_u, xy, device_xy, t, self.rng)[0]
+
 
 class BaselineDecider:
-    """``hover`` or ``random`` of ``uav_wet.marl.baselines``, asked for all U UAVs of one
-    environment (so the random stream matches ``uav-wet evaluate``) with this UAV's view in every
-    row; row k is this UAV's action."""
+    """A baseline of ``uav_wet.marl.baselines`` (hover, random, greedy, planner), asked for all
+    U UAVs of one environment built from what this agent receives (its s_u, the device map, the
+    team's positions and batteries, the slot): the state ``uav-wet evaluate`` hands the
+    baseline, so row k is the same action bit for bit (the random stream and greedy's and the
+    planner's plans included: every agent computes the same joint decision)."""
 
     ready = True  # acts from the start (the actor decider waits for its first weights)
 
     def __init__(self, name: str, params: Params, k: int, seed: int):
         from uav_wet.marl.baselines import make_baseline
         self.policy = make_baseline(name, params, seed)
+        self.needs_team = name in TEAM_BASELINES
         self.k, self.n_uavs, self.n_devices = k, params.scenario.n_uavs, params.scenario.n_devices
 
     def reset(self) -> None:
         self.policy.reset(1)
 
-    def __call__(self, obs_u: np.ndarray, device_xy: np.ndarray, t: int) -> np.ndarray:
+    def __call__(self, obs_u: np.ndarray, device_xy: np.ndarray, t: int,
+                 team: np.ndarray | None) -> np.ndarray:
         i = self.n_devices
         obs = np.repeat(obs_u[None, None], self.n_uavs, axis=1)
+        if team is not None:
+            obs[0, :, 0:2] = team[:, 0:2]
+            obs[0, :, 2 + 2 * i] = team[:, 2]
         state = State(uav_xy=obs[..., 0:2], uav_battery=obs[..., 2 + 2 * i],
                       device_xy=device_xy[None], device_battery=obs[:, 0, 2 + i:2 + 2 * i],
                       hoe=obs[:, 0, 2:2 + i], t=np.array([t]))
@@ -145,7 +178,7 @@ class UavAgent(Node):
         self.params = itf.declare_model_params(self)
         d = partial(itf.declare, self)
         policy = d('policy', '', "trained policy path, controller (the controller's "
-                   'broadcasts), or a baseline: hover, random')
+                   'broadcasts), or a baseline: hover, random, greedy, planner')
         self.mode = d('mode', 'eval', 'eval (deterministic actions) or train (sample from the '
                       "actor; follow the controller's broadcasts)")
         weights_topic = d('weights_topic', itf.TRAINING_ACTOR,
@@ -155,7 +188,7 @@ class UavAgent(Node):
         self.stats_path = d('stats_path', '', 'write decision timing (JSON) at exit')
         s = self.params.scenario
         self.k = uav_index(self.get_namespace(), given, s.n_uavs)
-        self.obs_dim, self.n_devices = self.params.obs_dim, s.n_devices
+        self.obs_dim, self.n_devices, self.n_uavs = self.params.obs_dim, s.n_devices, s.n_uavs
         if self.mode not in AGENT_MODES:
             raise UserError(f'parameter mode: value {self.mode!r} is not allowed; allowed: '
                             f'{", ".join(AGENT_MODES)}')
@@ -172,6 +205,7 @@ class UavAgent(Node):
             raise UserError(f'mode train needs a learned actor (policy {CONTROLLER} or a policy '
                             f'file), not the baseline {policy!r}')
         self.devices: dict[tuple[int, int], np.ndarray] = {}
+        self.teams: dict[tuple[int, int, int], np.ndarray] = {}
         self.pending: tuple[tuple[int, int, int], np.ndarray] | None = None
         self.last: tuple[int, int, int] | None = None
         self.episode_key: tuple[int, int] | None = None
@@ -184,6 +218,8 @@ class UavAgent(Node):
                                                  itf.qos_latched())
         self.create_subscription(Float64MultiArray, itf.DEVICE_POSITIONS_UAV,
                                  self._on_devices, itf.qos_latched())
+        self.create_subscription(Float64MultiArray, itf.TEAM_STATE, self._on_team,
+                                 itf.qos_latched())
         self.create_subscription(Float64MultiArray, itf.OBSERVATION, self._on_observation,
                                  itf.qos_latched())
         self.pub_version = self.create_publisher(Int64, itf.POLICY_VERSION, itf.qos_latched())
@@ -214,10 +250,7 @@ class UavAgent(Node):
             self.pub_version.publish(Int64(data=int(version)))
             self.get_logger().debug(f'acting with actor version {version}')
             self.write_stats()
-        if self.pending is not None and self.pending[0][:2] in self.devices:
-            tag, obs_u = self.pending
-            self.pending = None
-            self._act(tag, obs_u)
+        self._act_pending()
 
     def _on_devices(self, msg: Float64MultiArray) -> None:
         parsed = itf.untag(msg, 2 * self.n_devices)
@@ -229,11 +262,19 @@ class UavAgent(Node):
         self.devices[(run, episode)] = xy.reshape(self.n_devices, 2)
         while len(self.devices) > 2:  # keep the two latest maps (the current and previous)
             del self.devices[next(iter(self.devices))]
-        if self.pending is not None and self.pending[0][:2] == (run, episode) and \
-                self.decide.ready:
-            tag, obs_u = self.pending
-            self.pending = None
-            self._act(tag, obs_u)
+        self._act_pending()
+
+    def _on_team(self, msg: Float64MultiArray) -> None:
+        parsed = itf.untag(msg, 3 * self.n_uavs)
+        if parsed is None or not np.isfinite(parsed[1]).all():
+            self.get_logger().warning('malformed team_state message ignored')
+            return
+        tag, team = parsed
+        self.teams.pop(tag, None)
+        self.teams[tag] = team.reshape(self.n_uavs, 3)
+        while len(self.teams) > 4:  # the current slot's and a few earlier ones
+            del self.teams[next(iter(self.teams))]
+        self._act_pending()
 
     def _on_observation(self, msg: Float64MultiArray) -> None:
         parsed = itf.untag(msg, self.obs_dim)
@@ -244,10 +285,18 @@ class UavAgent(Node):
         if self.last is not None and (tag == self.last or (
                 tag[0] == self.last[0] and tag[1:] < self.last[1:])):
             return  # already answered, or older than what was answered
-        if tag[:2] not in self.devices or not self.decide.ready:
-            # The device map of this episode, or the first actor weights, are still on the way.
-            self.pending = (tag, obs_u)
+        # The device map of this episode, the team's state of this slot or the first actor
+        # weights may still be on the way: the observation waits for them.
+        self.pending = (tag, obs_u)
+        self._act_pending()
+
+    def _act_pending(self) -> None:
+        if self.pending is None or not self.decide.ready:
             return
+        tag, obs_u = self.pending
+        if tag[:2] not in self.devices or (self.decide.needs_team and tag not in self.teams):
+            return
+        self.pending = None
         self._act(tag, obs_u)
 
     def _act(self, tag: tuple[int, int, int], obs_u: np.ndarray) -> None:
@@ -255,7 +304,7 @@ class UavAgent(Node):
             self.decide.reset()
             self.episode_key = tag[:2]
         t0 = time.perf_counter()
-        action = self.decide(obs_u, self.devices[tag[:2]], tag[2])
+        action = self.decide(obs_u, self.devices[tag[:2]], tag[2], self.teams.get(tag))
         self.decision_s.append(time.perf_counter() - t0)
         self.decisions += 1
         self.pub_command.publish(itf.tagged_array(tag, action, ('action',)))

@@ -107,7 +107,10 @@ class WorldSim(Node):
         self.pub_positions = self.create_publisher(Float64MultiArray, itf.DEVICE_POSITIONS,
                                                    latched())
         self.pub_obs, self.pub_pose, self.pub_battery, self.pub_uav_devices = [], [], [], []
+        self.pub_team = []
         for k in range(self.n_uavs):
+            self.pub_team.append(self.create_publisher(
+                Float64MultiArray, itf.uav_topic(k, itf.TEAM_STATE), latched()))
             self.pub_uav_devices.append(self.create_publisher(
                 Float64MultiArray, itf.uav_topic(k, itf.DEVICE_POSITIONS_UAV), latched()))
             self.pub_obs.append(self.create_publisher(
@@ -190,6 +193,11 @@ class WorldSim(Node):
         self.cmds: dict[int, np.ndarray] = {}
         self.flags = {f: np.zeros(self.n_uavs, dtype=np.int8) for f in ('refused', 'clamped')}
         obs = self.model.observation(self.state)[0]
+        # Before the observations: an agent that needs the team's state has it when s_u comes.
+        team = itf.tagged_array(self._tag(), np.column_stack(
+            [self.state.uav_xy[0], self.state.uav_battery[0]]), ('uav', 'xy_battery'))
+        for k in range(self.n_uavs):
+            self.pub_team[k].publish(team)
         for k in range(self.n_uavs):
             self.pub_obs[k].publish(itf.tagged_array(self._tag(), obs[k], ('state',)))
         self._publish_state(obs)

@@ -1,0 +1,222 @@
+"""The device-choice actor and its training levers: one arithmetic in numpy and torch, set
+structure, policy files for any number of devices, the discrete-SAC update, demonstrations,
+DAgger, the curriculum over device counts, and bit-exact resume across the imitation phase."""
+import csv
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from uav_wet.errors import UserError
+from uav_wet.evaluate import evaluate
+from uav_wet.marl.choice import (
+    choice_features,
+    ChoiceActor,
+    ChoiceConfig,
+    forward,
+    network_shapes,
+)
+from uav_wet.marl.choice_learner import nearest_option, velocity_action
+from uav_wet.marl.choice_nets import ChoiceNet
+from uav_wet.marl.config import args_with
+from uav_wet.marl.learner import build_learner
+from uav_wet.marl.options import all_option_actions, n_options, option_env_action
+from uav_wet.marl.policy import load_policy, save_agent_policy
+from uav_wet.marl.train import train
+from uav_wet.params import dump_params, Params
+from uav_wet.sim import VecEnv
+
+torch.set_num_threads(1)
+
+P = Params()  # the paper's test scenario: 2 UAVs, 3 devices, 200 m
+SHORT = P.replace(scenario={'n_slots': 30})
+# 5 devices for 2 UAVs in 300 m x 300 m within 15 slots: the planner and greedy serve every
+# episode, an untrained choice actor none.
+SMALL = P.replace(scenario={'n_slots': 15, 'n_devices': 5, 'area': [300.0, 300.0]})
+
+
+def _state(params, n=6, seed=0):
+    env = VecEnv(params, n, seed=seed, dtype=np.float64)
+    obs = env.reset()
+    for _ in range(3):  # somewhere into the episode, some devices charged
+        obs, *_ = env.step(np.tile([[5.0, 0.3, 1.0]], (n, params.scenario.n_uavs, 1)))
+    return obs, env.device_xy.copy(), env.state.t.copy()
+
+
+def _random_weights(hidden, norm, seed=0):
+    rng = np.random.default_rng(seed)
+    return {k: rng.normal(0, 0.3, s).astype(np.float32)
+            for k, s in network_shapes(hidden, 2, norm).items()}
+
+
+@pytest.mark.parametrize('norm', [False, True])
+def test_numpy_forward_equals_torch(norm):
+    cfg = ChoiceConfig.from_params(P)
+    tok, ctx = choice_features(*_state(P), cfg)
+    w = _random_weights(16, norm)
+    out_np, pooled_np = forward(w, tok, ctx)
+    out_t, pooled_t = forward({k: torch.from_numpy(v) for k, v in w.items()},
+                              torch.from_numpy(tok), torch.from_numpy(ctx), torch)
+    np.testing.assert_allclose(out_np, out_t.numpy(), rtol=1e-4, atol=1e-5)
+    np.testing.assert_allclose(pooled_np, pooled_t.numpy(), rtol=1e-4, atol=1e-5)
+    assert out_np.shape == (6, 2, n_options(3))
+
+
+def test_device_order_does_not_matter():
+    """A set network: permuting the devices permutes the device options' logits."""
+    params = P.replace(scenario={'n_devices': 5})
+    cfg = ChoiceConfig.from_params(params)
+    obs, dev, t = _state(params)
+    perm = np.array([3, 0, 4, 1, 2])
+    i = 5
+    obs_p = obs.copy()
+    obs_p[..., 2:2 + i] = obs[..., 2:2 + i][..., perm]
+    obs_p[..., 2 + i:2 + 2 * i] = obs[..., 2 + i:2 + 2 * i][..., perm]
+    actor = ChoiceActor(_random_weights(16, False), cfg)
+    a = actor.logits(obs, dev, t)
+    b = actor.logits(obs_p, dev[:, perm], t)
+    np.testing.assert_allclose(b[..., :2 * i].reshape(6, 2, i, 2),
+                               a[..., :2 * i].reshape(6, 2, i, 2)[:, :, perm], rtol=1e-4,
+                               atol=1e-5)
+    np.testing.assert_allclose(b[..., 2 * i:], a[..., 2 * i:], rtol=1e-4, atol=1e-5)
+
+
+def test_one_uav_decision_is_its_row_of_the_batch():
+    cfg = ChoiceConfig.from_params(P)
+    obs, dev, t = _state(P, n=1)
+    actor = ChoiceActor(_random_weights(16, False, seed=3), cfg)
+    full = actor.act(obs, dev, t)
+    for k in range(2):
+        np.testing.assert_array_equal(actor.act_one(k, obs[0, k], obs[0, :, 0:2], dev[0],
+                                                    int(t[0])), full[0, k])
+    rng = np.random.default_rng(0)
+    seen = {actor.sample_one(0, obs[0, 0], obs[0, :, 0:2], dev[0], int(t[0]), rng)[1]
+            for _ in range(200)}
+    assert len(seen) > 1 and seen <= set(range(n_options(3)))
+
+
+def test_stored_option_of_an_applied_action():
+    """The controller stores, for a command a world applied, the option that gives it (or the
+    nearest, for a substituted hover)."""
+    cfg = ChoiceConfig.from_params(P)
+    obs, dev, _ = _state(P)
+    rng = np.random.default_rng(1)
+    option = rng.integers(0, n_options(3), (6, 2))
+    env = option_env_action(option, obs[..., 0:2], dev, cfg.options)
+    a_norm, got = nearest_option(env, obs, dev, cfg)
+    np.testing.assert_array_equal(option_env_action(got, obs[..., 0:2], dev, cfg.options), env)
+    np.testing.assert_allclose(a_norm, velocity_action(env, 20.0))
+    safe = np.tile([0.0, 0.0, -1.0], (6, 2, 1))
+    _, got = nearest_option(safe, obs, dev, cfg)
+    vel = velocity_action(all_option_actions(obs[..., 0:2], dev, cfg.options), 20.0)
+    l1 = np.abs(vel[..., 0:2]).sum(-1)  # the distance to hovering of every option
+    chosen = np.take_along_axis(l1, got[..., None], -1)[..., 0]
+    assert (got % 2 == 0).all() and (chosen <= l1[..., 0::2].min(-1) + 1e-6).all()
+
+
+def test_policy_files_serve_any_device_count_but_not_another_team_or_area(tmp_path):
+    lr = build_learner(args_with('smoke', params='unused', out=str(tmp_path)), params=P)
+    save_agent_policy(tmp_path / 'pol', lr.agent, P, lr.policy_info())
+    cfg = json.loads((tmp_path / 'pol' / 'policy.json').read_text())
+    assert cfg['actor']['kind'] == 'choice' and cfg['recipe'] == 'smoke'
+    for i in (3, 6, 10):
+        pol = load_policy(tmp_path / 'pol', P.replace(scenario={'n_devices': i}))
+        r = evaluate(P.replace(scenario={'n_devices': i}), pol, 2, 0)
+        assert len(r['episodes'][0]['satisfied']) == i
+    with pytest.raises(UserError, match='n_uavs 2'):
+        load_policy(tmp_path / 'pol', P.replace(scenario={'n_uavs': 3}))
+    with pytest.raises(UserError, match='area'):
+        load_policy(tmp_path / 'pol', P.replace(scenario={'area': [300.0, 300.0]}))
+    with pytest.raises(UserError, match='params digest'):
+        load_policy(tmp_path / 'pol', P.replace(reward={'xi0': 0.5}))
+
+
+@pytest.mark.parametrize('method', ['magrl', 'magrl-g'])
+def test_update_learns_on_a_fixed_batch(tmp_path, method):
+    """The discrete-SAC update with the global critic, demonstrations, BC and LayerNorm
+    critics: finite, and the critics fit a fixed batch."""
+    args = args_with('smoke', params='unused', out=str(tmp_path), method=method,
+                     demo_episodes=4, bc_weight=1.0, batch_size=64)
+    lr = build_learner(args, params=SHORT)
+    from uav_wet.marl.imitation import collect_demonstrations
+    assert collect_demonstrations(lr) == 4 * 30 and len(lr.demo_buffer) == 120
+    lr.buffer = lr.demo_buffer  # the planner's transitions as online data too
+    batch = lr.sample()
+    assert batch.demo.sum() == 32 and (batch.option[batch.demo > 0] >= 0).all()
+    first = lr.agent.update(batch)
+    for _ in range(60):
+        last = lr.agent.update(batch)
+    for k, v in last.items():
+        assert torch.isfinite(v), k
+    assert last['q_loss'] < first['q_loss'] and last['bc_loss'] < first['bc_loss']
+    assert ('qg_loss' in last) == (method == 'magrl')
+
+
+def test_dagger_learns_to_serve_a_small_scenario(tmp_path):
+    """A short imitation run in CI time: from an untrained actor that serves nothing to one
+    that serves most episodes of held-out seeds (the planner's choices, learnt)."""
+    path = tmp_path / 'p.yaml'
+    path.write_text(dump_params(SMALL))
+    out = tmp_path / 'run'
+    untrained = build_learner(args_with('smoke', params=str(path), out=str(tmp_path / 'u')))
+    before = untrained.evaluate()
+    summary = train(args_with('smoke', params=str(path), out=str(out), dagger_iterations=6,
+                              dagger_envs=8, dagger_updates=150, dagger_batch=64,
+                              choice_hidden=32, episodes=2, eval_episodes=20, progress=False))
+    with (out / 'imitation.csv').open() as f:
+        rounds = list(csv.DictReader(f))
+    assert len(rounds) == 6 and float(rounds[-1]['accuracy']) > 0.7
+    best = summary['best_eval']['all_satisfied_rate']
+    assert before['all_satisfied_rate'] <= 0.2 and best >= 0.7, (before, summary['best_eval'])
+
+
+def test_resume_across_imitation_and_rl_equals_uninterrupted(tmp_path):
+    path = tmp_path / 'p.yaml'
+    path.write_text(dump_params(SHORT))
+    common = dict(params=str(path), dagger_iterations=2, demo_episodes=2, checkpoint_every=1,
+                  eval_every=1, progress=False)
+    full, part = tmp_path / 'full', tmp_path / 'part'
+    train(args_with('smoke', out=str(full), episodes=6, **common))
+    train(args_with('smoke', out=str(part), episodes=2, **common))
+    train(args_with('smoke', out=str(part), episodes=6, resume=True, **common))
+    a = torch.load(full / 'checkpoint.pt', weights_only=True)
+    b = torch.load(part / 'checkpoint.pt', weights_only=True)
+    assert a['progress']['updates'] == b['progress']['updates'] > 0
+    for k, v in a['agent']['nets'].items():
+        assert torch.equal(v, b['agent']['nets'][k]), k
+    for name in ('progress.csv', 'imitation.csv'):
+        with (full / name).open() as f1, (part / name).open() as f2:
+            r1, r2 = list(csv.DictReader(f1)), list(csv.DictReader(f2))
+        assert [{k: v for k, v in r.items() if k != 'time_s'} for r in r1] == \
+            [{k: v for k, v in r.items() if k != 'time_s'} for r in r2], name
+
+
+def test_curriculum_over_device_counts_and_init_policy(tmp_path):
+    path = tmp_path / 'p.yaml'
+    path.write_text(dump_params(SHORT))
+    out = tmp_path / 'cur'
+    train(args_with('smoke', params=str(path), out=str(out), dagger_iterations=3,
+                    device_counts='2,5', episodes=2, progress=False))
+    ck = torch.load(out / 'checkpoint.pt', weights_only=True)
+    data = ck['collector']['dagger_data']
+    assert sorted(data) == ['2', '3', '5'] and all(data[k]['obs'] is not None for k in data)
+    assert data['5']['obs'].shape[-1] == 2 * 5 + 3
+    # --init-policy starts a run from that actor, and refuses another kind or size.
+    lr = build_learner(args_with('smoke', params=str(path), out=str(tmp_path / 'i'),
+                                 init_policy=str(out / 'policy')))
+    arrays = ChoiceNet(16, 2)
+    arrays.load_arrays(lr.agent.policy_arrays())
+    saved = load_policy(out / 'policy', SHORT).actor.w
+    for k, v in lr.agent.policy_arrays().items():
+        np.testing.assert_array_equal(v, saved[k])
+    with pytest.raises(UserError, match='sizes'):
+        build_learner(args_with('smoke', params=str(path), out=str(tmp_path / 'j'),
+                                choice_hidden=8, init_policy=str(out / 'policy')))
+    with pytest.raises(UserError, match='mlp actor'):
+        build_learner(args_with('smoke', params=str(path), out=str(tmp_path / 'k'),
+                                actor='mlp', dagger_iterations=0, demo_episodes=0,
+                                init_policy=str(out / 'policy')))
+    with pytest.raises(UserError, match='device-counts'):
+        build_learner(args_with('smoke', params=str(path), out=str(tmp_path / 'l'),
+                                device_counts='2,x'))
