@@ -141,19 +141,24 @@ def test_follow_targets_the_first_device_this_slot_will_not_satisfy():
                                                     space), action)
 
 
-def test_loiter_orbit_is_the_cheapest_flight_and_stays_inside():
-    for params in (PAPER_TEST, HARD):
+def test_loiter_orbits_are_the_cheapest_flight_apart_and_inside():
+    """Each UAV loiters at V* on its own orbit: inside the area, d_min apart once there."""
+    for params in (PAPER_TEST, PAPER_TRAIN, HARD):
         space = OptionSpace.from_params(params)
+        u = params.scenario.n_uavs
         rng = np.random.default_rng(0)
-        xy = rng.uniform(0, 1, (500, 2)) * np.asarray(space.area)
-        for _ in range(25):
+        xy = rng.uniform(0, 1, (200, u, 2)) * np.asarray(space.area)
+        for _ in range(40):
             speed, heading = loiter_motion(xy, space)
-            xy = xy + (speed * space.slot_length)[:, None] * np.stack(
+            xy = xy + (speed * space.slot_length)[..., None] * np.stack(
                 [np.cos(heading), np.sin(heading)], -1)
             assert (xy >= 0).all() and (xy <= np.asarray(space.area)).all()
-        r = np.hypot(*(xy - 0.5 * np.asarray(space.area)).T)
-        np.testing.assert_allclose(r, space.orbit_radius, rtol=1e-9)
+        r = np.hypot(*(xy - 0.5 * np.asarray(space.area)).transpose(2, 0, 1))
+        np.testing.assert_allclose(r, np.broadcast_to(space.orbits(u), r.shape), rtol=1e-9)
         np.testing.assert_allclose(speed, space.loiter_speed)
+        gap = np.hypot(*(xy[:, :, None] - xy[:, None]).transpose(3, 0, 1, 2))
+        gap[:, np.arange(u), np.arange(u)] = np.inf
+        assert gap.min() >= params.reward.min_separation
 
 
 def test_heuristic_search_finds_the_exhaustive_optimum_on_small_instances():
@@ -179,6 +184,12 @@ def test_planner_beats_greedy_on_the_hard_scenario():
     assert planner['all_satisfied_rate'] >= 0.9
     assert planner['h_total_mean'] < greedy['h_total_mean']
     assert planner['battery_constraint_rate'] == 1.0
+
+
+def test_planner_keeps_the_uavs_apart():
+    """Separation (P1d): a handful of PEN^0 flags per hundred episodes at most."""
+    r = evaluate(PAPER_TRAIN, 'planner', 20, 4_000_000)
+    assert sum(e['collisions'] for e in r['episodes']) <= 4
 
 
 @pytest.mark.parametrize('params', [PAPER_TEST, PAPER_TRAIN])

@@ -98,13 +98,14 @@ class ChoiceMagrl(nn.Module):
         self.cfg = cfg
         self.args = args
         self.device = torch.device(device)
-        h = args.choice_hidden
+        h = args.critic_hidden
         u = cfg.n_uavs
-        self.actor_net = ChoiceNet(h, 2)
+        self.actor_net = ChoiceNet(args.choice_hidden, 2)
         self.q = nn.ModuleList([ChoiceNet(h, 2, args.critic_norm) for _ in range(2)])
         self.v = ChoiceNet(h, 1, args.critic_norm)
         self.v_target = copy.deepcopy(self.v).requires_grad_(False)
         self.log_alpha = nn.Parameter(torch.tensor(math.log(args.init_alpha)))
+        self.register_buffer('n_updates', torch.zeros((), dtype=torch.long))
         self.global_training = global_training
         self.epsilon = args.epsilon if global_training else 1.0
         if global_training:
@@ -194,8 +195,12 @@ class ChoiceMagrl(nn.Module):
         entropy = -(p * logp).sum(-1)
         target = a.choice_entropy * math.log(k)
         alpha_loss = (alpha * (entropy.detach() - target)).mean()  # (17)
-        losses += [v_loss, q_loss, actor_loss, alpha_loss]
-        if a.bc_weight > 0:
+        losses += [v_loss, q_loss]
+        warm = int(self.n_updates) < a.actor_warmup  # critics first (``actor_warmup``)
+        if not warm:
+            losses += [actor_loss, alpha_loss]
+        self.n_updates += 1
+        if a.bc_weight > 0 and not warm:
             demo = b.demo > 0.5
             if bool(demo.any()):
                 bc = nn.functional.cross_entropy(logits[demo].reshape(-1, k),

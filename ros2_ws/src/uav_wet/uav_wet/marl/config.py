@@ -96,7 +96,9 @@ class Args:
     """mlp (the paper's Actor_L: [V, phi, C] from an MLP) | choice (chooses a device or loiter
     and WET, then flies there: a deviation, uav_wet.marl.choice)"""
     choice_hidden: int = 64
-    """hidden width of the choice actor and its critics"""
+    """hidden width of the choice actor"""
+    critic_hidden: int = 32
+    """hidden width of the choice actor's critics (local Q and V, the global encoders)"""
     choice_entropy: float = 0.05
     """choice actor: SAC target entropy as a fraction of log(number of options)"""
     critic_norm: bool = False
@@ -105,6 +107,9 @@ class Args:
     """episodes of the demonstrator in a demonstration buffer (RLPD; 0: none)"""
     demo_ratio: float = 0.5
     """share of every mini-batch drawn from the demonstration buffer (RLPD: 0.5)"""
+    actor_warmup: int = 0
+    """choice actor: the first updates train only the critics (the actor and its temperature
+    wait), so that a pretrained actor meets critics that know its values"""
     bc_weight: float = 0.0
     """weight of a behaviour-cloning term (cross-entropy to the demonstrator's option) in the
     actor loss, on the demonstration part of each batch (choice actor)"""

@@ -62,12 +62,13 @@ def check_args(args: Args) -> None:
         raise UserError(f'unknown speed_map {args.speed_map!r}; allowed: '
                         f'{", ".join(SPEED_MAPS)}')
     for name in ('episodes', 'n_envs', 'batch_size', 'buffer_size', 'width', 'depth',
-                 'att_dim', 'global_hidden', 'eval_episodes', 'choice_hidden', 'dagger_envs',
+                 'att_dim', 'global_hidden', 'eval_episodes', 'choice_hidden', 'critic_hidden',
+                 'dagger_envs',
                  'dagger_batch'):
         if getattr(args, name) < 1:
             raise UserError(f'--{name.replace("_", "-")} must be >= 1, got '
                             f'{getattr(args, name)}')
-    for name in ('demo_episodes', 'dagger_iterations', 'dagger_updates'):
+    for name in ('demo_episodes', 'dagger_iterations', 'dagger_updates', 'actor_warmup'):
         if getattr(args, name) < 0:
             raise UserError(f'--{name.replace("_", "-")} must be >= 0, got '
                             f'{getattr(args, name)}')

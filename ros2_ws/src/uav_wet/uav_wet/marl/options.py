@@ -9,9 +9,11 @@ reproduce it bit for bit. For UAV u in slot t the options are, per target j in 0
   UAV stops over the device instead of overshooting it (speed 0 when it is already there: it
   hovers);
 * j = I, *loiter*: fly at the minimum-power speed V* (``baselines.min_power_speed``) on a
-  circular orbit of radius R0 = min(W, L) / 4 around the area's centre, reaching it radially
-  first. Stateless (the heading follows from the position alone) and the cheapest flight there
-  is: every loiter slot flies exactly V* theta metres.
+  circular orbit around the area's centre, reaching it radially first. Stateless (the heading
+  follows from the position alone) and the cheapest flight there is: every loiter slot flies
+  exactly V* theta metres. UAV k has its own orbit, radius R_k from R_0 = min(W, L) / 4 to
+  R_{U-1} = 0.45 min(W, L) evenly (one orbit: R_0), so that loitering UAVs never come within
+  d_min of each other (eq. P1d) once on their orbits.
 
 each with WET off (c = 0) or on (c = 1): option index o = 2 j + c, 2 (I + 1) options in all. The
 environment action is [speed, heading, +1 if c else -1], so ``wet_raw >= 0`` iff c = 1.
@@ -37,7 +39,9 @@ class OptionSpace:
     slot_length: float  # theta s
     area: tuple[float, float]  # [W, L] m
     loiter_speed: float  # V* m/s, the minimum-power speed
-    orbit_radius: float  # R0 m of the loiter orbit
+    orbit_radius: float  # R_0 m, the first UAV's loiter orbit
+    orbit_radius_max: float  # R_{U-1} m, the last UAV's
+    n_uavs: int  # U, over which the orbits spread
 
     @classmethod
     def from_params(cls, params: Any) -> OptionSpace:
@@ -47,7 +51,14 @@ class OptionSpace:
         v_star, _ = min_power_speed(params)
         return cls(max_speed=float(s.max_speed), slot_length=float(s.slot_length),
                    area=(float(s.area[0]), float(s.area[1])), loiter_speed=float(v_star),
-                   orbit_radius=0.25 * float(min(s.area)))
+                   orbit_radius=0.25 * float(min(s.area)),
+                   orbit_radius_max=0.45 * float(min(s.area)), n_uavs=int(s.n_uavs))
+
+    def orbits(self, n_uavs: int) -> np.ndarray:
+        """The loiter orbit radius of each of ``n_uavs`` UAVs (U,) m."""
+        if n_uavs <= 1:
+            return np.full(max(n_uavs, 1), self.orbit_radius)
+        return np.linspace(self.orbit_radius, self.orbit_radius_max, n_uavs)
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> OptionSpace:
@@ -78,16 +89,17 @@ def _reach(xy: np.ndarray, heading: np.ndarray, area: tuple[float, float]) -> np
 
 
 def loiter_motion(uav_xy: np.ndarray, space: OptionSpace) -> tuple[np.ndarray, np.ndarray]:
-    """Speed and heading (...,) of the loiter option for UAV positions ``uav_xy`` (..., 2).
+    """Speed and heading (n, U) of the loiter option for UAV positions ``uav_xy`` (n, U, 2).
 
-    The end point lies on the orbit (radius R0 about the centre, counter-clockwise) at distance
-    V* theta from the UAV where such a point exists; otherwise the UAV flies radially toward the
-    orbit. The speed is shortened only where the area's border would cut the flight short.
+    The end point lies on UAV k's orbit (radius R_k about the centre, counter-clockwise) at
+    distance V* theta from the UAV where such a point exists; otherwise the UAV flies radially
+    toward the orbit. The speed is shortened only where the area's border would cut the flight
+    short.
     """
     xy = np.asarray(uav_xy, dtype=np.float64)
     c = 0.5 * np.asarray(space.area, dtype=np.float64)
     step = space.loiter_speed * space.slot_length
-    r0 = space.orbit_radius
+    r0 = space.orbits(xy.shape[-2])
     v = xy - c
     r = np.hypot(v[..., 0], v[..., 1])
     safe_r = np.maximum(r, 1e-9)

@@ -24,7 +24,7 @@ Planning, per environment:
    :meth:`~uav_wet.sim.model.Model.step` from the current state to T under :func:`follow`, and the
    plan with the best simulated outcome wins, in this order: every UAV ends with B_u[T] >=
    B_u^min, fewest devices unsatisfied at T, least H_total, fewest slots until every device is
-   satisfied, least HoE area.
+   satisfied, least HoE area, fewest separation violations (PEN^0).
 3. **Re-planning**: the winning plan's simulated trajectory is kept; whenever the observed state
    departs from it (a substituted command over ROS 2, another policy in control, a different
    initial state), the planner plans again from the state it sees.
@@ -412,7 +412,7 @@ class PlannerPolicy:
         self.plans_made += len(envs)
 
     def simulate(self, start: State, routes: np.ndarray) -> tuple[np.ndarray, list[State]]:
-        """Roll every plan out with :meth:`Model.step` to T. Returns scores (N, 5), lower is
+        """Roll every plan out with :meth:`Model.step` to T. Returns scores (N, 6), lower is
         better, and the states from the start on (the trajectory the plan predicts)."""
         p = self.params
         s, e = p.scenario, p.energy
@@ -422,9 +422,11 @@ class PlannerPolicy:
         first_all = np.where((state.device_battery >= e.device_threshold).all(axis=1),
                              state.t, s.n_slots + 1).astype(np.int64)
         trajectory = [state]
+        collisions = np.zeros(n)
         while int(state.t.min()) < s.n_slots:
             _, action = follow(state, routes, p, self.space)
-            state, _ = self.model.step(state, action)
+            state, res = self.model.step(state, action)
+            collisions += res.collision.sum(axis=1)
             trajectory.append(state)
             hoe_sum += state.hoe
             done = (state.device_battery >= e.device_threshold).all(axis=1)
@@ -432,7 +434,8 @@ class PlannerPolicy:
         unsat = state.device_battery < e.device_threshold
         low = (state.uav_battery < e.uav_battery_min).sum(axis=1)
         score = np.stack([low, unsat.sum(axis=1), np.where(unsat, hoe_sum, 0.0).sum(axis=1),
-                          first_all, hoe_sum.sum(axis=1)], axis=1).astype(np.float64)
+                          first_all, hoe_sum.sum(axis=1), collisions],
+                         axis=1).astype(np.float64)
         return score, trajectory
 
     def _on_plan(self, state: State, k: int) -> bool:
