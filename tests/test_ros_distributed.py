@@ -156,3 +156,25 @@ def test_world_with_another_reward_is_refused(domain, tmp_path):
     finally:
         system.stop()
     assert 'experience is refused' in (tmp_path / 'logs' / 'controller.log').read_text()
+
+
+def test_up_train_with_a_recipe_trains_the_choice_actor(domain, tmp_path):
+    """`uav-wet up --train --recipe smoke`: the controller imitates the planner (a DAgger round)
+    and fills its demonstration buffer before the first broadcast, then learns from the stream;
+    the agents act with the broadcast choice actor (which reads team_state)."""
+    out, stats = tmp_path / 'run', tmp_path / 'stats'
+    cmd = [sys.executable, '-m', 'uav_wet.cli', 'up', '--train', '--sims', '1', '--recipe',
+           'smoke', '--params-file', TEST, '--out', str(out), '--stats-dir', str(stats),
+           '--log-dir', str(tmp_path / 'l'), '--train-param', 'episodes:=4']
+    res = subprocess.run(cmd, env=ros_env(domain), capture_output=True, text=True, timeout=240)
+    assert res.returncode == 0, res.stderr + (tmp_path / 'l' / 'controller.log').read_text()
+    assert len((out / 'progress.csv').read_text().splitlines()) == 1 + 2
+    assert len((out / 'imitation.csv').read_text().splitlines()) == 1 + 1
+    config = json.loads((out / 'policy' / 'policy.json').read_text())
+    assert config['actor']['kind'] == 'choice' and config['recipe'] == 'smoke'
+    ctrl = read_json(stats / 'controller.json')
+    assert ctrl['finished'] and ctrl['refused'] == {'/sim0': 0} and ctrl['updates'] > 0
+    for k in range(2):
+        agent = read_json(stats / f'sim0_uav{k}.json')
+        assert agent['policy_version'] >= 2 and agent['weights_refused'] == 0
+        assert agent['decisions'] > 0 and not agent['torch_imported']

@@ -1,6 +1,6 @@
 """Scenario parameters: the ROS 2 parameter-file YAML validated once into frozen dataclasses.
 
-Group and key names, units and defaults follow ``shared/spec/MODEL.md`` (preset A). A file may
+Group and key names, units and defaults follow ``docs/model.md`` (preset A). A file may
 leave keys out (the defaults apply); an unknown group or key, a wrong type or an invalid value
 raises :class:`ParamError` naming the key, the value and what is allowed.
 """

@@ -1,7 +1,7 @@
 """The paper's system model as pure batched functions (arrays in, arrays out, no hidden state).
 
 The environment dimension ``n`` comes first, then UAVs ``U`` and devices ``I``. Units follow
-``shared/spec/MODEL.md``: m, m/s, rad, W, UAV energy W*s, device energy mW*s. Every function works
+``docs/model.md``: m, m/s, rad, W, UAV energy W*s, device energy mW*s. Every function works
 in the dtype of its inputs (float32 in the batched simulator, float64 in ``replay``).
 """
 from __future__ import annotations
