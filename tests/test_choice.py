@@ -220,3 +220,21 @@ def test_curriculum_over_device_counts_and_init_policy(tmp_path):
     with pytest.raises(UserError, match='device-counts'):
         build_learner(args_with('smoke', params=str(path), out=str(tmp_path / 'l'),
                                 device_counts='2,x'))
+
+
+def test_actor_warmup_trains_the_critics_alone_first(tmp_path):
+    args = args_with('smoke', params='unused', out=str(tmp_path), demo_episodes=2,
+                     actor_warmup=3)
+    lr = build_learner(args, params=SHORT)
+    from uav_wet.marl.imitation import collect_demonstrations
+    collect_demonstrations(lr)
+    lr.buffer = lr.demo_buffer
+    before = {k: v.copy() for k, v in lr.agent.policy_arrays().items()}
+    q_before = lr.agent.q[0].arrays()
+    for _ in range(3):
+        lr.agent.update(lr.sample())
+    for k, v in lr.agent.policy_arrays().items():
+        np.testing.assert_array_equal(v, before[k])
+    assert any((v != q_before[k]).any() for k, v in lr.agent.q[0].arrays().items())
+    lr.agent.update(lr.sample())
+    assert any((v != before[k]).any() for k, v in lr.agent.policy_arrays().items())

@@ -50,8 +50,9 @@ class ChoiceNet(nn.Module):
         return forward(self.weights(), tok, ctx, torch)
 
     def arrays(self) -> dict[str, np.ndarray]:
-        """Weights as float32 numpy arrays under their dotted names (policy files)."""
-        return {name: np.ascontiguousarray(p.detach().cpu().float().numpy())
+        """Weights as float32 numpy arrays under their dotted names (policy files); copies,
+        not views of the training weights."""
+        return {name: np.array(p.detach().cpu().float().numpy(), order='C', copy=True)
                 for name, p in self.weights().items()}
 
     def load_arrays(self, arrays: dict[str, Any]) -> None:

@@ -73,8 +73,9 @@ def write_policy_files(folder: str | Path, config: dict[str, Any],
 
 
 def actor_arrays(actor: Actor) -> dict[str, np.ndarray]:
-    """The actor's state_dict as contiguous float32 numpy arrays (what a policy file holds)."""
-    return {k: np.ascontiguousarray(v.detach().cpu().float().numpy())
+    """The actor's state_dict as contiguous float32 numpy arrays (what a policy file holds);
+    copies, not views of the training weights."""
+    return {k: np.array(v.detach().cpu().float().numpy(), order='C', copy=True)
             for k, v in actor.state_dict().items()}
 
 
