@@ -5,10 +5,11 @@ import numpy as np
 import pytest
 
 from uav_wet.errors import UserError
-from uav_wet.marl.baselines import BASELINES, charging_radius, make_baseline, min_power_speed
+from uav_wet.marl.baselines import BASELINES, make_baseline
 from uav_wet.params import load_params, Params
 from uav_wet.sim import InitialCondition, VecEnv
 from uav_wet.sim import physics as ph
+from uav_wet.sim.physics import charging_radius, min_power_speed
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER_TEST = load_params(ROOT / 'params' / 'paper_test.yaml')

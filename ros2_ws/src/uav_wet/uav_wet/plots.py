@@ -58,7 +58,7 @@ def plot_episode(params: Params, record: dict[str, np.ndarray],
     B_i[t] with the B^thr line), ``wet_decisions.png`` (Fig. 5: C_u[t] per UAV) and, when
     ``uav_battery`` is given, ``uav_battery.png`` (B_u[t] with the B_u^min line).
     """
-    from uav_wet.marl.baselines import charging_radius
+    from uav_wet.sim.physics import charging_radius
 
     missing = [k for k in EPISODE_KEYS if k not in record]
     if missing:

@@ -10,8 +10,8 @@ from __future__ import annotations
 import numpy as np
 from visualization_msgs.msg import Marker, MarkerArray
 
-from uav_wet.marl.baselines import charging_radius
 from uav_wet.params import Params
+from uav_wet.sim.physics import charging_radius
 
 HOE_RED = 10.0  # HoE shown fully red
 SATISFIED = (0.1, 0.8, 0.2, 1.0)

@@ -20,49 +20,13 @@ from uav_wet.errors import UserError
 from uav_wet.params import Params
 from uav_wet.sim import physics as ph
 from uav_wet.sim.model import State
+from uav_wet.sim.physics import charging_radius, min_power_speed
 
 BASELINES = ('random', 'hover', 'greedy', 'planner')
 
 # Small HoE added to every score so that all-zero HoE (initial_hoe: 0 at t = 0) still ranks
 # devices by distance; negligible next to the H_i >= 1 of every unsatisfied device after t = 0.
 _HOE_FLOOR = 1e-3
-
-
-def min_power_speed(params: Params, n_grid: int = 20001) -> tuple[float, float]:
-    """The speed in [0, V_max] with the least propulsion power, eq. (2), on a fine grid.
-
-    Returns ``(speed m/s, power W)``. For a rotary-wing UAV this lies well above 0: loitering
-    costs less than hovering (preset A: 10.21 m/s and 126.0 W against 168.5 W hovering; preset
-    B: the minimum lies beyond V_max = 20 m/s, so V_max itself).
-    """
-    v = np.linspace(0.0, params.scenario.max_speed, n_grid)
-    p = ph.propulsion_power(v, params.propulsion)
-    k = int(np.argmin(p))
-    return float(v[k]), float(p[k])
-
-
-def charging_radius(params: Params, n_uavs: int = 1) -> float:
-    """Horizontal distance [m] within which ``n_uavs`` co-located radiating UAVs deliver at
-    least the harvester sensitivity P_sen to a device (eqs. 1, 4); 0 if not even overhead.
-
-    MODEL.md's check numbers (preset A): 6.62 m for one UAV, 8.06 m for two.
-    """
-    s, ch = params.scenario, params.channel
-    p_sen = float(ph.dbm_to_w(params.harvester.sensitivity_dbm))
-
-    def power(r: float) -> float:
-        g = ph.channel_gain(np.array([[[r, 0.0]]]), np.zeros((1, 1, 2)), s.altitude, ch)
-        return n_uavs * ch.tx_power * float(g[0, 0, 0])
-
-    if power(0.0) < p_sen:
-        return 0.0
-    lo, hi = 0.0, 1.0
-    while power(hi) >= p_sen:  # the gain falls monotonically with distance
-        lo, hi = hi, 2.0 * hi
-    for _ in range(60):
-        mid = 0.5 * (lo + hi)
-        lo, hi = (mid, hi) if power(mid) >= p_sen else (lo, mid)
-    return lo
 
 
 def _check_shapes(obs: np.ndarray, state: State, n_uavs: int) -> int:
@@ -390,5 +354,4 @@ def make_baseline(name: str, params: Params, seed: int = 0):
     return _CLASSES[name](params, seed)
 
 
-__all__ = ['BASELINES', 'GreedyPolicy', 'HoverPolicy', 'RandomPolicy', 'charging_radius',
-           'make_baseline', 'min_power_speed']
+__all__ = ['BASELINES', 'GreedyPolicy', 'HoverPolicy', 'RandomPolicy', 'make_baseline']

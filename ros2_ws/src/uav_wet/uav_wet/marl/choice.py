@@ -63,7 +63,7 @@ class ChoiceConfig:
 
     @classmethod
     def from_params(cls, params: Any) -> ChoiceConfig:
-        from uav_wet.marl.baselines import charging_radius
+        from uav_wet.sim.physics import charging_radius
 
         s, e = params.scenario, params.energy
         return cls(n_uavs=s.n_uavs, area=(float(s.area[0]), float(s.area[1])),

@@ -45,7 +45,7 @@ class OptionSpace:
 
     @classmethod
     def from_params(cls, params: Any) -> OptionSpace:
-        from uav_wet.marl.baselines import min_power_speed
+        from uav_wet.sim.physics import min_power_speed
 
         s = params.scenario
         v_star, _ = min_power_speed(params)

@@ -6,6 +6,8 @@ in the dtype of its inputs (float32 in the batched simulator, float64 in ``repla
 """
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from uav_wet.params import Channel, Harvester, Propulsion
@@ -252,3 +254,41 @@ def team_or_self_penalty(pen: np.ndarray, mode: str) -> np.ndarray:
     if mode == 'team':
         return np.broadcast_to(row_sum(pen)[:, None], pen.shape).copy()
     return pen.copy()
+
+
+# -- model facts derived from the parameters (used by baselines, actors, plots, markers) -----
+def min_power_speed(params: Any, n_grid: int = 20001) -> tuple[float, float]:
+    """The speed in [0, V_max] with the least propulsion power, eq. (2), on a fine grid.
+
+    Returns ``(speed m/s, power W)``. For a rotary-wing UAV this lies well above 0: loitering
+    costs less than hovering (preset A: 10.21 m/s and 126.0 W against 168.5 W hovering; preset
+    B: the minimum lies beyond V_max = 20 m/s, so V_max itself).
+    """
+    v = np.linspace(0.0, params.scenario.max_speed, n_grid)
+    p = propulsion_power(v, params.propulsion)
+    k = int(np.argmin(p))
+    return float(v[k]), float(p[k])
+
+
+def charging_radius(params: Any, n_uavs: int = 1) -> float:
+    """Horizontal distance [m] within which ``n_uavs`` co-located radiating UAVs deliver at
+    least the harvester sensitivity P_sen to a device (eqs. 1, 4); 0 if not even overhead.
+
+    MODEL.md's check numbers (preset A): 6.62 m for one UAV, 8.06 m for two.
+    """
+    s, ch = params.scenario, params.channel
+    p_sen = float(dbm_to_w(params.harvester.sensitivity_dbm))
+
+    def power(r: float) -> float:
+        g = channel_gain(np.array([[[r, 0.0]]]), np.zeros((1, 1, 2)), s.altitude, ch)
+        return n_uavs * ch.tx_power * float(g[0, 0, 0])
+
+    if power(0.0) < p_sen:
+        return 0.0
+    lo, hi = 0.0, 1.0
+    while power(hi) >= p_sen:  # the gain falls monotonically with distance
+        lo, hi = hi, 2.0 * hi
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if power(mid) >= p_sen else (lo, mid)
+    return lo
