@@ -1,4 +1,5 @@
-"""`make demo`: the greedy table and plots, and the ROS 2 episode of the shipped actor."""
+"""`make demo`: the shipped actor's tables (against planner and greedy) and plots, and its ROS 2
+episode."""
 import os
 import subprocess
 import sys

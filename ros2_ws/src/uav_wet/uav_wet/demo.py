@@ -1,8 +1,10 @@
 """``python -m uav_wet.demo --out DIR`` (what ``make demo`` runs).
 
-1. Evaluates the greedy baseline on ``params/paper_test.yaml`` over a few seeds in-process,
-   prints a table per episode (devices satisfied, H_total, UAV energy left, slots to all
-   satisfied) and writes the PNG plots of the first episode (paper Figs. 3-5) to DIR.
+1. Evaluates the shipped actor ``policies/paper_test`` (``--policy``) on
+   ``params/paper_test.yaml`` over a few seeds in-process, prints a table per episode (devices
+   satisfied, H_total, UAV energy left, slots to all satisfied), compares it with the route
+   planner and greedy on the same episodes (the ``uav-wet report`` table), and writes the PNG
+   plots of the first episode (paper Figs. 3-5) to DIR.
 2. Runs the whole ROS 2 system (world_sim, one uav_agent process per UAV with the shipped actor
    ``policies/paper_test``, central_controller) for one lockstep episode with ``uav-wet up``,
    prints its result, checks it against the in-process evaluation of the same actor and seed,
@@ -21,6 +23,7 @@ import numpy as np
 from uav_wet.errors import UserError
 from uav_wet.evaluate import episode_record, evaluate, format_summary, write_json_atomic
 from uav_wet.params import load_params
+from uav_wet.report import COLUMNS, markdown_row, summarise
 
 DEFAULT_PARAMS = Path('params') / 'paper_test.yaml'
 SHIPPED = Path('policies') / 'paper_test'
@@ -73,10 +76,11 @@ def ros_episode(params_path: Path, policy: Path, seed: int, out: Path) -> dict[s
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         prog='python -m uav_wet.demo',
-        description='Greedy baseline on the paper test scenario: table and episode plots.')
+        description='The shipped actor on the paper test scenario, against the planner and '
+                    'greedy: tables and episode plots; then the same actor over ROS 2.')
     parser.add_argument('--out', default='demo_out', help='output folder (default demo_out)')
     parser.add_argument('--params', help=f'parameter file (default <repo>/{DEFAULT_PARAMS})')
-    parser.add_argument('--policy', default='greedy', help='policy (default greedy)')
+    parser.add_argument('--policy', default='', help=f'policy (default the shipped {SHIPPED})')
     parser.add_argument('--episodes', type=int, default=5, help='episodes (default 5)')
     parser.add_argument('--seed', type=int, default=0, help='first seed (default 0)')
     parser.add_argument('--no-ros', dest='ros', action='store_false',
@@ -85,7 +89,12 @@ def main(argv: list[str] | None = None) -> int:
     try:
         params_path = Path(args.params) if args.params else repo_root() / DEFAULT_PARAMS
         params = load_params(params_path)
-        result = evaluate(params, args.policy, args.episodes, args.seed, record=True)
+        policy = args.policy or str(repo_root() / SHIPPED)
+        result = evaluate(params, policy, args.episodes, args.seed, record=True)
+        rows = [markdown_row(name, summarise(evaluate(params, spec, args.episodes, args.seed),
+                                             params.scenario.n_slots))
+                for name, spec in (('this policy', policy), ('planner', 'planner'),
+                                   ('greedy', 'greedy'))]
         out = Path(args.out)
         from uav_wet.plots import plot_episode
         paths = plot_episode(params, episode_record(result.pop('record'), 0), out)
@@ -93,11 +102,15 @@ def main(argv: list[str] | None = None) -> int:
     except UserError as exc:
         print(f'uav_wet.demo: error: {exc}', file=sys.stderr)
         return 2
-    print(f'{args.policy} on {params_path} (T = {params.scenario.n_slots} slots, '
+    print(f'{policy} on {params_path} (T = {params.scenario.n_slots} slots, '
           f'B_u^min = {params.energy.uav_battery_min:g} W*s)')
     print(table(result, params.scenario.n_devices))
     print()
     print(format_summary(result['summary'], params))
+    print(f'\nagainst the baselines, the same {args.episodes} episodes:\n')
+    print('| ' + ' | '.join(COLUMNS) + ' |')
+    print('|---|' + '---:|' * (len(COLUMNS) - 1))
+    print('\n'.join(rows))
     print(f'\nwrote {out / "evaluation.json"} and the plots of seed {args.seed}:')
     for p in paths:
         print(f'  {p}')
