@@ -230,3 +230,20 @@ def test_report_table(tmp_path, capsys):
     figures = json.loads(out.read_text())
     assert figures['still']['policy'] == 'hover' and figures['greedy']['episodes'] == 4
     assert ci95([1.0, 1.0]) == 0.0 and abs(ci95([0.0, 2.0]) - 1.96) < 1e-12
+
+
+def test_param_overrides_change_the_scenario_of_the_file(tmp_path):
+    out = tmp_path / 'six.json'
+    r = cli('evaluate', '--params', str(PARAMS / 'paper_test.yaml'), '--param',
+            'scenario.n_devices=6', '--param', 'scenario.area=[300, 300]', '--policy', 'planner',
+            '--episodes', '3', '--json', str(out))
+    assert r.returncode == 0, r.stderr
+    ep = json.loads(out.read_text())['episodes'][0]
+    assert len(ep['satisfied']) == 6
+    for bad, word in (('scenario.n_devicez=6', 'unknown parameter scenario.n_devicez'),
+                      ('scenario.n_devices=0', 'scenario.n_devices'),
+                      ('n_devices=6', 'GROUP.KEY=VALUE')):
+        r = cli('evaluate', '--params', str(PARAMS / 'paper_test.yaml'), '--param', bad,
+                '--policy', 'greedy', '--json', str(out) + 'x')
+        _assert_one_line_error(r, word)
+        assert not Path(str(out) + 'x').exists()

@@ -15,11 +15,12 @@ import numpy as np
 
 from uav_wet.errors import UserError
 from uav_wet.fileio import write_json
-from uav_wet.params import load_params, Params
+from uav_wet.params import load_params, override, Params
 from uav_wet.sim.model import initial_condition, InitialCondition
 from uav_wet.sim.vec_env import VecEnv
 
-HELP = 'Evaluate a trained policy or a baseline (random, hover, greedy) over seeded episodes.'
+HELP = ('Evaluate a trained policy or a baseline (random, hover, greedy, planner) over seeded '
+        'episodes.')
 
 # Per-slot arrays of a recorded roll-out, episode dimension first (the OUT.npz layout of
 # `uav-wet replay` with a leading episode axis, plus the device positions).
@@ -187,8 +188,12 @@ def _int_arg(text: str, name: str, low: int) -> int:
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument('--params', required=True, help='scenario parameter file (YAML)')
+    p.add_argument('--param', action='append', default=[], metavar='GROUP.KEY=VALUE',
+                   help='change one parameter of the file, e.g. scenario.n_devices=6 '
+                        '(repeatable)')
     p.add_argument('--policy', required=True, metavar='PATH_OR_METHOD',
-                   help='trained policy (file or folder) or a baseline: random, hover, greedy')
+                   help='trained policy (file or folder) or a baseline: random, hover, greedy, '
+                        'planner')
     # Integers are parsed in run() so that a bad value is a one-line error like the others.
     p.add_argument('--episodes', default='100', help='number of episodes N >= 1 (default 100)')
     p.add_argument('--seed', default='0', help='episode k uses seed S + k (default 0)')
@@ -199,7 +204,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     episodes = _int_arg(args.episodes, '--episodes', 1)
     seed = _int_arg(args.seed, '--seed', 0)
-    params = load_params(args.params)
+    params = override(load_params(args.params), args.param)
     if args.json is not None and Path(args.json).is_dir():
         raise UserError(f'--json {args.json!r} is a folder; give a file name')
     policy = resolve_policy(args.policy, params, seed)

@@ -328,6 +328,24 @@ def load_params(path: str | Path) -> Params:
         raise ParamError(f'{path}: {exc}') from None
 
 
+def override(params: Params, items: list[str]) -> Params:
+    """``params`` with ``GROUP.KEY=VALUE`` items applied (VALUE in YAML: ``6``, ``[300, 300]``,
+    ``false``), validated like a parameter file (``uav-wet evaluate --param``)."""
+    changes: dict[str, dict[str, Any]] = {}
+    for item in items:
+        key, sep, text = item.partition('=')
+        group, dot, name = key.strip().partition('.')
+        if not sep or not dot or not name:
+            raise ParamError(f'--param {item!r}: expected GROUP.KEY=VALUE, e.g. '
+                             'scenario.n_devices=6')
+        try:
+            value = yaml.safe_load(text)
+        except yaml.YAMLError:
+            raise ParamError(f'--param {item!r}: {text!r} is not a YAML value') from None
+        changes.setdefault(group, {})[name] = value
+    return params.replace(**changes) if changes else params
+
+
 def dump_params(params: Params) -> str:
     """The parameters as a ROS 2 parameter-file YAML string."""
     return yaml.safe_dump({'/**': {'ros__parameters': params.to_dict()}}, sort_keys=False)

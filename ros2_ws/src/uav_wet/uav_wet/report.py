@@ -59,6 +59,9 @@ def markdown_row(name: str, r: dict[str, float]) -> str:
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument('--params', required=True, help='scenario parameter file')
+    p.add_argument('--param', action='append', default=[], metavar='GROUP.KEY=VALUE',
+                   help='change one parameter of the file, e.g. scenario.n_devices=6 '
+                        '(repeatable)')
     p.add_argument('--policy', action='append', required=True, metavar='NAME=PATH_OR_METHOD',
                    help='a policy folder or baseline, optionally named (repeatable)')
     p.add_argument('--episodes', type=int, default=100, help='evaluation episodes')
@@ -68,9 +71,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from uav_wet.evaluate import evaluate
-    from uav_wet.params import load_params
+    from uav_wet.params import load_params, override
 
-    params = load_params(args.params)
+    params = override(load_params(args.params), args.param)
     rows, figures = [], {}
     for item in args.policy:
         name, sep, spec = item.partition('=')
@@ -79,7 +82,9 @@ def run(args: argparse.Namespace) -> int:
         r = summarise(evaluate(params, spec, args.episodes, args.seed), params.scenario.n_slots)
         figures[name] = {'policy': spec, **r}
         rows.append(markdown_row(name, r))
-    print(f'{Path(args.params).stem}, {args.episodes} episodes from seed {args.seed}:\n')
+    changed = f' ({", ".join(args.param)})' if args.param else ''
+    print(f'{Path(args.params).stem}{changed}, {args.episodes} episodes from seed '
+          f'{args.seed}:\n')
     print('| ' + ' | '.join(COLUMNS) + ' |')
     print('|---|' + '---:|' * (len(COLUMNS) - 1))
     print('\n'.join(rows))
