@@ -238,3 +238,16 @@ def test_actor_warmup_trains_the_critics_alone_first(tmp_path):
     assert any((v != q_before[k]).any() for k, v in lr.agent.q[0].arrays().items())
     lr.agent.update(lr.sample())
     assert any((v != before[k]).any() for k, v in lr.agent.policy_arrays().items())
+
+
+@pytest.mark.parametrize('n_devices', [3, 6, 10])
+def test_shipped_device_agnostic_actor_serves_any_device_count(n_devices):
+    from pathlib import Path
+
+    from uav_wet.params import load_params
+    root = Path(__file__).resolve().parents[1]
+    params = load_params(root / 'params' / 'paper_test.yaml').replace(
+        scenario={'n_devices': n_devices})
+    policy = load_policy(root / 'policies' / 'device_agnostic', params)
+    r = evaluate(params, policy, 5, 7_000_000)['summary']
+    assert r['all_satisfied_rate'] == 1.0 and r['battery_constraint_rate'] == 1.0
