@@ -328,8 +328,11 @@ class ChoiceActor:
         """UAV ``k``'s deterministic action (3,) from its own s_u ``obs_u`` (2I+3,), every UAV's
         position ``team_xy`` (U, 2) (row k is replaced by s_u's own), the devices (I, 2) and
         slot ``t``; the same bits as ``act`` of the joint state."""
-        return self.act(team_obs(k, obs_u, team_xy), np.asarray(device_xy)[None],
-                        np.array([t]))[0, k]
+        obs = team_obs(k, obs_u, team_xy)
+        dev = np.asarray(device_xy)[None]
+        option = self.choose(obs, dev, np.array([t]))[:, k:k + 1]
+        return option_env_action(option, obs[:, k:k + 1, 0:2], dev, self.cfg.options,
+                                 np.array([k]))[0, 0]
 
     def sample_one(self, k: int, obs_u: np.ndarray, team_xy: np.ndarray, device_xy: np.ndarray,
                    t: int, rng: np.random.Generator) -> tuple[np.ndarray, int]:
@@ -341,7 +344,7 @@ class ChoiceActor:
         p /= p.sum()
         option = int(rng.choice(len(p), p=p))
         act = option_env_action(np.array([[option]]), obs[:, k:k + 1, 0:2],
-                                np.asarray(device_xy)[None], self.cfg.options)
+                                np.asarray(device_xy)[None], self.cfg.options, np.array([k]))
         return act[0, 0], option
 
 

@@ -88,8 +88,10 @@ def _reach(xy: np.ndarray, heading: np.ndarray, area: tuple[float, float]) -> np
     return np.maximum(out, 0.0)
 
 
-def loiter_motion(uav_xy: np.ndarray, space: OptionSpace) -> tuple[np.ndarray, np.ndarray]:
-    """Speed and heading (n, U) of the loiter option for UAV positions ``uav_xy`` (n, U, 2).
+def loiter_motion(uav_xy: np.ndarray, space: OptionSpace,
+                  uavs: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Speed and heading (n, U) of the loiter option for UAV positions ``uav_xy`` (n, U, 2)
+    (or of the UAVs numbered ``uavs`` (U',) for positions (n, U', 2)).
 
     The end point lies on UAV k's orbit (radius R_k about the centre, counter-clockwise) at
     distance V* theta from the UAV where such a point exists; otherwise the UAV flies radially
@@ -99,7 +101,7 @@ def loiter_motion(uav_xy: np.ndarray, space: OptionSpace) -> tuple[np.ndarray, n
     xy = np.asarray(uav_xy, dtype=np.float64)
     c = 0.5 * np.asarray(space.area, dtype=np.float64)
     step = space.loiter_speed * space.slot_length
-    r0 = space.orbits(xy.shape[-2])
+    r0 = space.orbits(space.n_uavs)[uavs] if uavs is not None else space.orbits(xy.shape[-2])
     v = xy - c
     r = np.hypot(v[..., 0], v[..., 1])
     safe_r = np.maximum(r, 1e-9)
@@ -141,15 +143,30 @@ def target_motion(uav_xy: np.ndarray, device_xy: np.ndarray,
 
 
 def option_env_action(option: np.ndarray, uav_xy: np.ndarray, device_xy: np.ndarray,
-                      space: OptionSpace) -> np.ndarray:
+                      space: OptionSpace, uavs: np.ndarray | None = None) -> np.ndarray:
     """Environment actions (n, U, 3) [speed, heading, wet_raw +-1] of option indices ``option``
-    (n, U) in 0..2I+1 (o = 2 j + c)."""
+    (n, U) in 0..2I+1 (o = 2 j + c); with ``uavs`` (U',) the UAVs' numbers for ``option``
+    (n, U') and ``uav_xy`` (n, U', 2) (one UAV's decision)."""
     option = np.asarray(option, dtype=np.int64)
-    speed, heading = target_motion(uav_xy, device_xy, space)
+    xy = np.asarray(uav_xy, dtype=np.float64)
+    dev = np.asarray(device_xy, dtype=np.float64)
+    i = dev.shape[1]
     j, c = option // 2, option % 2
+    # Only the chosen targets' motions: the same arithmetic as target_motion, element by element.
+    goal = np.take_along_axis(dev[:, None, :, :], np.minimum(j, i - 1)[..., None, None],
+                              axis=2)[..., 0, :] if i else np.zeros_like(xy)
+    delta = goal - xy
+    dist = np.hypot(delta[..., 0], delta[..., 1])
+    heading = np.where(dist > 0.0, np.arctan2(delta[..., 1], delta[..., 0]), 0.0)
+    speed = np.minimum(space.max_speed, dist / space.slot_length)
+    loiter = j >= i
+    if loiter.any():
+        ls, lh = loiter_motion(xy, space, uavs)
+        speed = np.where(loiter, ls, speed)
+        heading = np.where(loiter, lh, heading)
     out = np.empty(option.shape + (3,))
-    out[..., 0] = np.take_along_axis(speed, j[..., None], axis=-1)[..., 0]
-    out[..., 1] = np.take_along_axis(heading, j[..., None], axis=-1)[..., 0]
+    out[..., 0] = speed
+    out[..., 1] = heading
     out[..., 2] = np.where(c == 1, 1.0, -1.0)
     return out
 
