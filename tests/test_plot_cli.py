@@ -82,3 +82,27 @@ def test_curves_grouped_by_label_with_evaluations(tmp_path):
     subprocess.run([*CLI, 'curves', f'a={folder}', f'b={folder}', '--out', str(out)],
                    check=True, capture_output=True)
     assert (out / 'training_eval.png').stat().st_size > 10_000
+
+
+def test_curves_against_training_time_include_the_imitation_rounds(tmp_path):
+    """--x time: the evaluations of a run's DAgger rounds (imitation.csv) come first."""
+    from uav_wet.marl.config import args_with
+    from uav_wet.marl.train import train
+    from uav_wet.params import dump_params, Params
+    from uav_wet.plots import read_run
+
+    path = tmp_path / 'p.yaml'
+    path.write_text(dump_params(Params().replace(scenario={'n_slots': 20})))
+    train(args_with('smoke', params=str(path), out=str(tmp_path / 'run'), dagger_iterations=2,
+                    progress=False))
+    _, cols = read_run(tmp_path / 'run')
+    assert cols['eval_time_s'].size == cols['eval_episodes'].size + 2
+    assert (np.diff(cols['eval_time_s']) >= 0).all()
+    out = tmp_path / 'plots'
+    subprocess.run([*CLI, 'curves', str(tmp_path / 'run'), '--out', str(out), '--x', 'time',
+                    '--window', '1'], check=True, capture_output=True)
+    assert (out / 'training_eval_hoe.png').stat().st_size > 10_000
+    fake = fake_run(tmp_path / 'old', 'magrl', 0)  # no time_s column: refused, one line
+    p = subprocess.run([*CLI, 'curves', str(fake), '--out', str(tmp_path / 'o'), '--x', 'time'],
+                       capture_output=True, text=True)
+    assert p.returncode == 2 and 'time_s' in p.stderr and 'Traceback' not in p.stderr

@@ -182,11 +182,21 @@ def read_run(folder: str | Path) -> tuple[str, dict[str, np.ndarray]]:
                         f'progress.csv of `uav-wet train`): {exc}') from None
     if not rows:
         raise UserError(f'training run {str(folder)!r} has no finished episode yet')
-    cols = {k: np.array([float(r[k]) for r in rows]) for k in ('episodes', 'return', 'h_total')}
+    def column(records: list[dict[str, str]], key: str) -> np.ndarray:
+        return np.array([float(r[key]) if r.get(key) else np.nan for r in records])
+
+    cols = {k: column(rows, k) for k in ('episodes', 'return', 'h_total', 'time_s')}
     evals = [r for r in rows if r.get('eval_all_satisfied_rate')]
-    cols['eval_episodes'] = np.array([float(r['episodes']) for r in evals])
-    cols['eval_all_satisfied_rate'] = np.array([float(r['eval_all_satisfied_rate'])
-                                                for r in evals])
+    # Evaluations of the imitation rounds (imitation.csv) come first on the time axis.
+    imitation = []
+    if (folder / 'imitation.csv').exists():
+        with (folder / 'imitation.csv').open(newline='') as f:
+            imitation = [r for r in csv.DictReader(f) if r.get('eval_all_satisfied_rate')]
+    cols['eval_episodes'] = column(evals, 'episodes')
+    cols['eval_time_s'] = column(imitation + evals, 'time_s')
+    for k in ('all_satisfied_rate', 'hoe_area_mean'):
+        cols[f'eval_{k}'] = column(evals, f'eval_{k}')
+        cols[f'eval_{k}_timed'] = column(imitation + evals, f'eval_{k}')
     return label or str(config.get('args', {}).get('method', folder.name)), cols
 
 
@@ -211,11 +221,16 @@ def _mean_ci(curves: list[tuple[np.ndarray, np.ndarray]], grid: np.ndarray,
     return ys.mean(axis=0), half
 
 
-def plot_training_curves(runs: list[str | Path], out_dir: str | Path,
-                         window: int = 20) -> list[Path]:
+def plot_training_curves(runs: list[str | Path], out_dir: str | Path, window: int = 20,
+                         x: str = 'episodes') -> list[Path]:
     """The paper's Fig. 2 from training runs: accumulated reward r_ac and H_total against
     training episodes, one line per method (mean over its runs, i.e. seeds) with a shaded 95 %
-    confidence band. Writes ``training_reward.png`` and ``training_h_total.png``."""
+    confidence band; and the periodic deterministic evaluation (all-satisfied rate, HoE area).
+    Writes ``training_reward.png``, ``training_h_total.png``, ``training_eval.png`` and
+    ``training_eval_hoe.png``. With ``x='time'`` the axis is training time in minutes (the
+    evaluations then include the imitation rounds of ``imitation.csv``)."""
+    if x not in ('episodes', 'time'):
+        raise UserError(f'x axis {x!r} is not allowed; allowed: episodes, time')
     by_method: dict[str, list[dict[str, np.ndarray]]] = {}
     for folder in runs:
         method, cols = read_run(folder)
@@ -223,36 +238,42 @@ def plot_training_curves(runs: list[str | Path], out_dir: str | Path,
     plt = _pyplot()
     out = _out_dir(out_dir)
     paths = []
-    for key, name, label in (('return', 'training_reward.png', r'accumulated reward $r_{ac}$'),
-                             ('h_total', 'training_h_total.png', r'$H_{total}$')):
+    xlabel = 'training episode' if x == 'episodes' else 'training time [min]'
+
+    def panel(key: str, xkey: str, name: str, label: str, title: str, smooth: int) -> None:
         fig, ax = plt.subplots(figsize=(6.4, 4.0))
         for method, cols in sorted(by_method.items()):
-            end = min(c['episodes'][-1] for c in cols)
-            grid = np.linspace(max(c['episodes'][0] for c in cols), end, 200)
-            mean, half = _mean_ci([(c['episodes'], c[key]) for c in cols], grid, window)
+            scale = 1.0 if x == 'episodes' else 1.0 / 60.0
+            end = min(c[xkey][-1] for c in cols) * scale
+            grid = np.linspace(max(c[xkey][0] for c in cols) * scale, end, 200)
+            mean, half = _mean_ci([(c[xkey] * scale, c[key]) for c in cols], grid, smooth)
             line, = ax.plot(grid, mean, label=f'{_display(method)} ({len(cols)} runs)')
             ax.fill_between(grid, mean - half, mean + half, color=line.get_color(), alpha=0.2)
-        ax.set_xlabel('training episode')
+        ax.set_xlabel(xlabel)
         ax.set_ylabel(label)
-        ax.set_title(f'{label} during training (mean, 95 % CI over runs)')
+        ax.set_title(title)
         ax.legend(fontsize=8)
         fig.tight_layout()
         paths.append(_save(fig, out / name))
-    if all(c['eval_episodes'].size > 1 for cols in by_method.values() for c in cols):
-        fig, ax = plt.subplots(figsize=(6.4, 4.0))
-        for method, cols in sorted(by_method.items()):
-            end = min(c['eval_episodes'][-1] for c in cols)
-            grid = np.linspace(max(c['eval_episodes'][0] for c in cols), end, 200)
-            mean, half = _mean_ci([(c['eval_episodes'], c['eval_all_satisfied_rate'])
-                                   for c in cols], grid, 1)
-            line, = ax.plot(grid, mean, label=f'{_display(method)} ({len(cols)} runs)')
-            ax.fill_between(grid, mean - half, mean + half, color=line.get_color(), alpha=0.2)
-        ax.set_xlabel('training episode')
-        ax.set_ylabel('all-satisfied rate, deterministic evaluation')
-        ax.set_title('periodic evaluation during training (mean, 95 % CI over runs)')
-        ax.legend(fontsize=8)
-        fig.tight_layout()
-        paths.append(_save(fig, out / 'training_eval.png'))
+
+    row_x = 'episodes' if x == 'episodes' else 'time_s'
+    if any(np.isnan(c[row_x]).any() for cols in by_method.values() for c in cols):
+        raise UserError(f'--x {x}: some run has no {row_x} column in its progress.csv')
+    for key, name, label in (('return', 'training_reward.png', r'accumulated reward $r_{ac}$'),
+                             ('h_total', 'training_h_total.png', r'$H_{total}$')):
+        panel(key, row_x, name, label, f'{label} during training (mean, 95 % CI over runs)',
+              window)
+    ev_x, suffix = ('eval_episodes', '') if x == 'episodes' else ('eval_time_s', '_timed')
+    if all(c[ev_x].size > 1 for cols in by_method.values() for c in cols):
+        for key, name, label in (
+                ('eval_all_satisfied_rate', 'training_eval.png',
+                 'all-satisfied rate, deterministic evaluation'),
+                ('eval_hoe_area_mean', 'training_eval_hoe.png',
+                 'HoE area, deterministic evaluation')):
+            if all(np.isfinite(c[key + suffix]).all() for cols in by_method.values()
+                   for c in cols):
+                panel(key + suffix, ev_x, name, label,
+                      'periodic evaluation during training (mean, 95 % CI over runs)', 1)
     return paths
 
 
@@ -268,6 +289,9 @@ def add_arguments(p: Any) -> None:
                    'LABEL instead of the method)')
     c.add_argument('--out', required=True, help='folder for the PNGs')
     c.add_argument('--window', type=int, default=20, help='moving-average window (rows)')
+    c.add_argument('--x', default='episodes', choices=('episodes', 'time'),
+                   help='x axis: training episodes (as the paper) or training time, which also '
+                        'shows the evaluations of the imitation rounds')
     e = sub.add_parser('episode', help='Figs. 3-5 of one episode of a policy')
     e.add_argument('--params', required=True, help='scenario parameter file')
     e.add_argument('--policy', required=True, help='policy folder or baseline name')
@@ -279,7 +303,7 @@ def run(args: Any) -> int:
     if args.what == 'curves':
         if args.window < 1:
             raise UserError(f'--window must be >= 1, got {args.window}')
-        paths = plot_training_curves(args.runs, args.out, args.window)
+        paths = plot_training_curves(args.runs, args.out, args.window, args.x)
     else:
         from uav_wet.evaluate import episode_record, evaluate
         from uav_wet.params import load_params
