@@ -215,6 +215,30 @@ def test_graph_realtime_and_sigint(procs, probe, tmp_path):
         assert procs.stop(proc) == 0, procs.log(proc)
 
 
+def test_clock_never_decreases_across_episodes(procs, probe):
+    """/clock is the world's sim time over its whole life: one slot_length per published state,
+    on from one episode into the next (CONTRACTS.md, ROS 2 graph)."""
+    from rosgraph_msgs.msg import Clock
+    node, ex = probe
+    got = []
+    node.create_subscription(Clock, '/clock', got.append, 50)
+    world = procs.start('world_sim', '--params-file', TEST, '-p', 'scenario.n_slots:=4',
+                        '-p', 'exit_after_episode:=true', '-p', 'episodes:=2')
+    spin_until(ex, lambda: node.count_publishers('/clock') == 1, 20, 'the world')
+    agents = [procs.start('uav_agent', '-r', f'__ns:=/uav{k}', '--params-file', TEST,
+                          '-p', 'scenario.n_slots:=4', '-p', 'policy:=hover', log=f'uav{k}')
+              for k in range(2)]
+    spin_until(ex, lambda: world.poll() is not None, 60, 'two episodes')
+    assert world.returncode == 0, procs.log(world)
+    # The first state goes out when the world starts, maybe before this reader is matched.
+    secs = np.array([c.clock.sec + 1e-9 * c.clock.nanosec for c in got])
+    assert len(secs) >= 8, secs
+    np.testing.assert_allclose(np.diff(secs), 7.0)
+    assert secs[-1] == 7.0 * 9  # 2 episodes x (T + 1) states, the last at 9 slot lengths
+    for proc in agents:
+        procs.stop(proc)
+
+
 # -- equivalence with the in-process roll-out ----------------------------------------------------
 SHIPPED = REPO / 'policies' / 'paper_test'
 

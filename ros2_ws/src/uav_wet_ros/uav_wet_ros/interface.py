@@ -21,7 +21,10 @@ topic                        type                                     data
 ``global/action``            std_msgs/Float64MultiArray (latched)     tag + (U x 4): applied a,
                                                                       substituted 0/1
 ``global/reward``            std_msgs/Float64MultiArray (latched)     tag + r (U)
-``/clock``                   rosgraph_msgs/Clock                      t * slot_length s
+``/clock``                   rosgraph_msgs/Clock                      sim time: slot_length per
+                                                                      state published, over the
+                                                                      world's life (never
+                                                                      decreases)
 ``markers``                  visualization_msgs/MarkerArray           devices, UAVs, WET discs
 ``world/params_digest``      std_msgs/String (latched)                the world's Params.digest()
 ``/training/actor``          std_msgs/UInt8MultiArray (latched)       controller -> agents: actor

@@ -138,6 +138,7 @@ class WorldSim(Node):
         self.episodes_done = 0
         self.started_wall = time.perf_counter()
         self.episode = 0
+        self.clock_slots = 0  # states published so far: the sim time of /clock, in slots
         self.t: int | None = None
         self.startup = True
         self.timed = False
@@ -214,7 +215,11 @@ class WorldSim(Node):
         display-only messages (pose, battery, markers) are built only while someone listens:
         building them costs more than the model step."""
         st = self.state
-        stamp = sim_time(self.t * self.params.scenario.slot_length)
+        # Sim time over the world's life (CONTRACTS: /clock never decreases): every published
+        # state is one slot_length after the one before, across episodes too (an episode's
+        # final state t = T and the next episode's t = 0 are two states, one slot apart).
+        stamp = sim_time(self.clock_slots * self.params.scenario.slot_length)
+        self.clock_slots += 1
         self.pub_global_obs.publish(itf.tagged_array(self._tag(), obs, ('uav', 'state')))
         self.pub_hoe.publish(itf.plain_array(st.hoe[0], 'device'))
         self.pub_dev_battery.publish(itf.plain_array(st.device_battery[0], 'device'))
