@@ -53,7 +53,7 @@ def test_helpers_match_model_check_numbers():
 def test_unknown_baseline_is_a_user_error():
     with pytest.raises(UserError, match='unknown baseline'):
         make_baseline('smart', PAPER_TEST, 0)
-    assert BASELINES == ('random', 'hover', 'greedy', 'planner')
+    assert BASELINES == ('random', 'hover', 'greedy', 'planner', 'random_options')
 
 
 @pytest.mark.parametrize('name', BASELINES)

@@ -6,7 +6,7 @@ and publishes ``command`` = ``[run, episode, slot, speed, heading, wet_raw]`` fo
 
 Parameter ``policy``: a trained policy (folder or file of ``uav_wet.marl.policy``; refused at
 start if it was trained for another scenario) or a baseline, ``hover``, ``random`` (seeded by
-``seed``), ``greedy`` or ``planner``. The actor is the numpy actor ``uav-wet evaluate`` runs (no
+``seed``), ``greedy``, ``planner`` or ``random_options``. The actor is the numpy actor ``uav-wet evaluate`` runs (no
 torch in this process), bit for bit its row of the in-process (1, U) batch, so a lockstep
 episode over ROS 2 reproduces the in-process one. The choice actor, greedy and the planner also
 read ``team_state`` (every UAV's position and battery in the slot, tagged like the observation)
@@ -39,7 +39,7 @@ from uav_wet.params import Params
 from uav_wet.sim.model import State
 from uav_wet_ros import interface as itf
 
-AGENT_BASELINES = ('hover', 'random', 'greedy', 'planner')  # every baseline of uav-wet evaluate
+AGENT_BASELINES = ('hover', 'random', 'greedy', 'planner', 'random_options')  # all of evaluate's
 TEAM_BASELINES = ('greedy', 'planner')  # these read the team's positions and batteries
 AGENT_MODES = ('eval', 'train')
 CONTROLLER = 'controller'  # policy: the central controller's actor broadcasts

@@ -22,7 +22,7 @@ from uav_wet.sim import physics as ph
 from uav_wet.sim.model import State
 from uav_wet.sim.physics import charging_radius, min_power_speed
 
-BASELINES = ('random', 'hover', 'greedy', 'planner')
+BASELINES = ('random', 'hover', 'greedy', 'planner', 'random_options')
 
 # Small HoE added to every score so that all-zero HoE (initial_hoe: 0 at t = 0) still ranks
 # devices by distance; negligible next to the H_i >= 1 of every unsatisfied device after t = 0.
@@ -60,6 +60,29 @@ class RandomPolicy:
         a[..., 1] = self.rng.uniform(-math.pi, math.pi, (n, u))
         a[..., 2] = self.rng.uniform(-1.0, 1.0, (n, u))
         return a
+
+
+class RandomOptionsPolicy:
+    """Uniformly random options of :mod:`uav_wet.marl.options` (fly to a random device or
+    loiter, WET on or off, drawn anew every slot): what the choice actor's action structure
+    achieves with no learning at all. Seeded like :class:`RandomPolicy`."""
+
+    def __init__(self, params: Params, seed: int = 0):
+        from uav_wet.marl.options import OptionSpace
+        self.params = params
+        self.seed = seed
+        self.space = OptionSpace.from_params(params)
+        self.rng = np.random.default_rng(seed)
+
+    def reset(self, n_envs: int) -> None:
+        self.rng = np.random.default_rng(self.seed)
+
+    def act(self, obs: np.ndarray, state: State) -> np.ndarray:
+        from uav_wet.marl.options import n_options, option_env_action
+        n = _check_shapes(obs, state, self.params.scenario.n_uavs)
+        option = self.rng.integers(0, n_options(self.params.scenario.n_devices),
+                                   (n, self.params.scenario.n_uavs))
+        return option_env_action(option, state.uav_xy, state.device_xy, self.space)
 
 
 class HoverPolicy:
@@ -340,7 +363,8 @@ class GreedyPolicy:
         return action
 
 
-_CLASSES = {'random': RandomPolicy, 'hover': HoverPolicy, 'greedy': GreedyPolicy}
+_CLASSES = {'random': RandomPolicy, 'hover': HoverPolicy, 'greedy': GreedyPolicy,
+            'random_options': RandomOptionsPolicy}
 
 
 def make_baseline(name: str, params: Params, seed: int = 0):
@@ -354,4 +378,5 @@ def make_baseline(name: str, params: Params, seed: int = 0):
     return _CLASSES[name](params, seed)
 
 
-__all__ = ['BASELINES', 'GreedyPolicy', 'HoverPolicy', 'RandomPolicy', 'make_baseline']
+__all__ = ['BASELINES', 'GreedyPolicy', 'HoverPolicy', 'RandomOptionsPolicy', 'RandomPolicy',
+           'make_baseline']
