@@ -6,14 +6,15 @@ and publishes ``command`` = ``[run, episode, slot, speed, heading, wet_raw]`` fo
 
 Parameter ``policy``: a trained policy (folder or file of ``uav_wet.marl.policy``; refused at
 start if it was trained for another scenario) or a baseline, ``hover``, ``random`` (seeded by
-``seed``), ``greedy``, ``planner`` or ``random_options``. The actor is the numpy actor ``uav-wet evaluate`` runs (no
-torch in this process), bit for bit its row of the in-process (1, U) batch, so a lockstep
-episode over ROS 2 reproduces the in-process one. The choice actor, greedy and the planner also
-read ``team_state`` (every UAV's position and battery in the slot, tagged like the observation)
-and act once it has arrived too; every agent of a greedy or planner team computes the same joint
-decision from the same inputs and applies its own row.
+``seed``), ``greedy``, ``planner`` or ``random_options``. The actor is the numpy actor
+``uav-wet evaluate`` runs (no torch in this process), bit for bit its row of the in-process
+(1, U) batch, so a lockstep episode over ROS 2 reproduces the in-process one. The choice
+actor, greedy and the planner also read ``team_state`` (every UAV's position and battery in
+the slot, tagged like the observation) and act once it has arrived too; every agent of a
+greedy or planner team computes the same joint decision from the same inputs and applies its
+own row.
 
-Parameter ``mode``: ``eval`` (deterministic actions, the default) or ``train`` (issue 5: sample
+Parameter ``mode``: ``eval`` (deterministic actions, the default) or ``train`` (sample
 from the actor, and follow the central controller's versioned actor broadcasts on
 ``/training/actor``; ``policy`` then defaults to ``controller``, which waits for the first
 broadcast before it acts). With ``policy: controller`` in ``eval`` mode the agent acts
