@@ -108,7 +108,7 @@ def test_recipe_then_flags_then_set(tmp_path):
         load_recipe(str(recipe))
 
 
-@pytest.mark.parametrize('name', ['paper', 'smoke', 'choice', 'mlp_shaped'])
+@pytest.mark.parametrize('name', ['paper', 'smoke', 'choice', 'choice_rl', 'mlp_shaped'])
 def test_shipped_recipes_load(name):
     args = args_with(name, out='x')
     assert args.recipe == name and args.out == 'x'
