@@ -8,6 +8,7 @@ description: >-
   xi2 = 1e-6 as mlp_shaped. Every item is a documented deviation from the paper.
 actor: choice
 choice_hidden: 64
+choice_decode: matching
 critic_hidden: 32
 critic_norm: true
 demo_episodes: 200

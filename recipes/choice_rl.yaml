@@ -7,6 +7,7 @@ description: >-
   of the four methods, which the paper trains from scratch.
 actor: choice
 choice_hidden: 64
+choice_decode: matching
 critic_hidden: 32
 critic_norm: true
 gamma: 0.95

@@ -251,3 +251,38 @@ def test_shipped_device_agnostic_actor_serves_any_device_count(n_devices):
     policy = load_policy(root / 'policies' / 'device_agnostic', params)
     r = evaluate(params, policy, 5, 7_000_000)['summary']
     assert r['all_satisfied_rate'] == 1.0 and r['battery_constraint_rate'] == 1.0
+
+
+def test_matching_decode_gives_each_device_to_one_uav():
+    from uav_wet.marl.choice import decode
+    rng = np.random.default_rng(0)
+    scores = rng.normal(size=(200, 4, 2 * (3 + 1)))
+    scores[:50, :, 0] = 10.0  # every UAV's favourite: device 0 (WET off)
+    ind, mat = decode(scores), decode(scores, 'matching')
+    np.testing.assert_array_equal(ind, scores.argmax(-1))
+    dev = mat // 2
+    for row in dev:
+        taken = row[row < 3]
+        assert len(taken) == len(set(taken.tolist()))  # a device to one UAV at most
+    assert (dev[:50] == 0).sum(axis=1).tolist() == [1] * 50
+    # Where the favourites do not collide, matching is the independent choice.
+    free = [n for n in range(200) if len(set((ind[n] // 2)[ind[n] // 2 < 3].tolist()))
+            == ((ind[n] // 2) < 3).sum()]
+    np.testing.assert_array_equal(mat[free], ind[free])
+    with pytest.raises(ValueError, match='decode'):
+        decode(scores, 'auction')
+
+
+def test_matching_decode_one_uav_decision_is_its_row_of_the_batch():
+    """With matching, an agent needs the team's batteries too (team_state): then its decision
+    is its row of the joint decoding, bit for bit."""
+    import dataclasses
+    params = P.replace(scenario={'n_uavs': 3, 'n_devices': 4})
+    cfg = dataclasses.replace(ChoiceConfig.from_params(params), decode='matching')
+    obs, dev, t = _state(params, n=1)
+    actor = ChoiceActor(_random_weights(16, False, seed=5), cfg)
+    full = actor.act(obs, dev, t)
+    team = np.column_stack([obs[0, :, 0:2], obs[0, :, -1]])
+    for k in range(3):
+        np.testing.assert_array_equal(actor.act_one(k, obs[0, k], team, dev[0], int(t[0])),
+                                      full[0, k])

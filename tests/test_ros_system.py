@@ -103,7 +103,7 @@ def spin_until(ex, cond, timeout: float, what: str) -> None:
         ex.spin_once(timeout_sec=0.02)
 
 
-def make_choice_actor(params, folder: Path, seed: int = 0) -> str:
+def make_choice_actor(params, folder: Path, seed: int = 0, decode: str = 'independent') -> str:
     """An untrained device-choice actor (random weights choose varied devices)."""
     import torch
 
@@ -122,7 +122,8 @@ def make_choice_actor(params, folder: Path, seed: int = 0) -> str:
                            'area': list(s.area), 'n_slots': s.n_slots,
                            'params_digest': params.digest()},
               'actor': {'kind': 'choice', 'hidden': 32, 'n_agents': s.n_uavs},
-              'choice': ChoiceConfig.from_params(params).to_dict(), 'method': 'test'}
+              'choice': {**ChoiceConfig.from_params(params).to_dict(), 'decode': decode},
+              'method': 'test'}
     write_policy_files(folder, config, net.arrays())
     return str(folder)
 
@@ -243,7 +244,8 @@ def test_clock_never_decreases_across_episodes(procs, probe):
 SHIPPED = REPO / 'policies' / 'paper_test'
 
 
-@pytest.mark.parametrize('policy', ['random', 'actor', 'shipped', 'choice', 'planner'])
+@pytest.mark.parametrize('policy', ['random', 'actor', 'shipped', 'choice', 'choice_matching',
+                                    'planner'])
 def test_lockstep_equals_evaluate(policy, domain, tmp_path):
     """Same seed and policy: the recorded OUT.npz equals ``uav_wet.evaluate`` (one episode) bit
     for bit; its inputs file replays to it; the controller's records are the same slots."""
@@ -254,6 +256,8 @@ def test_lockstep_equals_evaluate(policy, domain, tmp_path):
         pytest.skip(f'{SHIPPED} is not shipped yet')
     spec = {'actor': lambda: make_actor(params, tmp_path / 'actor'),
             'choice': lambda: make_choice_actor(params, tmp_path / 'choice'),
+            'choice_matching': lambda: make_choice_actor(params, tmp_path / 'choice', 3,
+                                                         'matching'),
             'shipped': lambda: str(SHIPPED)}.get(policy, lambda: policy)()
     cfg = Config(params_file=TEST, policy=spec, seed=seed, exit_after_episode=True,
                  record=str(tmp_path / 'ep.npz'), experience=str(tmp_path / 'x.uwx'),

@@ -116,15 +116,14 @@ class ActorDecider:
                 team: np.ndarray) -> np.ndarray:
         from uav_wet.marl.options import n_options, option_env_action
 
-        xy = team[:, 0:2]
         if not self.explore:
-            return self.actor.act_one(self.k, obs_u, xy, device_xy, t)
+            return self.actor.act_one(self.k, obs_u, team, device_xy, t)
         if self.mode == 'uniform':  # the learner's warm-up: uniform options, as train draws
             option = self.rng.integers(0, n_options(device_xy.shape[0]))
             return option_env_action(np.array([[option]]), obs_u[None, None, 0:2],
                                      device_xy[None], self.actor.cfg.options,
                                      np.array([self.k]))[0, 0]
-        return self.actor.sample_one(self.k, obs_u, xy, device_xy, t, self.rng)[0]
+        return self.actor.sample_one(self.k, obs_u, team, device_xy, t, self.rng)[0]
 
 
 class BaselineDecider:

@@ -45,6 +45,10 @@ from uav_wet.marl.options import (
 
 DEVICE_FEATURES = 19
 CONTEXT_FEATURES = 8
+# independent: every UAV takes its best option (decentralised, as the paper's actors decide);
+# matching: the team's scores are decoded jointly, best first, a device going to one UAV only
+# (every agent computes the same decoding from team_state, so execution stays decentralised).
+DECODES = ('independent', 'matching')
 
 
 @dataclass(frozen=True)
@@ -60,6 +64,7 @@ class ChoiceConfig:
     charge_per_slot: float  # e1 mW*s, one UAV overhead for one slot
     charging_radius: float  # m, one UAV
     options: OptionSpace
+    decode: str = 'independent'  # how the team's options follow from the scores (DECODES)
 
     @classmethod
     def from_params(cls, params: Any) -> ChoiceConfig:
@@ -90,28 +95,6 @@ class ChoiceConfig:
     def flight(self) -> float:
         """V_max theta: the length unit of the features, m."""
         return self.options.max_speed * self.options.slot_length
-
-    def mismatch(self, params: Any) -> list[str]:
-        """What of ``params`` (besides the number of devices) differs from this config."""
-        other = ChoiceConfig.from_params(params).to_dict()
-        mine = self.to_dict()
-        out = []
-        for k, v in mine.items():
-            if k == 'options':
-                for kk, vv in v.items():
-                    if not _close(vv, other[k][kk]):
-                        out.append(f'{kk} {vv} (policy) vs {other[k][kk]} (parameters)')
-            elif not _close(v, other[k]):
-                out.append(f'{k} {v} (policy) vs {other[k]} (parameters)')
-        return out
-
-
-def _close(a: Any, b: Any) -> bool:
-    if isinstance(a, (list, tuple)):
-        return len(a) == len(b) and all(_close(x, y) for x, y in zip(a, b))
-    if isinstance(a, float) or isinstance(b, float):
-        return math.isclose(float(a), float(b), rel_tol=1e-9, abs_tol=1e-12)
-    return a == b
 
 
 # -- features -------------------------------------------------------------------------------------
@@ -314,8 +297,8 @@ class ChoiceActor:
         return forward(self.w, tok, ctx)[0]
 
     def choose(self, obs: np.ndarray, device_xy: np.ndarray, t: np.ndarray) -> np.ndarray:
-        """The best option of every UAV (n, U) int (first maximum on ties)."""
-        return np.argmax(self.logits(obs, device_xy, t), axis=-1)
+        """Every UAV's option (n, U) int: the scores decoded as ``cfg.decode`` says."""
+        return decode(self.logits(obs, device_xy, t), self.cfg.decode)
 
     def act(self, obs: np.ndarray, device_xy: np.ndarray, t: np.ndarray) -> np.ndarray:
         """Deterministic actions (n, U, 3) float64 [speed, heading, wet_raw] of n environments
@@ -325,9 +308,10 @@ class ChoiceActor:
 
     def act_one(self, k: int, obs_u: np.ndarray, team_xy: np.ndarray, device_xy: np.ndarray,
                 t: int) -> np.ndarray:
-        """UAV ``k``'s deterministic action (3,) from its own s_u ``obs_u`` (2I+3,), every UAV's
-        position ``team_xy`` (U, 2) (row k is replaced by s_u's own), the devices (I, 2) and
-        slot ``t``; the same bits as ``act`` of the joint state."""
+        """UAV ``k``'s deterministic action (3,) from its own s_u ``obs_u`` (2I+3,), the team's
+        ``team_xy`` (U, 3) [x, y, B_u] of ``team_state`` ((U, 2) positions suffice for the
+        independent decoding), the devices (I, 2) and slot ``t``; the same bits as ``act`` of
+        the joint state."""
         obs = team_obs(k, obs_u, team_xy)
         dev = np.asarray(device_xy)[None]
         option = self.choose(obs, dev, np.array([t]))[:, k:k + 1]
@@ -348,18 +332,49 @@ class ChoiceActor:
         return act[0, 0], option
 
 
-def team_obs(k: int, obs_u: np.ndarray, team_xy: np.ndarray) -> np.ndarray:
-    """A joint observation (1, U, M) for UAV ``k``'s features: every row is s_u of UAV k
-    with the position replaced by that UAV's (the features read only the other rows'
-    positions)."""
+def team_obs(k: int, obs_u: np.ndarray, team: np.ndarray) -> np.ndarray:
+    """The joint observation (1, U, M) as UAV ``k`` can build it: every row is s_u of UAV k
+    with that UAV's position and, when ``team`` (U, 3) holds them, its battery B_v (the rows
+    of ``uav-wet evaluate``'s joint state, exactly); with ``team`` (U, 2) positions only (the
+    independent decoding reads no other row's battery). Row k is s_u itself."""
     obs_u = np.asarray(obs_u, dtype=np.float64)
-    team_xy = np.asarray(team_xy, dtype=np.float64)
-    u = team_xy.shape[0]
+    team = np.asarray(team, dtype=np.float64)
+    u = team.shape[0]
     obs = np.repeat(obs_u[None, None, :], u, axis=1)
-    obs[0, :, 0:2] = team_xy
-    obs[0, k, 0:2] = obs_u[0:2]
+    obs[0, :, 0:2] = team[:, 0:2]
+    if team.shape[1] >= 3:
+        obs[0, :, -1] = team[:, 2]
+    obs[0, k] = obs_u
     return obs
 
 
-__all__ = ['CONTEXT_FEATURES', 'ChoiceActor', 'ChoiceConfig', 'DEVICE_FEATURES',
-           'choice_features', 'forward', 'network_shapes', 'team_obs']
+def decode(scores: np.ndarray, mode: str = 'independent') -> np.ndarray:
+    """Options (n, U) from per-option scores (n, U, 2 (I + 1)) (logits, or logits plus Gumbel
+    noise to sample). ``independent``: each UAV's best (first maximum on ties). ``matching``:
+    repeatedly the best remaining (UAV, option) pair of the team (ties: lower UAV, then lower
+    option), after which that UAV is done and, for a device option, the device is closed to the
+    others (both WET choices); loiter is never closed, so every UAV gets an option."""
+    if mode not in DECODES:
+        raise ValueError(f'decode {mode!r} is not allowed; allowed: {", ".join(DECODES)}')
+    if mode == 'independent':
+        return np.argmax(scores, axis=-1)
+    s = np.array(scores, dtype=np.float64)
+    n, u, k = s.shape
+    n_dev = k // 2 - 1
+    rows = np.arange(n)
+    out = np.zeros((n, u), dtype=np.int64)
+    for _ in range(u):
+        best = np.argmax(s.reshape(n, u * k), axis=1)
+        uav, opt = np.divmod(best, k)
+        out[rows, uav] = opt
+        s[rows, uav, :] = -np.inf
+        dev = opt // 2
+        closed = dev < n_dev
+        r, j = rows[closed], dev[closed]
+        s[r, :, 2 * j] = -np.inf
+        s[r, :, 2 * j + 1] = -np.inf
+    return out
+
+
+__all__ = ['CONTEXT_FEATURES', 'ChoiceActor', 'ChoiceConfig', 'DECODES', 'DEVICE_FEATURES',
+           'choice_features', 'decode', 'forward', 'network_shapes', 'team_obs']

@@ -36,6 +36,7 @@ from uav_wet.marl.choice import (
     choice_features,
     ChoiceConfig,
     CONTEXT_FEATURES,
+    decode,
 )
 from uav_wet.marl.choice_nets import ChoiceNet
 from uav_wet.marl.magrl import global_losses, gradient_step
@@ -140,8 +141,10 @@ class ChoiceMagrl(nn.Module):
         options draw from torch's global generator (seeded by the learner)."""
         tok, ctx = self.features(obs, device_xy, t)
         logits = self.actor_net(tok, ctx)[0]
-        option = logits.argmax(-1) if deterministic else _sample(logits)
-        option = option.cpu().numpy()
+        # Deterministic decisions decode the team's scores as deployed (``cfg.decode``);
+        # exploration samples every UAV's option on its own, as the ROS 2 agents do.
+        option = decode(logits.cpu().numpy(), self.cfg.decode) if deterministic else \
+            _sample(logits).cpu().numpy()
         env = option_env_action(option, np.asarray(obs)[..., 0:2], device_xy, self.cfg.options)
         return env, velocity_action(env, self.cfg.options.max_speed), option
 

@@ -97,6 +97,10 @@ class Args:
     and WET, then flies there: a deviation, uav_wet.marl.choice)"""
     choice_hidden: int = 64
     """hidden width of the choice actor"""
+    choice_decode: str = 'independent'
+    """choice actor, deterministic decisions: independent (each UAV its best option) |
+    matching (the team's scores decoded jointly, a device to one UAV only; every agent computes
+    it from team_state)"""
     critic_hidden: int = 32
     """hidden width of the choice actor's critics (local Q and V, the global encoders)"""
     choice_entropy: float = 0.05

@@ -139,9 +139,7 @@ class Dagger:
             if r == 0:
                 option = label
             else:
-                with torch.no_grad():
-                    tok, ctx = lr.agent.features(obs, st.device_xy, st.t)
-                    option = lr.agent.actor_net(tok, ctx)[0].argmax(-1).cpu().numpy()
+                option = lr.agent.act(obs, st.device_xy, st.t, deterministic=True)[2]
             obs, *_ = env.step(option_env_action(option, st.uav_xy, st.device_xy, cfg.options))
             if not unsat.any():
                 break

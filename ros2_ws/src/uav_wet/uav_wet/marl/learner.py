@@ -12,7 +12,7 @@ actor) with its update, the replay buffer, the exploration generator and, with
 """
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 import math
 from pathlib import Path
 from typing import Any, TYPE_CHECKING
@@ -43,6 +43,10 @@ def check_args(args: Args) -> None:
         raise UserError(f'unknown obs_mode {args.obs_mode!r}; allowed: {", ".join(OBS_MODES)}')
     if args.actor not in ACTORS:
         raise UserError(f'unknown actor {args.actor!r}; allowed: {", ".join(ACTORS)}')
+    from uav_wet.marl.choice import DECODES
+    if args.choice_decode not in DECODES:
+        raise UserError(f'unknown choice_decode {args.choice_decode!r}; allowed: '
+                        f'{", ".join(DECODES)}')
     if args.demonstrator not in DEMONSTRATORS:
         raise UserError(f'unknown demonstrator {args.demonstrator!r}; allowed: '
                         f'{", ".join(DEMONSTRATORS)}')
@@ -309,7 +313,7 @@ def build_learner(args: Args, command: str | None = None,
     if args.actor == 'choice':
         from uav_wet.marl.choice import ChoiceConfig
         from uav_wet.marl.choice_learner import ChoiceMagrl
-        obs_cfg: Any = ChoiceConfig.from_params(params)
+        obs_cfg: Any = replace(ChoiceConfig.from_params(params), decode=args.choice_decode)
         agent: Any = ChoiceMagrl(obs_cfg, args, method.global_training, args.device)
     else:
         obs_cfg = ObsConfig.from_params(params, args.obs_mode, args.near_scale)
