@@ -464,7 +464,7 @@ def test_agent_refuses_policy_of_another_scenario(procs, tmp_path):
     """A policy trained for the training scenario, an agent of the test scenario: exit 2 with
     the scenario difference named; unusable policy names too."""
     folder = make_actor(load_params(TRAIN), tmp_path / 'train_actor')
-    cases = {folder: 'different scenario', 'greedy': 'neither a baseline',
+    cases = {folder: 'different scenario', 'smart': 'neither a baseline',
              str(tmp_path / 'nothing'): 'neither a baseline', '': 'parameter policy is required'}
     started = {spec: procs.start('uav_agent', '-r', '__ns:=/uav0', '--params-file', TEST,
                                  '-p', f'policy:={spec}' if spec else 'policy:=""',
