@@ -19,3 +19,11 @@ def test_bench_rejects_bad_arguments():
     p = subprocess.run([sys.executable, '-m', 'uav_wet.cli', 'bench', 'sim', '--seconds', '0'],
                        capture_output=True, text=True)
     assert p.returncode == 2 and 'seconds' in p.stderr and 'Traceback' not in p.stderr
+
+
+def test_bench_choice_json():
+    import json
+    out = subprocess.run([sys.executable, '-m', 'uav_wet.cli', 'bench', 'choice', '--json',
+                          '--seconds', '0.05'], capture_output=True, text=True, check=True)
+    data = json.loads(out.stdout)
+    assert data['magrl_updates_per_s'] > 0 and data['magrl-g_updates_per_s'] > 0
