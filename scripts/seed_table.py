@@ -20,7 +20,8 @@ from uav_wet.params import load_params
 
 T975 = {1: 12.706, 2: 4.303, 3: 3.182, 4: 2.776, 5: 2.571, 6: 2.447, 7: 2.365}
 KEYS = ['all_satisfied', 'h_total', 'hoe_area', 'slots', 'best_eval_all_satisfied',
-        'dagger_eval_all_satisfied', 'train_return', 'train_h_total', 'best_time_s', 'updates']
+        'dagger_eval_all_satisfied', 'train_return', 'train_h_total', 'train_hoe_area',
+        'best_time_s', 'updates']
 
 
 def _rows(path: Path) -> list[dict]:
@@ -49,6 +50,7 @@ def run_figures(run: str, params, cache: dict, out: Path) -> dict:
         'slots': float(np.median(slots)),
         'battery_ok': res['summary']['battery_constraint_rate'],
         'train_h_total': float(np.mean([float(r['h_total']) for r in rows])) if rows else None,
+        'train_hoe_area': float(np.mean([float(r['hoe_area']) for r in rows])) if rows else None,
         'train_return': float(np.mean([float(r['return']) for r in rows])) if rows else None,
         'best_eval_all_satisfied': max(float(r['eval_all_satisfied_rate'])
                                        for r in evals + imitation) if evals + imitation else None,

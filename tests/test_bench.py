@@ -27,3 +27,10 @@ def test_bench_choice_json():
                           '--seconds', '0.05'], capture_output=True, text=True, check=True)
     data = json.loads(out.stdout)
     assert data['magrl_updates_per_s'] > 0 and data['magrl-g_updates_per_s'] > 0
+
+
+def test_bench_ros_rejects_an_unusable_policy_before_starting_nodes(tmp_path):
+    p = subprocess.run([sys.executable, '-m', 'uav_wet.cli', 'bench', 'ros', '--policy',
+                        str(tmp_path / 'no_such_policy')], capture_output=True, text=True,
+                       timeout=60)
+    assert p.returncode == 2 and 'no_such_policy' in p.stderr and 'Traceback' not in p.stderr

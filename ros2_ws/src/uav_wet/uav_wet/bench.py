@@ -119,6 +119,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help='batch sizes of the sim benchmark')
     p.add_argument('--loop-envs', type=int, default=16,
                    help='environments stepped one at a time in the loop baseline')
+    p.add_argument('--policy', default=None,
+                   help='ros: the agents policy (a policy folder or baseline name; default an '
+                        'untrained mlp actor of the paper size)')
 
 
 def run(args: argparse.Namespace) -> int:

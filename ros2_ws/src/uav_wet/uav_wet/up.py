@@ -468,7 +468,13 @@ def bench_ros(args: argparse.Namespace | None = None) -> dict:
     env = ros_env(os.getpid() % 100 + 1 if 'ROS_DOMAIN_ID' not in os.environ else None)
     with tempfile.TemporaryDirectory(prefix='uav-wet-bench-ros-') as tmp:
         tmp = Path(tmp)
-        policy = _bench_actor(params, tmp / 'actor')
+        policy = getattr(args, 'policy', None)
+        if policy:
+            resolve_policy(policy, params, seed)  # a clear error before any process starts
+            if Path(policy).exists():
+                policy = str(Path(policy).resolve())
+        else:
+            policy = _bench_actor(params, tmp / 'actor')
 
         def config(name: str, n_episodes: int) -> dict[str, list[str]]:
             return commands(Config(params_file=params_file, policy=policy, seed=seed,
@@ -491,7 +497,8 @@ def bench_ros(args: argparse.Namespace | None = None) -> dict:
         return a['first_command_wall'] - a['process_start_wall']
 
     return {
-        'benchmark': 'ros', 'params': params_file, 'mode': 'lockstep', 'uav_processes': u,
+        'benchmark': 'ros', 'params': params_file, 'policy': getattr(args, 'policy', None)
+        or 'untrained mlp actor (4 x 256)', 'mode': 'lockstep', 'uav_processes': u,
         'episodes': episodes, 'slots': world['slots_timed'], 'slots_per_s': world['slots_per_s'],
         'slot_time_p50_ms': world['slot_time']['p50_ms'],
         'slot_time_p99_ms': world['slot_time']['p99_ms'],
