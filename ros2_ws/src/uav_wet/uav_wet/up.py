@@ -465,16 +465,16 @@ def bench_ros(args: argparse.Namespace | None = None) -> dict:
     episodes = 3
     params = load_params(params_file)
     u = params.scenario.n_uavs
+    requested = getattr(args, 'policy', None)
     env = ros_env(os.getpid() % 100 + 1 if 'ROS_DOMAIN_ID' not in os.environ else None)
     with tempfile.TemporaryDirectory(prefix='uav-wet-bench-ros-') as tmp:
         tmp = Path(tmp)
-        policy = getattr(args, 'policy', None)
-        if policy:
-            resolve_policy(policy, params, seed)  # a clear error before any process starts
-            if Path(policy).exists():
-                policy = str(Path(policy).resolve())
-        else:
-            policy = _bench_actor(params, tmp / 'actor')
+        policy = requested or _bench_actor(params, tmp / 'actor')
+        if Path(policy).exists():
+            policy = str(Path(policy).resolve())
+        # loaded once, before any process starts (a clear error for an unusable policy), and
+        # stepped in-process after the system runs
+        actor = resolve_policy(policy, params, seed)
 
         def config(name: str, n_episodes: int) -> dict[str, list[str]]:
             return commands(Config(params_file=params_file, policy=policy, seed=seed,
@@ -488,7 +488,6 @@ def bench_ros(args: argparse.Namespace | None = None) -> dict:
         _run_system(config('join', 1), env, tmp / 'logs-join', late=f'uav{u - 1}')
         joined = json.loads((tmp / 'join' / f'uav{u - 1}.json').read_text())
 
-        actor = resolve_policy(policy, params, seed)
         t0 = time.perf_counter()
         evaluate(params, actor, 1, seed)
         in_process = params.scenario.n_slots / (time.perf_counter() - t0)
@@ -497,7 +496,7 @@ def bench_ros(args: argparse.Namespace | None = None) -> dict:
         return a['first_command_wall'] - a['process_start_wall']
 
     return {
-        'benchmark': 'ros', 'params': params_file, 'policy': getattr(args, 'policy', None)
+        'benchmark': 'ros', 'params': params_file, 'policy': requested
         or 'untrained mlp actor (4 x 256)', 'mode': 'lockstep', 'uav_processes': u,
         'episodes': episodes, 'slots': world['slots_timed'], 'slots_per_s': world['slots_per_s'],
         'slot_time_p50_ms': world['slot_time']['p50_ms'],
