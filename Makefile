@@ -4,7 +4,7 @@ VENV_STAMP := .venv/.stamp
 COLCON_STAMP := ros2_ws/install/.stamp
 ROS_SRC := $(shell find ros2_ws/src -name '*.py' -o -name 'package.xml' -o -name 'setup.cfg')
 
-.PHONY: venv demo test lint bench clean
+.PHONY: venv demo test lint bench clean ros2cli
 
 venv: $(VENV_STAMP) $(COLCON_STAMP)
 
@@ -30,6 +30,13 @@ test: venv
 	$(PY) -m ruff check .
 	$(PY) -m pytest -q
 
+# The upstream ros2 CLI and launch system (not on PyPI) over .venv, for the ros_cli tests and for
+# `ros2 run|launch|topic|param ...` by hand: `make ros2cli`, then `. .ros2cli/env.sh`. A ROS 2
+# install has its own `ros2`; ROS2CLI_SRC is the folder of the shipped upstream sources.
+ROS2CLI_SRC ?= ../shared/tools/ros2cli
+ros2cli: venv
+	$(ROS2CLI_SRC)/build.sh .ros2cli .
+
 lint: venv
 	$(PY) -m ruff check .
 
@@ -37,4 +44,4 @@ bench: venv
 	$(PY) -m uav_wet.cli bench sim --json
 
 clean:
-	rm -rf .venv ros2_ws/build ros2_ws/install ros2_ws/log demo_out
+	rm -rf .venv .ros2cli ros2_ws/build ros2_ws/install ros2_ws/log demo_out

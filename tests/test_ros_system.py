@@ -11,6 +11,7 @@ import json
 import math
 import os
 from pathlib import Path
+import re
 import subprocess
 import sys
 import time
@@ -187,7 +188,8 @@ def test_graph_realtime_and_sigint(procs, probe, tmp_path):
     for name, typ in EXPECTED_TOPICS.items():
         assert topics.get(name) == [typ], (name, topics.get(name))
     for k in range(2):
-        assert node.count_subscribers(f'/uav{k}/command') == 1  # the world
+        # the world's two readers: latched (the agents) and volatile (`ros2 topic pub`)
+        assert node.count_subscribers(f'/uav{k}/command') == 2
         assert node.count_subscribers(f'/uav{k}/observation') == 1  # the agent
     assert node.count_subscribers('/global/action') == 1  # the controller
 
@@ -522,3 +524,67 @@ def test_up_refuses_bad_params_before_starting(tmp_path):
     proc = subprocess.run([sys.executable, '-m', 'uav_wet.cli', 'up', '--params-file', str(bad),
                            '--policy', 'hover'], capture_output=True, text=True, timeout=60)
     assert proc.returncode == 2 and 'harvester.saturation_dbm' in proc.stderr, proc.stderr
+
+
+# -- the ROS 2 user's conventions ----------------------------------------------------------------
+def test_double_sigint_stops_cleanly_without_traceback(procs, probe):
+    """A terminal's Ctrl-C under ``ros2 launch`` reaches each node twice (terminal and launch):
+    every node exits 0, says it stops, prints no traceback."""
+    node, ex = probe
+    world = procs.start('world_sim', '--params-file', TEST, '-p', 'mode:=realtime',
+                        '-p', 'rate:=50.0')
+    agents = [procs.start('uav_agent', '-r', f'__ns:=/uav{k}', '--params-file', TEST,
+                          '-p', 'policy:=greedy', log=f'uav{k}') for k in range(2)]
+    spin_until(ex, lambda: node.count_publishers('/uav1/command') == 1
+               and node.count_publishers('/iot/hoe') == 1, 20, 'the nodes')
+    time.sleep(1.0)
+    import signal
+    for proc in (world, *agents):
+        os.killpg(proc.pid, signal.SIGINT)
+        time.sleep(0.01)
+        os.killpg(proc.pid, signal.SIGINT)
+    for proc in (world, *agents):
+        assert proc.wait(15) == 0, procs.log(proc)
+        log = procs.log(proc)
+        assert 'Traceback' not in log and 'SIGINT: stopping' in log, log
+
+
+def test_use_sim_time_world_runs_on_wall_time(procs, probe, tmp_path):
+    """``use_sim_time:=true`` everywhere: the world (the source of /clock) still paces realtime
+    slots on the wall clock and says so; agents act and the controller records."""
+    from std_msgs.msg import Float64MultiArray
+    node, ex = probe
+    sim = ('-p', 'use_sim_time:=true')
+    world = procs.start('world_sim', '--params-file', TEST, '-p', 'mode:=realtime',
+                        '-p', 'rate:=20.0', *sim)
+    for k in range(2):
+        procs.start('uav_agent', '-r', f'__ns:=/uav{k}', '--params-file', TEST,
+                    '-p', 'policy:=greedy', *sim, log=f'uav{k}')
+    ctl = procs.start('central_controller', '--params-file', TEST, *sim,
+                      '-p', f'experience_path:={tmp_path / "x.uwx"}',
+                      '-p', f'stats_path:={tmp_path / "ctl.json"}')
+    hoe = []
+    node.create_subscription(Float64MultiArray, '/iot/hoe', hoe.append, 10)
+    spin_until(ex, lambda: len(hoe) >= 30, 30, '30 slots of /iot/hoe')
+    spin_until(ex, lambda: (tmp_path / 'ctl.json').exists() and json.loads(
+        (tmp_path / 'ctl.json').read_text())['records'] > 0, 20, 'recorded experience')
+    assert 'steady wall clock' in procs.log(world)
+    assert procs.stop(ctl) == 0 and procs.stop(world) == 0
+
+
+def test_missing_agent_warnings_are_throttled(procs, probe, tmp_path):
+    """An agent missing for good: the world goes on at once every slot, counts every missing
+    command, and logs it once per log_every_s per UAV, not once per slot."""
+    node, ex = probe
+    world = procs.start('world_sim', '--params-file', TEST, '-p', 'startup_timeout:=0.3',
+                        '-p', 'log_every_s:=1.0', '-p', f'stats_path:={tmp_path / "w.json"}')
+    procs.start('uav_agent', '-r', '__ns:=/uav0', '--params-file', TEST, '-p', 'policy:=hover',
+                log='uav0')
+    time.sleep(4.0)
+    assert procs.stop(world) == 0
+    missing = json.loads((tmp_path / 'w.json').read_text())['faults']['missing'][1]
+    lines = [ln for ln in procs.log(world).splitlines() if 'uav1: no command' in ln]
+    assert missing > 100, missing
+    assert 1 <= len(lines) <= 8, lines  # about 4 s at one per s
+    assert re.search(r'more since the last message', '\n'.join(lines))
+    assert 'fault totals per UAV' in procs.log(world)

@@ -179,7 +179,7 @@ def test_fastdds_profile_announces_often_and_is_the_nodes_default(monkeypatch):
             monkeypatch.delenv(itf.FASTDDS_PROFILES_ENV, raising=False)
         else:
             monkeypatch.setenv(itf.FASTDDS_PROFILES_ENV, given)
-        assert itf.run_node('test', lambda: None, None, ['x']) == 2  # the RuntimeError
+        assert itf.run_node('test', lambda: None, ['x']) == 2  # the RuntimeError
         assert os.environ[itf.FASTDDS_PROFILES_ENV] == want
 
 
@@ -273,3 +273,63 @@ def test_launch_files_compile_and_name_the_executables():
     for param in ("'mode': 'train'", "'policy': 'controller'", "'wait_for_controller': True",
                   "'sims':", "'train.params':"):
         assert param in train, param
+
+
+def test_throttle_logs_first_then_once_per_period_with_the_count():
+    from uav_wet_ros.interface import Throttle
+    th = Throttle(5.0)
+    assert th.allow('a', 0.0) == 0  # the first: logged, nothing held back
+    assert th.allow('a', 1.0) is None and th.allow('a', 4.9) is None
+    assert th.allow('b', 2.0) == 0  # keys are apart
+    assert th.allow('a', 5.0) == 2  # logged, with the two held back
+    assert th.allow('a', 6.0) is None
+    assert Throttle(0.0).allow('a', 0.0) == 0 and Throttle(0.0).allow('a', 0.0) == 0
+
+
+def test_deliveries_count_a_sample_once_across_readers():
+    from uav_wet_ros.interface import Deliveries
+    d = Deliveries(keep=2)
+
+    def info(gid: bytes, seq):
+        return {'publisher_gid': {'data': gid}, 'publication_sequence_number': seq}
+    assert d.first(info(b'p1', 1)) and not d.first(info(b'p1', 1))
+    assert d.first(info(b'p2', 1)) and d.first(info(b'p1', 2))  # another publisher or sample
+    assert d.first(info(b'p1', 1))  # forgotten after `keep` newer ones
+    assert d.first(None) and d.first(None)  # no message info: nothing to compare, all taken
+    assert d.first(info(b'p1', None)) and d.first(info(b'p1', None))
+
+
+def test_live_parameters_validate_then_apply():
+    """``declare(..., apply=...)``: live, checked at start and on every set (all or nothing);
+    without ``apply``: read-only. A fake node stands in for rclpy's."""
+    from types import SimpleNamespace
+
+    from uav_wet_ros import interface as itf
+
+    class FakeNode:
+        def __init__(self, overrides):
+            self.overrides, self.declared, self.callbacks = overrides, {}, []
+
+        def declare_parameter(self, name, default, desc):
+            self.declared[name] = desc
+            return SimpleNamespace(value=self.overrides.get(name, default))
+
+        def add_on_set_parameters_callback(self, cb):
+            self.callbacks.append(cb)
+
+    applied = []
+    node = FakeNode({'rate': 4.0})
+    assert itf.declare(node, 'seed', 0, 'the seed') == 0
+    assert node.declared['seed'].read_only and not node.callbacks
+    assert itf.declare(node, 'rate', 10.0, 'slots/s', constraints='> 0',
+                       check=itf.positive('slots/s'), apply=applied.append) == 4.0
+    assert not node.declared['rate'].read_only
+    assert node.declared['rate'].additional_constraints == '> 0'
+    cb, = node.callbacks
+    p = lambda name, value: SimpleNamespace(name=name, value=value)  # noqa: E731
+    res = cb([p('rate', 20.0), p('rate', -1.0)])
+    assert not res.successful and 'must be > 0 slots/s' in res.reason and applied == []
+    assert cb([p('rate', 20.0), p('other', 1)]).successful and applied == [20.0]
+    with pytest.raises(UserError, match=r'parameter rate: value -2.0 is not allowed; must be > 0'):
+        itf.declare(FakeNode({'rate': -2.0}), 'rate', 10.0, 'slots/s',
+                    check=itf.positive('slots/s'), apply=applied.append)

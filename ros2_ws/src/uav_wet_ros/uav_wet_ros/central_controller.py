@@ -36,6 +36,8 @@ import time
 from typing import Any
 
 import numpy as np
+from rclpy.clock import Clock as RosClock
+from rclpy.clock import ClockType
 from rclpy.node import Node
 from rclpy.task import Future
 from std_msgs.msg import Float64MultiArray, Int64, MultiArrayDimension, String, UInt8MultiArray
@@ -97,7 +99,8 @@ class SlotJoiner:
     def _on_devices(self, msg: Float64MultiArray) -> None:
         parsed = itf.untag(msg, 2 * self.n_devices)
         if parsed is None:
-            self.node.get_logger().warning('malformed device positions ignored')
+            self.node.get_logger().warning('malformed device positions ignored',
+                                           throttle_duration_sec=5.0)
             return
         (run, episode, _), xy = parsed
         self.devices[(run, episode)] = xy.reshape(self.n_devices, 2)
@@ -110,7 +113,8 @@ class SlotJoiner:
             msg: Float64MultiArray) -> None:
         parsed = itf.untag(msg, int(np.prod(shape)))
         if parsed is None:
-            self.node.get_logger().warning(f'malformed message for a {shape} array ignored')
+            self.node.get_logger().warning(f'malformed message for a {shape} array ignored',
+                                           throttle_duration_sec=5.0)
             return
         tag, data = parsed
         store[tag] = data.reshape(shape)
@@ -193,10 +197,9 @@ class CentralController(Node):
         super().__init__('central_controller')
         self.params = itf.declare_model_params(self, node_groups=('train',))
         d = partial(itf.declare, self)
-        self.mode = d('mode', 'record', 'record (experience only) or train (also learn)')
-        if self.mode not in MODES:
-            raise UserError(f'parameter mode: value {self.mode!r} is not allowed; allowed: '
-                            f'{", ".join(MODES)}')
+        self.mode = d('mode', 'record', 'record (experience only) or train (also learn)',
+                      constraints='record or train',
+                      check=lambda v: None if v in MODES else f'allowed: {", ".join(MODES)}')
         sims = d('sims', [''], "simulator namespaces, e.g. ['/sim0', '/sim1'] ('' = own)")
         out = d('out', 'runs/distributed', 'train: run folder (checkpoint, logs, policies)')
         path = d('experience_path', '', 'append-only experience file (uav_wet.experience); '
@@ -204,15 +207,20 @@ class CentralController(Node):
         self.stats_path = d('stats_path', '', 'write counters and rates (JSON) every second')
         self.exit_when_done = d('exit_when_done', True,
                                 'train: exit 0 when the run has its episodes')
-        publish_every = d('publish_every', 10, 'train: updates between actor broadcasts')
-        checkpoint_every_s = d('checkpoint_every_s', 30.0, 'train: s between checkpoints')
+        self.trainer = None
+        publish_every = d('publish_every', 10, 'train: updates between actor broadcasts (live)',
+                          constraints='>= 1', check=self._check_publish_every,
+                          apply=partial(self._set_trainer, 'publish_every', int))
+        checkpoint_every_s = d('checkpoint_every_s', 30.0,
+                               'train: s between checkpoints (live)', constraints='> 0 s',
+                               check=self._check_checkpoint_every,
+                               apply=partial(self._set_trainer, 'checkpoint_every_s', float))
         sims = [str(s) for s in sims] or ['']
         if len(set(sims)) != len(sims):
             raise UserError(f'parameter sims: {sims} names a simulator twice')
         if not path:
             path = str(Path(out) / 'experience.uwx') if self.mode == 'train' else 'experience.uwx'
         self.finished = Future()
-        self.trainer = None
         self.expected_digest: str | None = None
         # (wall, transitions, updates) once a second: the last 10 minutes
         self.samples: deque[tuple[float, int, int]] = deque(maxlen=600)
@@ -240,7 +248,9 @@ class CentralController(Node):
         self.writer = ExperienceWriter(path, self.params)
         self.joiners = [SlotJoiner(self, s, self._on_record) for s in sims]
         if self.stats_path:
-            self.create_timer(1.0, self._write_stats)
+            # steady: stats every wall second, also when use_sim_time is true
+            self.create_timer(1.0, self._write_stats,
+                              clock=RosClock(clock_type=ClockType.STEADY_TIME))
         if self.trainer is not None:
             self.thread = threading.Thread(target=self._learn, name='learner', daemon=True)
             self.thread.start()
@@ -251,6 +261,23 @@ class CentralController(Node):
                 f'transitions, {st["updates"]} updates, weight version {st["version"]})')
         self.get_logger().info(f'recording experience to {path} '
                                f'({len(self.writer.keys)} records already there)')
+
+    # -- live parameters ------------------------------------------------------------------------
+    def _train_only(self) -> str | None:
+        if getattr(self, 'writer', None) is not None and self.trainer is None:
+            return 'applies in train mode; this controller records only'
+        return None
+
+    def _check_publish_every(self, value: int) -> str | None:
+        return 'must be >= 1 update' if value < 1 else self._train_only()
+
+    def _check_checkpoint_every(self, value: float) -> str | None:
+        return 'must be > 0 s' if value <= 0 else self._train_only()
+
+    def _set_trainer(self, name: str, kind: type, value: Any) -> None:
+        with self.lock:
+            setattr(self.trainer, name, kind(value))
+        self.get_logger().info(f'{name} is now {value}')
 
     # -- experience -----------------------------------------------------------------------------
     def _on_record(self, rec: dict) -> None:
@@ -281,7 +308,8 @@ class CentralController(Node):
             self.learner_error = exc
             self.get_logger().error(f'learner thread failed: {type(exc).__name__}: {exc}')
         finally:
-            if not self.finished.done() and (tr.finished or self.learner_error is not None):
+            done = tr.finished and self.exit_when_done
+            if not self.finished.done() and (done or self.learner_error is not None):
                 self.finished.set_result(0 if self.learner_error is None else 1)
 
     def _publish(self, data: bytes, version: int) -> None:
@@ -314,17 +342,8 @@ class CentralController(Node):
             self._write_stats()
 
 
-def _spin(node: CentralController) -> int:
-    import rclpy
-    if node.trainer is None or not node.exit_when_done:
-        rclpy.spin(node)
-        return 0
-    rclpy.spin_until_future_complete(node, node.finished)
-    return node.finished.result() if node.finished.done() else 0
-
-
 def main(args: list[str] | None = None) -> int:
-    return itf.run_node('central_controller', CentralController, _spin, args)
+    return itf.run_node('central_controller', CentralController, args)
 
 
 if __name__ == '__main__':

@@ -46,8 +46,10 @@ is the start-up handshake (ROS2_FROM_PIP.md: early volatile messages are lost).
 from __future__ import annotations
 
 import array
+from collections import deque
 from collections.abc import Callable, Sequence
 from dataclasses import fields
+from functools import partial
 import os
 from pathlib import Path
 import sys
@@ -184,8 +186,8 @@ def declare_model_params(node, node_groups: tuple[str, ...] = ()) -> Params:
         values[g.name] = {}
         for f in fields(group):
             name = f'{g.name}.{f.name}'
-            desc = ParameterDescriptor(description=f'model parameter {name} (MODEL.md)',
-                                       dynamic_typing=True)
+            desc = ParameterDescriptor(description=f'model parameter {name} (docs/model.md)',
+                                       dynamic_typing=True, read_only=True)
             p = node.declare_parameter(name, _ros_default(getattr(group, f.name)), desc)
             values[g.name][f.name] = _plain(p.value)
     # rclpy has no public accessor for the overrides it did not declare.
@@ -199,50 +201,175 @@ def declare_model_params(node, node_groups: tuple[str, ...] = ()) -> Params:
     return params_from_dict(values)
 
 
-def declare(node, name: str, default: Any, description: str) -> Any:
-    """Declare one typed node parameter and return its value."""
+def declare(node, name: str, default: Any, description: str, *, constraints: str = '',
+            check: Callable[[Any], str | None] | None = None,
+            apply: Callable[[Any], None] | None = None) -> Any:
+    """Declare one typed node parameter and return its value.
+
+    Without ``apply`` the parameter is read-only (``ros2 param set`` is refused: its value is
+    read once, at start). With ``apply`` it is live: a ``ros2 param set`` is validated by
+    ``check`` (``None`` = valid, else the reason it is refused, which the CLI shows) and then
+    ``apply(value)`` makes it take effect. ``check`` also validates the value given at start;
+    ``constraints`` is the descriptor's ``additional_constraints`` (``ros2 param describe``).
+    Raises :class:`UserError` for a start value that ``check`` refuses."""
     from rcl_interfaces.msg import ParameterDescriptor
-    return node.declare_parameter(name, default,
-                                  ParameterDescriptor(description=description)).value
+    desc = ParameterDescriptor(description=description, read_only=apply is None,
+                               additional_constraints=constraints)
+    value = node.declare_parameter(name, default, desc).value
+    if check is not None:
+        reason = check(value)
+        if reason is not None:
+            raise UserError(f'parameter {name}: value {value!r} is not allowed; {reason}')
+    if apply is not None:
+        live = getattr(node, '_uav_wet_live', None)
+        if live is None:
+            live = node._uav_wet_live = {}
+            node.add_on_set_parameters_callback(partial(_on_set_live, live))
+        live[name] = (check, apply)
+    return value
+
+
+def _on_set_live(live: dict, parameters: list) -> Any:
+    """The set-parameters callback of the live parameters: all valid, then all applied."""
+    from rcl_interfaces.msg import SetParametersResult
+    for p in parameters:
+        check = live.get(p.name, (None, None))[0]
+        reason = check(p.value) if check is not None else None
+        if reason is not None:
+            return SetParametersResult(successful=False,
+                                       reason=f'{p.name}: {p.value!r} refused: {reason}')
+    for p in parameters:
+        if p.name in live:
+            live[p.name][1](p.value)
+    return SetParametersResult(successful=True)
+
+
+def positive(unit: str) -> Callable[[Any], str | None]:
+    """A ``check`` for a number > 0 (``unit`` names it in the refusal)."""
+    return lambda v: None if v > 0 else f'must be > 0 {unit}'.rstrip()
+
+
+class Deliveries:
+    """The samples a node has already taken from a topic it reads through several readers
+    (e.g. one latched and one volatile): ``first(info)`` is true for a sample's first delivery,
+    from the message info of rclpy's two-argument subscription callbacks (publisher gid and
+    publication sequence number). A middleware that gives neither makes every delivery first."""
+
+    def __init__(self, keep: int = 64):
+        self.seen: deque[tuple[bytes, int]] = deque(maxlen=keep)
+
+    def first(self, info: dict | None) -> bool:
+        try:
+            key = (bytes(info['publisher_gid']['data']), int(info['publication_sequence_number']))
+        except (KeyError, TypeError, ValueError):
+            return True
+        if key in self.seen:
+            return False
+        self.seen.append(key)
+        return True
+
+
+class Throttle:
+    """At most one message per key every ``period_s`` (rclpy's ``throttle_duration_sec`` is per
+    call site; this is per key, e.g. (fault, UAV)). ``allow`` returns ``None`` to stay quiet,
+    else the number of messages held back since the last one."""
+
+    def __init__(self, period_s: float):
+        self.period_s = float(period_s)
+        self.last: dict[Any, float] = {}
+        self.held: dict[Any, int] = {}
+
+    def allow(self, key: Any, now: float) -> int | None:
+        last = self.last.get(key)
+        if last is not None and now - last < self.period_s:
+            self.held[key] = self.held.get(key, 0) + 1
+            return None
+        self.last[key] = now
+        return self.held.pop(key, 0)
 
 
 # -- main ----------------------------------------------------------------------------------------
-def run_node(prog: str, make_node: Callable[[], Any], spin: Callable[[Any], int] | None = None,
-             args: list[str] | None = None) -> int:
-    """``main()`` of every node: init rclpy, build the node, spin until SIGINT (or until ``spin``
-    returns), clean up. Bad parameters or files end the process with one line on stderr and
-    exit status 2; SIGINT ends it with 0. Fast DDS reads :data:`FASTDDS_PROFILES` unless
-    ``FASTDDS_DEFAULT_PROFILES_FILE`` names another profile file."""
+STOP_SIGNALS = ('SIGINT', 'SIGTERM')
+
+
+def run_node(prog: str, make_node: Callable[[], Any], args: list[str] | None = None) -> int:
+    """``main()`` of every node: init rclpy, build the node, spin until SIGINT/SIGTERM (or until
+    the node's ``finished`` future, if it has one, completes with the exit status), then clean
+    up: the node's ``close()`` (the controller's last checkpoint), ``destroy_node``, shutdown.
+
+    The stop signals are this function's, not rclpy's (``SignalHandlerOptions.NO``): rclpy's
+    handler shuts the context down under a running callback (``context is invalid``) and a
+    second SIGINT (a terminal's Ctrl-C reaches a ``ros2 launch`` child twice: from the terminal
+    and from launch) raised ``KeyboardInterrupt`` in the middle of the clean-up. Here the first
+    signal asks the spin loop to stop after the callback in progress; later ones during the
+    clean-up (and after it, until the process exits) are counted and ignored, so ``close()``
+    always completes; a stop by signal exits 0 without a traceback. Bad parameters or files end
+    the process with one line on stderr and exit status 2. Fast DDS reads
+    :data:`FASTDDS_PROFILES` unless ``FASTDDS_DEFAULT_PROFILES_FILE`` names another profile
+    file."""
+    import signal
+
     # Before rclpy creates the DDS participant: faster discovery of nodes that join late.
     os.environ.setdefault(FASTDDS_PROFILES_ENV, str(FASTDDS_PROFILES))
     import rclpy
     from rclpy.exceptions import InvalidParameterTypeException, ParameterException
-    from rclpy.executors import ExternalShutdownException
+    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+    from rclpy.signals import SignalHandlerOptions
 
+    stops: list[str] = []
+
+    def on_stop(signum, frame) -> None:
+        stops.append(signal.Signals(signum).name)
+
+    previous = {name: signal.signal(getattr(signal, name), on_stop) for name in STOP_SIGNALS}
     try:
-        rclpy.init(args=sys.argv if args is None else args)
-    except Exception as exc:  # rcl reports a bad --params-file or --ros-args as RCLError
-        print(f'{prog}: error: {_first_line(exc)}', file=sys.stderr)
-        return 2
-    node = None
-    code = 0
-    try:
-        node = make_node()
-        code = spin(node) if spin is not None else (rclpy.spin(node) or 0)
-    except (UserError, ParameterException, InvalidParameterTypeException) as exc:
-        print(f'{prog}: error: {_first_line(exc)}', file=sys.stderr)
-        code = 2
-    except (KeyboardInterrupt, ExternalShutdownException):
+        try:
+            rclpy.init(args=sys.argv if args is None else args,
+                       signal_handler_options=SignalHandlerOptions.NO)
+        except Exception as exc:  # rcl reports a bad --params-file or --ros-args as RCLError
+            print(f'{prog}: error: {_first_line(exc)}', file=sys.stderr)
+            return 2
+        node = None
+        executor = None
         code = 0
+        try:
+            node = make_node()
+            executor = SingleThreadedExecutor()
+            executor.add_node(node)
+            finished = getattr(node, 'finished', None)
+            # A Python signal handler runs between callbacks: wake up at least every 0.1 s.
+            while not stops and rclpy.ok() and not (finished is not None and finished.done()):
+                executor.spin_once(timeout_sec=0.1)
+            if finished is not None and finished.done():
+                code = finished.result()
+        except (UserError, ParameterException, InvalidParameterTypeException) as exc:
+            print(f'{prog}: error: {_first_line(exc)}', file=sys.stderr)
+            code = 2
+        except (KeyboardInterrupt, ExternalShutdownException):
+            code = 0
+        finally:
+            if stops and node is not None:
+                node.get_logger().info(f'{stops[0]}: stopping')
+            if node is not None:
+                close = getattr(node, 'close', None)
+                if close is not None:
+                    close()
+                if executor is not None:
+                    executor.remove_node(node)
+                    executor.shutdown(timeout_sec=1.0)
+                node.destroy_node()
+            if rclpy.ok():
+                rclpy.shutdown()
+            if len(stops) > 1:
+                print(f'{prog}: {len(stops) - 1} further stop signal(s) during the clean-up '
+                      'ignored', file=sys.stderr)
+        return int(code or 0)
     finally:
-        if node is not None:
-            close = getattr(node, 'close', None)
-            if close is not None:
-                close()
-            node.destroy_node()
-        if rclpy.ok():
-            rclpy.shutdown()
-    return int(code)
+        # Stopped by a signal: the process is ending, and a late copy of the signal (launch
+        # sends its own after the terminal's) must find this handler, not Python's default.
+        if not stops:
+            for name, handler in previous.items():
+                signal.signal(getattr(signal, name), handler)
 
 
 def _first_line(exc: BaseException) -> str:

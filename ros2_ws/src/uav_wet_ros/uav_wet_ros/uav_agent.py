@@ -256,7 +256,8 @@ class UavAgent(Node):
     def _on_devices(self, msg: Float64MultiArray) -> None:
         parsed = itf.untag(msg, 2 * self.n_devices)
         if parsed is None:
-            self.get_logger().warning('malformed device_positions message ignored')
+            self.get_logger().warning('malformed device_positions message ignored',
+                                      throttle_duration_sec=5.0)
             return
         (run, episode, _), xy = parsed
         self.devices.pop((run, episode), None)
@@ -268,7 +269,8 @@ class UavAgent(Node):
     def _on_team(self, msg: Float64MultiArray) -> None:
         parsed = itf.untag(msg, 3 * self.n_uavs)
         if parsed is None or not np.isfinite(parsed[1]).all():
-            self.get_logger().warning('malformed team_state message ignored')
+            self.get_logger().warning('malformed team_state message ignored',
+                                      throttle_duration_sec=5.0)
             return
         tag, team = parsed
         self.teams.pop(tag, None)
@@ -280,7 +282,7 @@ class UavAgent(Node):
     def _on_observation(self, msg: Float64MultiArray) -> None:
         parsed = itf.untag(msg, self.obs_dim)
         if parsed is None:
-            self.get_logger().warning('malformed observation ignored')
+            self.get_logger().warning('malformed observation ignored', throttle_duration_sec=5.0)
             return
         tag, obs_u = parsed
         if self.last is not None and (tag == self.last or (
@@ -335,7 +337,7 @@ class UavAgent(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    return itf.run_node('uav_agent', UavAgent, None, args)
+    return itf.run_node('uav_agent', UavAgent, args)
 
 
 if __name__ == '__main__':

@@ -37,6 +37,8 @@ import time
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import PoseStamped
 import numpy as np
+from rclpy.clock import Clock as RosClock
+from rclpy.clock import ClockType
 from rclpy.node import Node
 from rclpy.task import Future
 from rosgraph_msgs.msg import Clock
@@ -44,7 +46,6 @@ from sensor_msgs.msg import BatteryState
 from std_msgs.msg import Float64MultiArray, String
 from visualization_msgs.msg import MarkerArray
 
-from uav_wet.errors import UserError
 from uav_wet.fileio import write_json
 from uav_wet.replay import Recorder, save_npz_atomic
 from uav_wet.sim.model import initial_condition, InitialCondition, Model
@@ -78,20 +79,41 @@ class WorldSim(Node):
         super().__init__('world_sim')
         self.params = itf.declare_model_params(self)
         d = partial(itf.declare, self)
-        self.seed = d('seed', 0, 'episode e starts from the draw of uav-wet evaluate seed + e')
-        self.mode = d('mode', 'lockstep', 'lockstep or realtime')
-        self.slot_timeout = d('slot_timeout', 1.0, 'lockstep: s to wait for commands')
-        self.startup_timeout = d('startup_timeout', 30.0, 's the first slot waits for all UAVs')
-        self.rate = d('rate', 10.0, 'realtime: slots per second')
+        nonneg = lambda v: None if v >= 0 else 'must be >= 0'  # noqa: E731
+        self.seed = d('seed', 0, 'episode e starts from the draw of uav-wet evaluate seed + e',
+                      check=nonneg, constraints='>= 0')
+        self.mode = d('mode', 'lockstep', 'lockstep or realtime', constraints='lockstep or '
+                      'realtime', check=lambda v: None if v in MODES else
+                      f'allowed: {", ".join(MODES)}')
+        self.slot_timeout = d('slot_timeout', 1.0, 'lockstep: s to wait for commands (live)',
+                              constraints='> 0 s',
+                              check=self._timing_check('slot_timeout', 'lockstep', 's'),
+                              apply=self._set_slot_timeout)
+        self.startup_timeout = d('startup_timeout', 30.0, 's the first slot waits for all UAVs',
+                                 constraints='> 0 s', check=itf.positive('s'))
+        self.rate = d('rate', 10.0, 'realtime: slots per second (live)', constraints='> 0',
+                      check=self._timing_check('rate', 'realtime', 'slots/s'),
+                      apply=self._set_rate)
         self.record_path = d('record_path', '', 'write each finished episode here (OUT.npz)')
         self.exit_after_episode = d('exit_after_episode', False,
                                     'exit 0 after `episodes` episodes (else run forever)')
-        self.episodes = d('episodes', 1, 'episodes before exit_after_episode ends the node')
+        self.episodes = d('episodes', 1, 'episodes before exit_after_episode ends the node',
+                          constraints='>= 1',
+                          check=lambda v: None if v >= 1 else 'must be >= 1')
         self.stats_path = d('stats_path', '', 'write fault counts and slot timing (JSON)')
-        self.publish_markers = d('markers', True, 'publish the MarkerArray')
+        self.publish_markers = d('markers', True, 'publish the MarkerArray (live)',
+                                 apply=self._set_markers)
+        self.log_every_s = d('log_every_s', 5.0, 's between two warnings of one fault of one '
+                             'UAV (the counts are in stats_path)', constraints='>= 0 s',
+                             check=lambda v: None if v >= 0 else 'must be >= 0 s')
         self.wait_for_controller = d('wait_for_controller', False,
                                      'the first slot also waits for a global/observation reader')
-        self._check_node_params()
+        # The world is the source of /clock: its slot timing runs on the steady wall clock,
+        # whatever use_sim_time says (on sim time its timers would wait for itself).
+        self.wall = RosClock(clock_type=ClockType.STEADY_TIME)
+        if self.get_parameter('use_sim_time').value:
+            self.get_logger().warning('use_sim_time is true, but world_sim is the source of '
+                                      '/clock: its slots run on the steady wall clock')
 
         s = self.params.scenario
         self.n_uavs, self.n_devices, self.n_slots = s.n_uavs, s.n_devices, s.n_slots
@@ -119,8 +141,12 @@ class WorldSim(Node):
                 PoseStamped, itf.uav_topic(k, itf.POSE), stream()))
             self.pub_battery.append(self.create_publisher(
                 BatteryState, itf.uav_topic(k, itf.BATTERY), stream()))
-            self.create_subscription(Float64MultiArray, itf.uav_topic(k, itf.COMMAND),
-                                     partial(self._on_command, k), latched(4))
+            # Two readers of the command topic: a latched one (the agents' commands, also those
+            # sent before this world matched them) and a volatile one, which a default-QoS
+            # publisher (`ros2 topic pub`) matches; what both deliver counts once.
+            for qos in (latched(4), stream()):
+                self.create_subscription(Float64MultiArray, itf.uav_topic(k, itf.COMMAND),
+                                         partial(self._on_command, k), qos)
         # Latched with some depth so that a controller joining a little late loses nothing.
         self.pub_global_obs = self.create_publisher(Float64MultiArray, itf.GLOBAL_OBSERVATION,
                                                     latched(256))
@@ -134,6 +160,8 @@ class WorldSim(Node):
         self.pub_markers = self.create_publisher(MarkerArray, itf.MARKERS, stream())
 
         self.faults = {f: [0] * self.n_uavs for f in FAULTS}
+        self.throttle = itf.Throttle(self.log_every_s)
+        self.delivered = [itf.Deliveries() for _ in range(self.n_uavs)]
         self.slot_periods: deque[float] = deque(maxlen=100_000)  # the latest slots
         self.episodes_done = 0
         self.started_wall = time.perf_counter()
@@ -144,27 +172,49 @@ class WorldSim(Node):
         self.timed = False
         self.kick = self.create_guard_condition(self._maybe_advance)
         if self.mode == 'lockstep':
-            self.deadline = self.create_timer(self.startup_timeout, self._on_deadline)
+            self.deadline = self.create_timer(self.startup_timeout, self._on_deadline,
+                                              clock=self.wall)
             # The controller's arrival is a graph event, not a message: poll for it.
-            self.poll = self.create_timer(0.05, self._maybe_advance)
+            self.poll = self.create_timer(0.05, self._maybe_advance, clock=self.wall)
         else:
-            self.deadline = self.create_timer(1.0 / self.rate, self._on_tick)
+            self.deadline = self.create_timer(1.0 / self.rate, self._on_tick, clock=self.wall)
             self.poll = None
         self.get_logger().info(
             f'{self.mode} world: {self.n_uavs} UAVs, {self.n_devices} devices, '
             f'{self.n_slots} slots, seed {self.seed}, run {self.run}')
         self._begin_episode()
 
-    def _check_node_params(self) -> None:
-        def need(ok: bool, name: str, value, allowed: str) -> None:
-            if not ok:
-                raise UserError(f'parameter {name}: value {value!r} is not allowed; {allowed}')
-        need(self.mode in MODES, 'mode', self.mode, f'allowed: {", ".join(MODES)}')
-        need(self.seed >= 0, 'seed', self.seed, 'must be >= 0')
-        need(self.slot_timeout > 0, 'slot_timeout', self.slot_timeout, 'must be > 0 s')
-        need(self.startup_timeout > 0, 'startup_timeout', self.startup_timeout, 'must be > 0 s')
-        need(self.rate > 0, 'rate', self.rate, 'must be > 0 slots/s')
-        need(self.episodes >= 1, 'episodes', self.episodes, 'must be >= 1')
+    # -- live parameters ------------------------------------------------------------------------
+    def _timing_check(self, name: str, mode: str, unit: str):
+        """The check of ``slot_timeout`` (lockstep) or ``rate`` (realtime): > 0, and once the
+        world runs, refused in the other mode, where it would do nothing."""
+        def check(value: float) -> str | None:
+            if value <= 0:
+                return f'must be > 0 {unit}'
+            if getattr(self, 'deadline', None) is not None and self.mode != mode:
+                return f'{name} applies in {mode} mode; this world runs {self.mode}'
+            return None
+        return check
+
+    def _set_slot_timeout(self, value: float) -> None:
+        self.slot_timeout = float(value)
+        if not self.startup:  # the first slot waits startup_timeout
+            self.deadline.timer_period_ns = int(self.slot_timeout * 1e9)
+            self.deadline.reset()
+        self.get_logger().info(f'slot_timeout is now {self.slot_timeout:g} s')
+
+    def _set_rate(self, value: float) -> None:
+        self.rate = float(value)
+        self.deadline.timer_period_ns = int(1e9 / self.rate)
+        self.deadline.reset()
+        self.get_logger().info(f'rate is now {self.rate:g} slots/s')
+
+    def _set_markers(self, value: bool) -> None:
+        self.publish_markers = bool(value)
+        if self.publish_markers and self.markers is None:
+            self.markers = MarkerBuilder(self.params)
+        elif not self.publish_markers:
+            self.markers = None
 
     # -- episode and slot -----------------------------------------------------------------------
     def _begin_episode(self) -> None:
@@ -256,7 +306,9 @@ class WorldSim(Node):
                 self.last_wet))
 
     # -- commands -------------------------------------------------------------------------------
-    def _on_command(self, k: int, msg: Float64MultiArray) -> None:
+    def _on_command(self, k: int, msg: Float64MultiArray, info: dict) -> None:
+        if not self.delivered[k].first(info):
+            return  # the same sample through the other reader
         parsed = itf.untag(msg, 3)
         log = self.get_logger()
         if parsed is None:
@@ -294,8 +346,14 @@ class WorldSim(Node):
             self._maybe_advance()
 
     def _count(self, fault: str, k: int, text: str) -> None:
+        """Count a fault; log it the first time and then at most every ``log_every_s`` per
+        (fault, UAV), with the number left unlogged since (totals: ``stats_path``, the episode
+        line and the stop)."""
         self.faults[fault][k] += 1
-        self.get_logger().warning(f'uav{k}: {text} ({fault} #{self.faults[fault][k]})')
+        unlogged = self.throttle.allow((fault, k), time.monotonic())
+        if unlogged is not None:
+            more = f', {unlogged} more since the last message' if unlogged else ''
+            self.get_logger().warning(f'uav{k}: {text} ({fault} #{self.faults[fault][k]}{more})')
 
     def _ready_to_start(self) -> bool:
         """The start-up handshake: every UAV has answered slot 0 (their observations are
@@ -421,17 +479,15 @@ class WorldSim(Node):
         write_json(self.stats_path, self.stats())
 
     def close(self) -> None:
+        totals = {f: c for f, c in self.faults.items() if any(c)}
+        if totals:
+            self.get_logger().info(f'fault totals per UAV over {self.episodes_done} episodes: '
+                                   f'{totals}')
         self.write_stats()
 
 
-def _spin(node: WorldSim) -> int:
-    import rclpy
-    rclpy.spin_until_future_complete(node, node.finished)
-    return node.finished.result() if node.finished.done() else 0
-
-
 def main(args: list[str] | None = None) -> int:
-    return itf.run_node('world_sim', WorldSim, _spin, args)
+    return itf.run_node('world_sim', WorldSim, args)
 
 
 if __name__ == '__main__':

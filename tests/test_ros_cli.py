@@ -1,0 +1,240 @@
+"""The ROS 2 user's view: the upstream ``ros2`` command line and ``ros2 launch`` against the real
+nodes (marker ``ros_cli``).
+
+These need ``ros2`` on PATH: a normal ROS 2 install has it; here ``.ci/run`` builds the upstream
+CLI and launch system from ``../shared/tools/ros2cli`` (``make ros2cli``) and sources its
+``env.sh``. Without it they skip and say why. Every test has its own ROS_DOMAIN_ID and
+localhost-only discovery; every process is started in its own session and stopped with its group.
+"""
+from __future__ import annotations
+
+import itertools
+import os
+from pathlib import Path
+import re
+import shutil
+import signal
+import subprocess
+import time
+
+import numpy as np
+import pytest
+
+from uav_wet.evaluate import episode_record, evaluate, resolve_policy
+from uav_wet.params import load_params
+
+pytestmark = [pytest.mark.ros, pytest.mark.ros_cli, pytest.mark.skipif(
+    shutil.which('ros2') is None,
+    reason='the ros2 command line is not on PATH (a ROS 2 install has it; here: make ros2cli, '
+           'then . .ros2cli/env.sh)')]
+
+REPO = Path(__file__).resolve().parents[1]
+TEST = str(REPO / 'params' / 'paper_test.yaml')
+SHIPPED = REPO / 'policies' / 'paper_test'
+_domains = itertools.count()
+
+
+@pytest.fixture
+def env(tmp_path) -> dict[str, str]:
+    d = (os.getpid() + 11 * next(_domains) + 50) % 100 + 101  # 101..200, apart from the ros tests
+    return {**os.environ, 'ROS_DOMAIN_ID': str(d), 'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST',
+            'PYTHONUNBUFFERED': '1'}
+
+
+class Shell:
+    """Commands of one test as a user types them; background ones stop with their group."""
+
+    def __init__(self, env: dict[str, str], tmp: Path):
+        self.env, self.tmp = env, tmp
+        self.bg: list[subprocess.Popen] = []
+
+    def run(self, *cmd: str, timeout: float = 60.0) -> subprocess.CompletedProcess:
+        return subprocess.run(cmd, env=self.env, cwd=REPO, capture_output=True, text=True,
+                              timeout=timeout)
+
+    def start(self, *cmd: str, name: str) -> subprocess.Popen:
+        out = open(self.tmp / f'{name}.log', 'w')
+        proc = subprocess.Popen(cmd, env=self.env, cwd=REPO, stdout=out,
+                                stderr=subprocess.STDOUT, start_new_session=True)
+        proc.log_path = out.name
+        out.close()
+        self.bg.append(proc)
+        return proc
+
+    @staticmethod
+    def log(proc: subprocess.Popen) -> str:
+        return Path(proc.log_path).read_text()
+
+    @staticmethod
+    def ctrl_c(proc: subprocess.Popen, timeout: float = 15.0) -> int:
+        """What a terminal does on Ctrl-C: SIGINT to the whole foreground process group."""
+        os.killpg(proc.pid, signal.SIGINT)
+        return proc.wait(timeout)
+
+    def wait_log(self, proc: subprocess.Popen, pattern: str, timeout: float) -> re.Match:
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            m = re.search(pattern, self.log(proc))
+            if m:
+                return m
+            assert proc.poll() is None, f'exited {proc.returncode}:\n{self.log(proc)}'
+            time.sleep(0.1)
+        raise AssertionError(f'no {pattern!r} within {timeout} s:\n{self.log(proc)}')
+
+    def close(self) -> None:
+        for proc in self.bg:
+            if proc.poll() is None:
+                try:
+                    os.killpg(proc.pid, signal.SIGINT)
+                    proc.wait(10)
+                except (ProcessLookupError, subprocess.TimeoutExpired):
+                    os.killpg(proc.pid, signal.SIGKILL)
+                    proc.wait()
+
+
+@pytest.fixture
+def sh(env, tmp_path):
+    s = Shell(env, tmp_path)
+    yield s
+    s.close()
+
+
+def world(sh: Shell, *params: str, name: str = 'world') -> subprocess.Popen:
+    return sh.start('ros2', 'run', 'uav_wet_ros', 'world_sim', '--ros-args', '--params-file',
+                    TEST, *itertools.chain.from_iterable(('-p', p) for p in params), name=name)
+
+
+def agent(sh: Shell, k: int, *params: str) -> subprocess.Popen:
+    return sh.start('ros2', 'run', 'uav_wet_ros', 'uav_agent', '--ros-args', '-r',
+                    f'__ns:=/uav{k}', '--params-file', TEST,
+                    *itertools.chain.from_iterable(('-p', p) for p in params), name=f'uav{k}')
+
+
+def echo_once(sh: Shell, topic: str, *extra: str, timeout: float = 30.0) -> str:
+    r = sh.run('ros2', 'topic', 'echo', '--once', topic, *extra, timeout=timeout)
+    assert r.returncode == 0, r.stderr
+    return r.stdout
+
+
+def numbers(text: str) -> list[float]:
+    return [float(v) for v in re.findall(r'-?\d+(?:\.\d*)?(?:e[-+]?\d+)?', text)]
+
+
+# -- launch ---------------------------------------------------------------------------------------
+def test_launch_system_episode_equals_evaluate(sh, tmp_path):
+    """``ros2 launch uav_wet_bringup system.launch.py ... exit_after_episode:=true``: every node
+    ends cleanly and the recorded episode equals ``uav-wet evaluate`` of that seed bit for bit."""
+    policy = str(SHIPPED) if SHIPPED.exists() else 'greedy'
+    seed = 5
+    rec = tmp_path / 'ep.npz'
+    proc = sh.start('ros2', 'launch', 'uav_wet_bringup', 'system.launch.py',
+                    f'params_file:={TEST}', f'policy:={policy}', 'n_uavs:=2', f'seed:={seed}',
+                    f'record_path:={rec}', 'exit_after_episode:=true',
+                    f'experience_path:={tmp_path / "x.uwx"}', name='launch')
+    assert proc.wait(120) == 0, sh.log(proc)
+    log = sh.log(proc)
+    assert 'Traceback' not in log and 'process has died' not in log, log
+    params = load_params(TEST)
+    ref = episode_record(evaluate(params, resolve_policy(policy, params, seed), 1, seed,
+                                  record=True)['record'], 0)
+    with np.load(rec) as f:
+        for key in ('uav_xy', 'uav_battery', 'device_battery', 'hoe', 'wet', 'reward'):
+            np.testing.assert_array_equal(f[key], ref[key], err_msg=key)
+
+
+def test_launch_train_ctrl_c_leaves_final_checkpoint(sh, tmp_path):
+    """Ctrl-C in the terminal of ``ros2 launch ... train.launch.py`` (SIGINT to the process group:
+    every node gets it twice, from the terminal and from launch): exit 0 within 10 s, no
+    traceback, a checkpoint written after the signal, and ``policy/``."""
+    out = tmp_path / 'run'
+    proc = sh.start('ros2', 'launch', 'uav_wet_bringup', 'train.launch.py',
+                    f'params_file:={TEST}', f'out:={out}', name='launch')
+    sh.wait_log(proc, r'episode 1 of run \d+ recorded', 90)
+    signalled = time.time()
+    started = time.monotonic()
+    assert sh.ctrl_c(proc, 30) == 0, sh.log(proc)
+    assert time.monotonic() - started < 10.0
+    log = sh.log(proc)
+    assert 'Traceback' not in log and 'process has died' not in log, log
+    assert (out / 'checkpoint.pt').stat().st_mtime > signalled
+    assert {p.name for p in (out / 'policy').iterdir()} >= {'policy.json', 'actor.safetensors'}
+
+
+# -- topics ---------------------------------------------------------------------------------------
+def test_topic_echo_hoe_and_clock_never_decreases(sh):
+    """``ros2 topic echo --once /iot/hoe`` gives I numbers; ``/clock`` read with the CLI over two
+    episodes (realtime, no agents: the safe action) never goes back."""
+    world(sh, 'mode:=realtime', 'rate:=40.0', 'scenario.n_slots:=3', 'startup_timeout:=0.2')
+    hoe = echo_once(sh, '/iot/hoe', '--field', 'data')
+    assert len(numbers(hoe)) == load_params(TEST).scenario.n_devices, hoe
+    clock = sh.start('ros2', 'topic', 'echo', '/clock', '--field', 'clock.sec', name='clock')
+    time.sleep(4.0)  # 40 slots/s, episodes of 3 slots: many episodes
+    os.killpg(clock.pid, signal.SIGINT)
+    clock.wait(10)
+    secs = [int(v) for v in re.findall(r'^(\d+)$', sh.log(clock), re.M)]
+    assert len(secs) > 20, sh.log(clock)
+    assert all(b >= a for a, b in zip(secs, secs[1:])), secs
+    assert secs[-1] > 4 * 7  # past several episodes of 4 states x 7 s
+
+
+def test_topic_pub_command_is_applied(sh, tmp_path):
+    """A command sent by hand with ``ros2 topic pub`` (default QoS) steers UAV 0 in slot 0."""
+    rec = tmp_path / 'ep.npz'
+    w = world(sh, 'scenario.n_slots:=2', 'exit_after_episode:=true', f'record_path:={rec}')
+    agent(sh, 1, 'policy:=hover', 'scenario.n_slots:=2')
+    tag = numbers(echo_once(sh, '/uav0/observation', '--field', 'data'))[:3]
+    assert tag[1:] == [0.0, 0.0], tag  # episode 0, slot 0: the world waits for UAV 0
+    run = int(tag[0])
+    r = sh.run('ros2', 'topic', 'pub', '--once', '/uav0/command', 'std_msgs/msg/Float64MultiArray',
+               f'{{layout: {{data_offset: 3}}, data: [{run}, 0, 0, 7.5, 0.5, 1.0]}}')
+    assert r.returncode == 0, r.stderr
+    assert w.wait(60) == 0, sh.log(w)
+    with np.load(rec.with_suffix('.inputs.npz')) as f:
+        np.testing.assert_array_equal(f['action'][0, 0], [7.5, 0.5, 1.0])
+        assert f['missing'][0, 0] == 0
+
+
+# -- parameters -----------------------------------------------------------------------------------
+def test_param_set_read_only_refused_live_applied(sh):
+    """``ros2 param set``: a read-only parameter is refused and keeps its value; an invalid value
+    of a live one is refused with the reason; a valid one takes effect (the slot rate)."""
+    w = world(sh, 'mode:=realtime', 'rate:=5.0')
+    sh.wait_log(w, r'realtime world', 30)
+
+    def param(*args: str) -> subprocess.CompletedProcess:
+        return sh.run('ros2', 'param', *args, timeout=30)
+
+    r = param('set', '/world_sim', 'seed', '5')
+    assert 'read-only' in (r.stdout + r.stderr).lower(), r
+    assert param('get', '/world_sim', 'seed').stdout.strip().endswith('0')
+    r = param('set', '/world_sim', 'scenario.n_uavs', '3')
+    assert 'read-only' in (r.stdout + r.stderr).lower(), r
+    r = param('set', '/world_sim', 'mode', 'bogus')
+    assert 'read-only' in (r.stdout + r.stderr).lower(), r
+    r = param('set', '/world_sim', 'rate', '-1.0')
+    assert 'must be > 0' in r.stdout + r.stderr, r
+    r = param('set', '/world_sim', 'slot_timeout', '2.0')
+    assert 'lockstep' in r.stdout + r.stderr, r  # realtime world: refused, says why
+    d = param('describe', '/world_sim', 'rate').stdout
+    assert 'realtime: slots per second' in d and '> 0' in d, d
+
+    def slots_per_s() -> float:
+        clock = sh.start('ros2', 'topic', 'echo', '/clock', '--field', 'clock.sec', name='c')
+        def count() -> int:
+            return len(re.findall(r'^\d+$', sh.log(clock), re.M))
+        end = time.monotonic() + 20
+        while count() < 2 and time.monotonic() < end:  # the CLI is up and matched
+            time.sleep(0.1)
+        n0 = count()
+        time.sleep(2.0)
+        n1 = count()
+        os.killpg(clock.pid, signal.SIGINT)
+        clock.wait(10)
+        return (n1 - n0) / 2.0
+
+    slow = slots_per_s()
+    r = param('set', '/world_sim', 'rate', '40.0')
+    assert 'successful' in r.stdout.lower(), r
+    assert float(numbers(param('get', '/world_sim', 'rate').stdout)[-1]) == 40.0
+    fast = slots_per_s()
+    assert slow < 8 and fast > 20, (slow, fast)
