@@ -1,4 +1,4 @@
-"""``uav-wet evaluate``: the CONTRACTS.md JSON, seeding, the baselines' promises, bad input."""
+"""``uav-wet evaluate``: its JSON (docs/interfaces.md), seeding, the baselines, bad input."""
 import json
 from pathlib import Path
 import subprocess

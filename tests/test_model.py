@@ -23,7 +23,7 @@ def test_single_slot_by_hand():
     p = P2.replace(scenario={'n_slots': 1}, energy={'expected_energy': 0.1})
     out = one_slot(p, [[50, 50], [150, 150]], [[50, 50], [100, 20]], [4.0, 3.0],
                    [[0.0, 0.0, 1.0], [0.0, 0.0, -1.0]])
-    e = 3.0130  # one UAV overhead, 7 s (MODEL.md: 3.01 mW*s)
+    e = 3.0130  # one UAV overhead, 7 s (docs/model.md: 3.01 mW*s)
     assert out['harvested'][0] == pytest.approx([e, 0.0], abs=1e-3)
     assert out['device_battery'][1] == pytest.approx([4.0 + e, 3.0], abs=1e-3)
     assert out['hoe'][1].tolist() == [1.0, 2.0]  # fed >= E^exp: max(1-1, 1); starved: 1+1

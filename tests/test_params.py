@@ -15,7 +15,7 @@ def test_shipped_files_load_and_list_every_key(path):
     params = load_params(path)
     doc = yaml.safe_load(path.read_text())['/**']['ros__parameters']
     assert {g: set(v) for g, v in doc.items()} == \
-        {g: set(v) for g, v in params.to_dict().items()}, 'every key of MODEL.md is written out'
+        {g: set(v) for g, v in params.to_dict().items()}, 'every key of docs/model.md is written'
 
 
 def test_required_scenarios():
@@ -25,7 +25,7 @@ def test_required_scenarios():
         (2, 3, (200.0, 200.0))
     assert (train.scenario.n_uavs, train.scenario.n_devices, train.scenario.area) == \
         (4, 6, (400.0, 400.0))
-    assert test == Params()  # the paper test file is exactly the MODEL.md defaults
+    assert test == Params()  # the paper test file is exactly the docs/model.md defaults
 
 
 def test_defaults_apply_for_missing_keys(tmp_path):

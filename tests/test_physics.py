@@ -1,4 +1,4 @@
-"""The physics functions against MODEL.md's check numbers and hand-computed cases."""
+"""The physics functions against docs/model.md's check numbers and hand-computed cases."""
 import math
 
 import numpy as np

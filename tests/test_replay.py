@@ -1,4 +1,4 @@
-"""`uav-wet replay` writes the CONTRACTS.md OUT.npz, deterministically, from the shared model."""
+"""`uav-wet replay` writes OUT.npz (docs/interfaces.md) deterministically from the shared model."""
 from pathlib import Path
 import subprocess
 import sys

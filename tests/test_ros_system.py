@@ -213,6 +213,8 @@ def test_graph_realtime_and_sigint(procs, probe, tmp_path):
     assert (pose.pose.position.x, pose.pose.position.y, pose.pose.position.z) == (
         start[0], start[1], 5.0)  # hover keeps UAV 1 where seed 4 put it
     assert 0 < got['battery'][-1].percentage < 1
+    # One numbering: namespace /uav1 is UAV index 1 in the data (the paper's UAV-2, plots' label)
+    assert got['battery'][-1].location == 'uav1'
 
     for proc in [*agents, ctl, world]:
         assert procs.stop(proc) == 0, procs.log(proc)
@@ -220,7 +222,7 @@ def test_graph_realtime_and_sigint(procs, probe, tmp_path):
 
 def test_clock_never_decreases_across_episodes(procs, probe):
     """/clock is the world's sim time over its whole life: one slot_length per published state,
-    on from one episode into the next (CONTRACTS.md, ROS 2 graph)."""
+    on from one episode into the next (docs/interfaces.md, ROS 2 graph)."""
     from rosgraph_msgs.msg import Clock
     node, ex = probe
     got = []

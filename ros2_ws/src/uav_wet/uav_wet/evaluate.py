@@ -2,7 +2,7 @@
 
 All N episodes run batched in one float64 :class:`~uav_wet.sim.VecEnv` without auto-reset;
 episode k starts from :func:`~uav_wet.sim.model.initial_condition` of seed S + k, the same draw
-the ROS 2 world node uses for its ``seed`` parameter. The JSON layout is that of CONTRACTS.md.
+the ROS 2 world node uses for its ``seed`` parameter. JSON layout: docs/interfaces.md.
 """
 from __future__ import annotations
 
@@ -72,12 +72,12 @@ def evaluate(params: Params, policy: Any, episodes: int, seed: int,
 
     ``policy`` is a policy object (``reset(n_envs)``, ``act(obs, state)``), a baseline name or a
     path (see :func:`resolve_policy`). Returns ``{'episodes': [...], 'summary': {...}}`` as in
-    CONTRACTS.md; with ``record`` also ``'record'``: per-slot arrays with the episode axis first,
+    docs/interfaces.md; with ``record`` also ``'record'``: per-slot arrays, the episode axis first,
     ``uav_xy`` (N, T+1, U, 2) m, ``uav_battery`` (N, T+1, U) W*s, ``device_battery`` (N, T+1, I)
     mW*s, ``harvested`` (N, T, I) mW*s, ``hoe`` (N, T+1, I), ``wet`` (N, T, U) 0/1, ``reward``
     and ``penalty`` (N, T, U), ``device_xy`` (N, I, 2) m (:func:`episode_record` slices one).
     With ``returns`` the summary also holds ``return_mean``, the mean r_ac = (1/U) sum_t sum_u
-    r_u[t] of the paper's Fig. 2a (training's evaluations; not in the JSON of CONTRACTS.md).
+    r_u[t] of the paper's Fig. 2a (training's evaluations; not in the JSON of docs/interfaces.md).
     """
     if isinstance(episodes, bool) or not isinstance(episodes, (int, np.integer)) or episodes < 1:
         raise UserError(f'episodes must be an integer >= 1, got {episodes!r}')
@@ -129,7 +129,7 @@ def evaluate(params: Params, policy: Any, episodes: int, seed: int,
         'all_satisfied_rate': float(satisfied.all(axis=1).mean()),
         'h_total_mean': float(info['h_total'].mean()),
         'hoe_area_mean': float(info['hoe_area'].mean()),
-        # Episodes that never satisfy every device count as T + 1 (CONTRACTS.md).
+        # Episodes that never satisfy every device count as T + 1 (docs/interfaces.md).
         'slots_to_all_satisfied_median': _median(np.where(slots >= 0, slots, s.n_slots + 1)),
         'uav_battery_final_min': float(battery.min()),
         'battery_constraint_rate': float((battery >= e.uav_battery_min).all(axis=1).mean()),

@@ -35,7 +35,7 @@ class Scenario:
     n_slots: int = 100  # T (paper test stage)
     area: tuple[float, float] = _tuple(200.0, 200.0)  # [W_max, L_max] m
     altitude: float = 5.0  # h_fix m (paper table)
-    slot_length: float = 7.0  # theta s (inferred from the reported end energies, MODEL.md)
+    slot_length: float = 7.0  # theta s (inferred from the reported end energies, docs/model.md)
     max_speed: float = 20.0  # V_max m/s (assumed)
 
 
@@ -44,7 +44,7 @@ class Channel:
     """Air-to-ground channel, eq. (1)."""
 
     tx_power: float = 1.0  # P_u W
-    ref_gain_db: float = -10.0  # G_0 dB at 1 m (assumed, MODEL.md)
+    ref_gain_db: float = -10.0  # G_0 dB at 1 m (assumed, docs/model.md)
     pathloss_exp_los: float = 3.0  # alpha_L
     pathloss_exp_nlos: float = 5.0  # alpha_N
     los_a: float = 12.08  # a (Al-Hourani dense urban)
@@ -107,7 +107,7 @@ class Reward:
 
 @dataclass(frozen=True)
 class Rules:
-    """Switches where the paper is ambiguous (MODEL.md); the first value is the default."""
+    """Switches where the paper is ambiguous (docs/model.md); the first value is the default."""
 
     unsatisfied_set: str = 'end_of_slot'  # or start_of_slot
     penalty: str = 'team'  # or self

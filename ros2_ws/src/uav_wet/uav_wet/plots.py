@@ -17,6 +17,12 @@ from uav_wet.params import Params
 EPISODE_KEYS = ('uav_xy', 'device_xy', 'device_battery', 'wet')
 
 
+def uav_label(u: int) -> str:
+    """UAV index ``u`` (0-based, as the ROS namespaces ``/uav<u>``) as the figures name it: the
+    paper's UAV-(u+1), with the namespace."""
+    return f'UAV-{u + 1} (/uav{u})'
+
+
 def _pyplot():
     """matplotlib.pyplot on the non-interactive Agg backend (imported lazily: slow import)."""
     import matplotlib
@@ -88,7 +94,7 @@ def plot_episode(params: Params, record: dict[str, np.ndarray],
         ax.annotate(f'D{i + 1}', (x, y), textcoords='offset points', xytext=(5, 5))
     for u in range(n_u):
         c = colors(u % 10)
-        ax.plot(uav_xy[:, u, 0], uav_xy[:, u, 1], '-', color=c, lw=1.2, label=f'UAV-{u + 1}')
+        ax.plot(uav_xy[:, u, 0], uav_xy[:, u, 1], '-', color=c, lw=1.2, label=uav_label(u))
         ax.plot(*uav_xy[0, u], marker='o', color=c, ms=7, ls='none')
         ax.plot(*uav_xy[-1, u], marker='s', color=c, ms=7, ls='none', mfc='none', mew=1.5)
     ax.plot([], [], 'o', color='0.3', label='start')
@@ -130,7 +136,7 @@ def plot_episode(params: Params, record: dict[str, np.ndarray],
         ax.step(np.arange(wet.shape[0]), wet[:, u], where='post', color=colors(u % 10))
         ax.set_ylim(-0.15, 1.15)
         ax.set_yticks([0, 1])
-        ax.set_ylabel(f'UAV-{u + 1}')
+        ax.set_ylabel(uav_label(u))
     axes[0, 0].set_title('WET decisions $C_u[t]$ (1 = on)')
     axes[-1, 0].set_xlabel('slot t')
     axes[-1, 0].set_xlim(0, max(wet.shape[0] - 1, 1))
@@ -141,7 +147,7 @@ def plot_episode(params: Params, record: dict[str, np.ndarray],
         uav_battery = np.asarray(record['uav_battery'])
         fig, ax = plt.subplots(figsize=(6.4, 4.0))
         for u in range(n_u):
-            ax.plot(slots, uav_battery[:, u], color=colors(u % 10), label=f'UAV-{u + 1}')
+            ax.plot(slots, uav_battery[:, u], color=colors(u % 10), label=uav_label(u))
         ax.axhline(e.uav_battery_min, color='r', ls='--', lw=1.0,
                    label=f'$B_u^{{min}}$ = {e.uav_battery_min:g} W·s')
         ax.set_xlabel('slot t')

@@ -1,7 +1,7 @@
 """``uav-wet replay``: deterministic float64 roll-out of the system model with given actions.
 
 The reference path: it steps the same :class:`~uav_wet.sim.model.Model` as the batched simulator,
-with one environment, in float64. File formats are those of CONTRACTS.md.
+with one environment, in float64. File formats are those of docs/interfaces.md.
 """
 from __future__ import annotations
 
@@ -23,7 +23,7 @@ OUT_KEYS = ('uav_xy', 'uav_battery', 'device_battery', 'harvested', 'hoe', 'wet'
 
 
 class Recorder:
-    """Collects one environment's trajectory slot by slot, in the OUT.npz layout of CONTRACTS.md.
+    """Collects one environment's trajectory slot by slot (OUT.npz, docs/interfaces.md).
 
     Shared by ``replay`` and the ROS 2 world node's ``record_path``.
     """

@@ -4,7 +4,7 @@ same evaluation episodes (``uav-wet evaluate``), as Markdown rows with 95 % conf
 Per policy: all-satisfied rate, H_total and HoE area mean +- the 95 % half-width of a normal
 interval (1.96 s / sqrt(n) over the episodes), UAV energy left (mean over episodes of the mean
 final B_u, and the lowest), the share of episodes with every B_u >= B_u^min, and the median slots
-to all satisfied (an episode that never gets there counts as T + 1, CONTRACTS.md).
+to all satisfied (an episode that never gets there counts as T + 1, docs/interfaces.md).
 """
 from __future__ import annotations
 

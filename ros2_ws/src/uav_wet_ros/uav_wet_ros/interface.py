@@ -66,9 +66,9 @@ TAG = 3  # [run, episode, slot] in front of every tagged array
 # system is discovered in well under a second (the file says why; issue 4, start-up target).
 FASTDDS_PROFILES = Path(__file__).with_name('fastdds_profiles.xml')
 FASTDDS_PROFILES_ENV = 'FASTDDS_DEFAULT_PROFILES_FILE'
-SAFE_ACTION = (0.0, 0.0, -1.0)  # hover, WET off (MODEL.md: C_u = 1 iff wet_raw >= 0)
+SAFE_ACTION = (0.0, 0.0, -1.0)  # hover, WET off (docs/model.md: C_u = 1 iff wet_raw >= 0)
 
-# Relative topic names (ROS 2 graph section of CONTRACTS.md); the world adds uav<k>/ in front of
+# Relative topic names (docs/interfaces.md, ROS 2 graph); the world adds uav<k>/ in front of
 # the per-UAV ones, an agent started in namespace /uav<k> uses them as they are.
 HOE = 'iot/hoe'
 DEVICE_BATTERY = 'iot/battery'

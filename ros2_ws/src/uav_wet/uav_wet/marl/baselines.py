@@ -3,8 +3,8 @@
 Every policy, learned or not, has the same interface:
 
 * ``reset(n_envs)`` before an episode batch starts;
-* ``act(obs, state) -> action``: ``obs`` (n, U, 2I+3) the local states s_u of MODEL.md, ``state``
-  the simulator :class:`~uav_wet.sim.model.State` of the same n environments, ``action``
+* ``act(obs, state) -> action``: ``obs`` (n, U, 2I+3) the local states s_u (docs/model.md),
+  ``state`` the simulator :class:`~uav_wet.sim.model.State` of the same n environments, ``action``
   (n, U, 3) = [speed m/s, heading rad, wet_raw] with WET on iff wet_raw >= 0.
 
 Learned actors only read ``obs``; the greedy heuristic reads ``state`` because the local state

@@ -68,7 +68,7 @@ class Args:
     init_alpha: float = 0.05
     """initial temperature of every UAV (paper silent)"""
     target_entropy: float = -3.0
-    """SAC target entropy, -dim(A) (MODEL.md; the paper's |s_u| diverges); choice actor: see
+    """SAC target entropy, -dim(A) (docs/model.md; the paper's |s_u| diverges); choice actor: see
     choice_entropy"""
     width: int = 256
     """hidden width of the local networks (paper: 256)"""

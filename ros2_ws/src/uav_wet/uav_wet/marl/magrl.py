@@ -9,12 +9,12 @@ Per UAV u, on a mini-batch D_k (local networks stacked over agents, see ``networ
   V_L0 -> E_{a'~pi}[Q_min(s, a') - alpha log pi(a'|s)]                                   (14)
   Q_Lj -> y = eps (r_u + gamma V_L1(s')) + (1 - eps) Q_G(o, a),  j = 0, 1                 (15)
   pi   -> minimise E[alpha log pi(f(s; noise)|s) - Q_min(s, f(s; noise))]                   (16)
-  alpha-> minimise E[-alpha (log pi + H~)], H~ = -3 = -dim(A) (MODEL.md: the paper's H~ = |s_u|
+  alpha-> minimise E[-alpha (log pi + H~)], H~ = -3 = -dim(A) (docs/model.md: paper's H~ = |s_u|
           is positive and makes alpha diverge for a squashed 3-D action)                       (17)
-  V_L1 <- tau V_L1 + (1 - tau) V_L0, tau = 0.999 as printed (a slow target, MODEL.md)
+  V_L1 <- tau V_L1 + (1 - tau) V_L0, tau = 0.999 as printed (a slow target, docs/model.md)
 Central controller:
   V_G0 -> E_{a'~pi}[Q_G(o, a')]                                                              (18)
-  Q_G  -> r_team + gamma V_G1(o'),  r_team = mean_u r_u (MODEL.md)                           (19)
+  Q_G  -> r_team + gamma V_G1(o'),  r_team = mean_u r_u (docs/model.md)                      (19)
   V_G1 <- tau V_G1 + (1 - tau) V_G0
 
 Choices where the paper is silent (the settings are those of
@@ -244,7 +244,7 @@ class Magrl(nn.Module):
             a_pi = torch.cat(a_pi_parts, dim=0).transpose(0, 1)  # (B, U, 3)
             with torch.no_grad():
                 vg_target = self.glob.q(x, b.z, a_pi)  # E_{a'~pi} Q_G(o, a'), eq. (18)
-                r_team = b.reward.mean(dim=1)  # MODEL.md: the team reward is the mean of r_u
+                r_team = b.reward.mean(dim=1)  # docs/model.md: the team reward is the mean of r_u
                 qg_target = r_team + cfg.gamma * not_term * self.glob.v_target(x_next, b.next_z)
             global_losses(self.glob.v(x, b.z), vg_target, qg_sa, qg_target, losses, stats)
 

@@ -15,10 +15,11 @@ Deployed actors (``uav-wet evaluate``, the ROS 2 agent node) run without torch, 
 (:func:`actor_input` here is that function on torch tensors) and the action map
 (:meth:`Actor.to_env` likewise); this module is for training.
 
-Actor input (a documented deviation, MODEL.md "Learning choices"): the paper's local state
+Actor input (a documented deviation, docs/model.md "Learning choices"): the paper's local state
 s_u = [x_u, y_u, H_1..H_I, B_1..B_I, B_u] holds no device positions, yet device positions are drawn
 anew every episode, and a UAV must come within about 6.6 m of a device to charge it at all
-(MODEL.md, preset A); an actor that cannot see where the devices are cannot fly to them. So the
+(docs/model.md, preset A); an actor that cannot see where the devices are cannot fly to them. So
+the
 default ``obs_mode='device_xy'`` appends the devices' positions relative to the UAV to the
 normalised s_u; ``obs_mode='paper'`` is the normalised s_u alone. The published ROS observation
 stays s_u; the agent node receives the device positions separately and builds the same features.

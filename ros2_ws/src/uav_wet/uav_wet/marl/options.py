@@ -197,7 +197,7 @@ def wet_useful(uav_xy: np.ndarray, device_xy: np.ndarray, unsatisfied: np.ndarra
 
 def charge_per_slot(params: Any) -> float:
     """mW*s one UAV hovering overhead with WET on gives a device in one slot (eqs. 1, 4, 5);
-    preset A: 3.01 mW*s (MODEL.md)."""
+    preset A: 3.01 mW*s (docs/model.md)."""
     s, ch = params.scenario, params.channel
     gain = ph.channel_gain(np.zeros((1, 1, 2)), np.zeros((1, 1, 2)), s.altitude, ch)
     curve = ph.HarvesterCurve(params.harvester)

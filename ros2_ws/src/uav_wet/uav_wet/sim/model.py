@@ -1,9 +1,9 @@
 """One slot of the system model for a batch of environments: the single implementation shared by
 :class:`~uav_wet.sim.vec_env.VecEnv`, ``uav-wet replay``, evaluation and the ROS 2 world node.
 
-Time convention (MODEL.md): X[t] is the value at the start of slot t. In slot t each UAV radiates
-from q_u[t] (``rules.wet_position = before_move``) and flies to q_u[t+1]; the slot produces
-E_i^har[t], B_i[t+1], H_i[t+1], B_u[t+1] and r_u[t].
+Time convention (docs/model.md): X[t] is the value at the start of slot t. In slot t each UAV
+radiates from q_u[t] (``rules.wet_position = before_move``) and flies to q_u[t+1]; the slot
+produces E_i^har[t], B_i[t+1], H_i[t+1], B_u[t+1] and r_u[t].
 """
 from __future__ import annotations
 

@@ -12,7 +12,7 @@ import numpy as np
 
 from uav_wet.params import Channel, Harvester, Propulsion
 
-MW_PER_W = 1000.0  # device energies are kept in mW*s (MODEL.md "Units")
+MW_PER_W = 1000.0  # device energies are kept in mW*s (docs/model.md "Units")
 
 
 def row_sum(x: np.ndarray) -> np.ndarray:
@@ -68,7 +68,7 @@ def channel_gain(uav_xy: np.ndarray, device_xy: np.ndarray, altitude: float,
     """Average air-to-ground power gain, (n, U, I), from ``uav_xy`` (n, U, 2) and
     ``device_xy`` (n, I, 2) in m. Eq. (1) with the Al-Hourani LoS probability.
 
-    The elevation angle is taken in degrees, as Al-Hourani's a, b are fitted (MODEL.md).
+    The elevation angle is taken in degrees, as Al-Hourani's a, b are fitted (docs/model.md).
     """
     d2 = _sq_dist(uav_xy, device_xy)
     d2 += altitude * altitude
@@ -274,7 +274,7 @@ def charging_radius(params: Any, n_uavs: int = 1) -> float:
     """Horizontal distance [m] within which ``n_uavs`` co-located radiating UAVs deliver at
     least the harvester sensitivity P_sen to a device (eqs. 1, 4); 0 if not even overhead.
 
-    MODEL.md's check numbers (preset A): 6.62 m for one UAV, 8.06 m for two.
+    docs/model.md's check numbers (preset A): 6.62 m for one UAV, 8.06 m for two.
     """
     s, ch = params.scenario, params.channel
     p_sen = float(dbm_to_w(params.harvester.sensitivity_dbm))
