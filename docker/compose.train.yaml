@@ -13,10 +13,12 @@
 name: uav-wet-train
 
 x-node: &node
-  image: uav-wet:latest
+  image: uav-wet:${UAV_WET_ROS_DISTRO:-kilted}
   build:
     context: ..
     dockerfile: docker/Dockerfile
+    args:
+      ROS_DISTRO: ${UAV_WET_ROS_DISTRO:-kilted}  # or jazzy: UAV_WET_ROS_DISTRO=jazzy docker compose ...
   environment:
     ROS_DOMAIN_ID: "0"
   volumes:

@@ -82,6 +82,9 @@ class Shell:
         raise AssertionError(f'no {pattern!r} within {timeout} s:\n{self.log(proc)}')
 
     def close(self) -> None:
+        # The CLI's graph daemon of this domain goes too: a later test (or another ROS 2
+        # distribution's CLI) on the same domain must not get its stale graph.
+        self.run('ros2', 'daemon', 'stop', timeout=30)
         for proc in self.bg:
             if proc.poll() is None:
                 try:
@@ -111,9 +114,19 @@ def agent(sh: Shell, k: int, *params: str) -> subprocess.Popen:
 
 
 def echo_once(sh: Shell, topic: str, *extra: str, timeout: float = 30.0) -> str:
-    r = sh.run('ros2', 'topic', 'echo', '--once', topic, *extra, timeout=timeout)
+    """``ros2 topic echo --once`` with the type given: it waits for the publisher (without a
+    type it fails at once when the topic is not discovered yet)."""
+    typ = 'std_msgs/msg/Float64MultiArray'
+    r = sh.run('ros2', 'topic', 'echo', '--once', topic, typ, *extra, timeout=timeout)
     assert r.returncode == 0, r.stderr
     return r.stdout
+
+
+def echo_latched(sh: Shell, topic: str, *extra: str) -> str:
+    """The last sample of a latched topic: the CLI's reader must be transient-local too (with the
+    type given it does not adapt to the publisher's QoS)."""
+    return echo_once(sh, topic, '--qos-durability', 'transient_local', '--qos-reliability',
+                     'reliable', *extra)
 
 
 def numbers(text: str) -> list[float]:
@@ -167,7 +180,8 @@ def test_topic_echo_hoe_and_clock_never_decreases(sh):
     world(sh, 'mode:=realtime', 'rate:=40.0', 'scenario.n_slots:=3', 'startup_timeout:=0.2')
     hoe = echo_once(sh, '/iot/hoe', '--field', 'data')
     assert len(numbers(hoe)) == load_params(TEST).scenario.n_devices, hoe
-    clock = sh.start('ros2', 'topic', 'echo', '/clock', '--field', 'clock.sec', name='clock')
+    clock = sh.start('ros2', 'topic', 'echo', '/clock', 'rosgraph_msgs/msg/Clock', '--field',
+                     'clock.sec', name='clock')
     time.sleep(4.0)  # 40 slots/s, episodes of 3 slots: many episodes
     os.killpg(clock.pid, signal.SIGINT)
     clock.wait(10)
@@ -182,7 +196,7 @@ def test_topic_pub_command_is_applied(sh, tmp_path):
     rec = tmp_path / 'ep.npz'
     w = world(sh, 'scenario.n_slots:=2', 'exit_after_episode:=true', f'record_path:={rec}')
     agent(sh, 1, 'policy:=hover', 'scenario.n_slots:=2')
-    tag = numbers(echo_once(sh, '/uav0/observation', '--field', 'data'))[:3]
+    tag = numbers(echo_latched(sh, '/uav0/observation', '--field', 'data'))[:3]
     assert tag[1:] == [0.0, 0.0], tag  # episode 0, slot 0: the world waits for UAV 0
     run = int(tag[0])
     r = sh.run('ros2', 'topic', 'pub', '--once', '/uav0/command', 'std_msgs/msg/Float64MultiArray',
@@ -200,9 +214,14 @@ def test_param_set_read_only_refused_live_applied(sh):
     of a live one is refused with the reason; a valid one takes effect (the slot rate)."""
     w = world(sh, 'mode:=realtime', 'rate:=5.0')
     sh.wait_log(w, r'realtime world', 30)
+    end = time.monotonic() + 30
+    while '/world_sim' not in sh.run('ros2', 'node', 'list').stdout.split():
+        assert time.monotonic() < end, 'ros2 node list never showed /world_sim'
+        time.sleep(0.5)
 
-    def param(*args: str) -> subprocess.CompletedProcess:
-        return sh.run('ros2', 'param', *args, timeout=30)
+    def param(verb: str, *args: str) -> subprocess.CompletedProcess:
+        # --timeout: wait for the node up to 10 s (the CLI's default is 1 s of discovery)
+        return sh.run('ros2', 'param', verb, '--timeout', '10', *args, timeout=60)
 
     r = param('set', '/world_sim', 'seed', '5')
     assert 'read-only' in (r.stdout + r.stderr).lower(), r
@@ -219,7 +238,8 @@ def test_param_set_read_only_refused_live_applied(sh):
     assert 'realtime: slots per second' in d and '> 0' in d, d
 
     def slots_per_s() -> float:
-        clock = sh.start('ros2', 'topic', 'echo', '/clock', '--field', 'clock.sec', name='c')
+        clock = sh.start('ros2', 'topic', 'echo', '/clock', 'rosgraph_msgs/msg/Clock',
+                         '--field', 'clock.sec', name='c')
         def count() -> int:
             return len(re.findall(r'^\d+$', sh.log(clock), re.M))
         end = time.monotonic() + 20

@@ -290,13 +290,16 @@ def test_deliveries_count_a_sample_once_across_readers():
     from uav_wet_ros.interface import Deliveries
     d = Deliveries(keep=2)
 
-    def info(gid: bytes, seq):
-        return {'publisher_gid': {'data': gid}, 'publication_sequence_number': seq}
-    assert d.first(info(b'p1', 1)) and not d.first(info(b'p1', 1))
-    assert d.first(info(b'p2', 1)) and d.first(info(b'p1', 2))  # another publisher or sample
-    assert d.first(info(b'p1', 1))  # forgotten after `keep` newer ones
+    def info(gid: bytes | None, stamp: int, seq):  # rclpy 9 gives the gid, rclpy 7 does not
+        out = {'source_timestamp': stamp, 'publication_sequence_number': seq}
+        return out if gid is None else {**out, 'publisher_gid': {'data': gid}}
+    assert d.first(info(b'p1', 10, 1)) and not d.first(info(b'p1', 10, 1))
+    assert d.first(info(b'p2', 10, 1)) and d.first(info(b'p1', 11, 2))  # another one
+    assert d.first(info(b'p1', 10, 1))  # forgotten after `keep` newer ones
+    assert d.first(info(None, 12, 3)) and not d.first(info(None, 12, 3))  # Jazzy's info
+    assert d.first(info(None, 13, 3))  # another write of another publisher
     assert d.first(None) and d.first(None)  # no message info: nothing to compare, all taken
-    assert d.first(info(b'p1', None)) and d.first(info(b'p1', None))
+    assert d.first(info(b'p1', 14, None)) and d.first(info(b'p1', 14, None))
 
 
 def test_live_parameters_validate_then_apply():

@@ -6,8 +6,11 @@
   <description>Core of uav-wet: the multi-UAV wireless-energy-transfer model, batched simulator, MAGRL learning and baselines. Never imports rclpy.</description>
   <maintainer email="dev@uav-wet.invalid">uav-wet developers</maintainer>
   <license>Apache-2.0</license>
+  <!-- rosdep keys; safetensors, torch, gymnasium and pettingzoo have none: pip (README) -->
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>python3-tqdm</exec_depend>
   <test_depend>python3-pytest</test_depend>
   <export>
     <build_type>ament_python</build_type>

@@ -252,16 +252,21 @@ def positive(unit: str) -> Callable[[Any], str | None]:
 class Deliveries:
     """The samples a node has already taken from a topic it reads through several readers
     (e.g. one latched and one volatile): ``first(info)`` is true for a sample's first delivery,
-    from the message info of rclpy's two-argument subscription callbacks (publisher gid and
-    publication sequence number). A middleware that gives neither makes every delivery first."""
+    from the message info of rclpy's two-argument subscription callbacks. A sample is its
+    source timestamp and publication sequence number, with the publisher gid where rclpy gives
+    it (rclpy 9, Kilted; rclpy 7, Jazzy, does not: the timestamp and sequence number of one
+    write are the same in every reader's copy either way). A middleware that gives no
+    sequence number makes every delivery first."""
 
     def __init__(self, keep: int = 64):
-        self.seen: deque[tuple[bytes, int]] = deque(maxlen=keep)
+        self.seen: deque[tuple[bytes, int, int]] = deque(maxlen=keep)
 
     def first(self, info: dict | None) -> bool:
         try:
-            key = (bytes(info['publisher_gid']['data']), int(info['publication_sequence_number']))
-        except (KeyError, TypeError, ValueError):
+            gid = info.get('publisher_gid') or {}
+            key = (bytes(gid.get('data', b'')), int(info['source_timestamp']),
+                   int(info['publication_sequence_number']))
+        except (AttributeError, KeyError, TypeError, ValueError):
             return True
         if key in self.seen:
             return False
@@ -360,6 +365,9 @@ def run_node(prog: str, make_node: Callable[[], Any], args: list[str] | None = N
                 node.destroy_node()
             if rclpy.ok():
                 rclpy.shutdown()
+            if stops:  # rclpy 7 (Jazzy) puts the C default back at shutdown: ours again
+                for name in STOP_SIGNALS:
+                    signal.signal(getattr(signal, name), on_stop)
             if len(stops) > 1:
                 print(f'{prog}: {len(stops) - 1} further stop signal(s) during the clean-up '
                       'ignored', file=sys.stderr)
