@@ -3,7 +3,6 @@ numpy actor's sampling, and the StreamTrainer (update ratio, checkpoint + experi
 versions, refused settings)."""
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import numpy as np
@@ -215,4 +214,6 @@ def test_bad_settings_refused(tmp_path):
         StreamTrainer(small_args(tmp_path / 'r'), tmp_path / 'x.uwx', None, publish_every=0)
     with pytest.raises(UserError, match='method'):
         StreamTrainer(small_args(tmp_path / 'r', method='sac'), tmp_path / 'x.uwx', None)
-    assert math.isclose(small_args(tmp_path).updates_per_step / 2, 0.5)
+    with pytest.raises(UserError, match='checkpoint_every_s'):
+        StreamTrainer(small_args(tmp_path / 'r'), tmp_path / 'x.uwx', None,
+                      checkpoint_every_s=0.0)

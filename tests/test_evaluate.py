@@ -80,9 +80,16 @@ def test_same_seed_same_result(policy):
     a = evaluate(PAPER_TEST, policy, 4, 11)
     b = evaluate(PAPER_TEST, policy, 4, 11)
     assert a == b
-    c = evaluate(PAPER_TEST, policy, 4, 12)
-    assert a['episodes'][1]['hoe_area'] == c['episodes'][0]['hoe_area'] or policy == 'random'
+    c = evaluate(PAPER_TEST, policy, 4, 12, record=True)
     assert a != c
+    # Episode 1 of seed 11 starts where episode 0 of seed 12 does; a deterministic policy then
+    # plays it the same (random draws other actions: only the start is shared).
+    a_rec = evaluate(PAPER_TEST, policy, 4, 11, record=True)['record']
+    for key in ('device_xy', 'device_battery', 'uav_xy'):
+        first = (slice(None),) if key == 'device_xy' else (0,)
+        np.testing.assert_array_equal(a_rec[key][1][first], c['record'][key][0][first])
+    if policy != 'random':
+        assert a['episodes'][1] == c['episodes'][0]
 
 
 def test_episode_k_is_seed_s_plus_k():
@@ -208,7 +215,7 @@ def test_bad_arguments(tmp_path, args, word):
 
 
 def test_hard_scenario_defeats_greedy_in_most_episodes():
-    # params/hard.yaml's promise (issue 2): greedy leaves a device unsatisfied in >= half of
+    # params/hard.yaml's promise: greedy leaves a device unsatisfied in >= half of
     # 100 episodes, while keeping the battery constraint.
     s = evaluate(HARD, 'greedy', 100, 0)['summary']
     assert s['all_satisfied_rate'] <= 0.5

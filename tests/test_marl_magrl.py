@@ -130,7 +130,13 @@ def test_loop_learner_matches_batched_shapes():
 
 
 def test_bench_train_reports_both_rates():
+    """Both learners timed for at least ``seconds`` each, on the configuration asked for."""
+    import time
+
+    from uav_wet.marl.networks import hidden_sizes
+    t0 = time.perf_counter()
     out = bench_train(seconds=0.05, n_uavs=2, n_devices=3, batch_size=16, width=16, depth=2)
+    assert time.perf_counter() - t0 >= 2 * 0.05
     assert out['batched_updates_per_s'] > 0 and out['loop_updates_per_s'] > 0
-    assert out['speedup'] == pytest.approx(out['batched_updates_per_s'] /
-                                           out['loop_updates_per_s'], rel=1e-2)
+    assert out['hidden'] == list(hidden_sizes(16, 2))
+    assert (out['n_uavs'], out['n_devices'], out['batch_size']) == (2, 3, 16)

@@ -236,6 +236,8 @@ def test_param_set_read_only_refused_live_applied(sh):
     assert 'lockstep' in r.stdout + r.stderr, r  # realtime world: refused, says why
     d = param('describe', '/world_sim', 'rate').stdout
     assert 'realtime: slots per second' in d and '> 0' in d, d
+    d = param('describe', '/world_sim', 'seed').stdout
+    assert 'Read only: true' in d and 'Min value: 0' in d, d
 
     def slots_per_s() -> float:
         clock = sh.start('ros2', 'topic', 'echo', '/clock', 'rosgraph_msgs/msg/Clock',

@@ -1,4 +1,4 @@
-"""Distributed training over ROS 2 (issue 5) with real nodes on loopback: ``uav-wet up --train``
+"""Distributed training over ROS 2 with real nodes on loopback: ``uav-wet up --train``
 with two simulators, a controller killed with SIGKILL and restarted, a world restarted, and a
 world with the wrong reward refused. Small networks (``--train-param width:=16``) keep it short.
 """

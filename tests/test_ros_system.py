@@ -1,5 +1,5 @@
 """The ROS 2 system with real rclpy and Fast DDS on loopback: graph, lockstep equivalence with the
-in-process roll-out, faults and bad input (issue 4, items 2-7).
+in-process roll-out, faults and bad input.
 
 Every node is its colcon-installed executable, started in its own session with SIGINT-stop; every
 test uses its own ROS_DOMAIN_ID and ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST (ROS2_FROM_PIP.md).
@@ -541,10 +541,13 @@ def test_double_sigint_stops_cleanly_without_traceback(procs, probe):
                and node.count_publishers('/iot/hoe') == 1, 20, 'the nodes')
     time.sleep(1.0)
     import signal
-    for proc in (world, *agents):
+    for proc, gap in zip((world, *agents), (0.01, 0.1, 0.3)):  # into the clean-up and the exit
         os.killpg(proc.pid, signal.SIGINT)
-        time.sleep(0.01)
-        os.killpg(proc.pid, signal.SIGINT)
+        time.sleep(gap)
+        try:
+            os.killpg(proc.pid, signal.SIGINT)
+        except ProcessLookupError:
+            pass  # already gone: nothing left to hit
     for proc in (world, *agents):
         assert proc.wait(15) == 0, procs.log(proc)
         log = procs.log(proc)

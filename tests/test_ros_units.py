@@ -322,8 +322,13 @@ def test_live_parameters_validate_then_apply():
 
     applied = []
     node = FakeNode({'rate': 4.0})
-    assert itf.declare(node, 'seed', 0, 'the seed') == 0
+    assert itf.declare(node, 'seed', 0, 'the seed', bounds=(0, itf.INT_MAX)) == 0
     assert node.declared['seed'].read_only and not node.callbacks
+    r, = node.declared['seed'].integer_range
+    assert (r.from_value, r.to_value, r.step) == (0, 2**63 - 1, 1)
+    assert itf.declare(node, 'wait', 5.0, 's', bounds=(0.0, math.inf)) == 5.0
+    r, = node.declared['wait'].floating_point_range
+    assert (r.from_value, r.to_value) == (0.0, math.inf)
     assert itf.declare(node, 'rate', 10.0, 'slots/s', constraints='> 0',
                        check=itf.positive('slots/s'), apply=applied.append) == 4.0
     assert not node.declared['rate'].read_only

@@ -22,7 +22,7 @@ HELP = 'Speed benchmarks (prints figures; JSON with --json).'
 TARGETS = {
     'sim': 'uav_wet.bench:bench_sim',
     'train': 'uav_wet.marl.magrl:bench_train_cli',
-    'choice': 'uav_wet.marl.choice_learner:bench_choice_cli',
+    'choice': 'uav_wet.marl.choice_bench:bench_choice_cli',
     'ros': 'uav_wet.up:bench_ros',
     'distributed': 'uav_wet.up:bench_distributed',
 }

@@ -17,7 +17,7 @@ SUBCOMMANDS = {
     'replay': 'uav_wet.replay',
     'evaluate': 'uav_wet.evaluate',
     'train': 'uav_wet.marl.train',
-    'plot': 'uav_wet.plots',
+    'plot': 'uav_wet.plot_cli',
     'bench': 'uav_wet.bench',
     'up': 'uav_wet.up',
     'report': 'uav_wet.report',

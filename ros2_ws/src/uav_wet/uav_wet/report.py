@@ -9,26 +9,16 @@ to all satisfied (an episode that never gets there counts as T + 1, docs/interfa
 from __future__ import annotations
 
 import argparse
-import math
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from uav_wet.stats import ci95
+
 HELP = 'Evaluate several policies on one scenario and print the results table (Markdown).'
 COLUMNS = ('policy', 'all satisfied', 'H_total', 'HoE area', 'UAV energy left mean / min [W*s]',
            'B_u >= B_min', 'slots')
-
-
-def ci95(values: np.ndarray, axis: int | None = None) -> Any:
-    """Half-width of the normal 95 % interval of the mean, 1.96 s / sqrt(n), over all values
-    (a float) or along ``axis`` (an array); 0 where there are fewer than 2 values."""
-    v = np.asarray(values, dtype=np.float64)
-    n = v.size if axis is None else v.shape[axis]
-    if n < 2:
-        return 0.0 if axis is None else np.zeros(np.delete(v.shape, axis))
-    half = 1.96 * v.std(axis=axis, ddof=1) / math.sqrt(n)
-    return float(half) if axis is None else half
 
 
 def summarise(result: dict[str, Any], n_slots: int) -> dict[str, float]:

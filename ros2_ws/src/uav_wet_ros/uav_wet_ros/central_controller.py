@@ -9,7 +9,7 @@ episode's device map), joins them by their tag [run, episode, slot], computes th
 matrices Z[t], Z[t+1] (eq. 12, the core's :func:`uav_wet.sim.physics.similarity`) and appends
 one record per slot to ``experience_path`` (format: :mod:`uav_wet.experience`).
 
-``mode: train`` (issue 5) also runs :class:`uav_wet.marl.distributed.StreamTrainer`, the learner
+``mode: train`` also runs :class:`uav_wet.marl.distributed.StreamTrainer`, the learner
 of ``uav-wet train`` (same networks, buffer, update, evaluation and files), on a learner thread:
 every record, once written to the experience file, goes to it; it makes the updates owed and
 publishes the actor every ``publish_every`` updates on ``training/actor``
@@ -209,7 +209,7 @@ class CentralController(Node):
                                 'train: exit 0 when the run has its episodes')
         self.trainer = None
         publish_every = d('publish_every', 10, 'train: updates between actor broadcasts (live)',
-                          constraints='>= 1', check=self._check_publish_every,
+                          bounds=(1, itf.INT_MAX), check=self._check_publish_every,
                           apply=partial(self._set_trainer, 'publish_every', int))
         checkpoint_every_s = d('checkpoint_every_s', 30.0,
                                'train: s between checkpoints (live)', constraints='> 0 s',

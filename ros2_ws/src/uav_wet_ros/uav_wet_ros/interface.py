@@ -63,7 +63,7 @@ from uav_wet.params import Params, params_from_dict
 
 TAG = 3  # [run, episode, slot] in front of every tagged array
 # Participant announcements every 0.25 s instead of Fast DDS's 3 s: a node joining a running
-# system is discovered in well under a second (the file says why; issue 4, start-up target).
+# system is discovered in well under a second (the file says why).
 FASTDDS_PROFILES = Path(__file__).with_name('fastdds_profiles.xml')
 FASTDDS_PROFILES_ENV = 'FASTDDS_DEFAULT_PROFILES_FILE'
 SAFE_ACTION = (0.0, 0.0, -1.0)  # hover, WET off (docs/model.md: C_u = 1 iff wet_raw >= 0)
@@ -201,7 +201,11 @@ def declare_model_params(node, node_groups: tuple[str, ...] = ()) -> Params:
     return params_from_dict(values)
 
 
+INT_MAX = 2**63 - 1  # ROS 2 integer parameters are int64
+
+
 def declare(node, name: str, default: Any, description: str, *, constraints: str = '',
+            bounds: tuple[float, float] | None = None,
             check: Callable[[Any], str | None] | None = None,
             apply: Callable[[Any], None] | None = None) -> Any:
     """Declare one typed node parameter and return its value.
@@ -210,11 +214,18 @@ def declare(node, name: str, default: Any, description: str, *, constraints: str
     read once, at start). With ``apply`` it is live: a ``ros2 param set`` is validated by
     ``check`` (``None`` = valid, else the reason it is refused, which the CLI shows) and then
     ``apply(value)`` makes it take effect. ``check`` also validates the value given at start;
-    ``constraints`` is the descriptor's ``additional_constraints`` (``ros2 param describe``).
+    ``constraints`` is the descriptor's ``additional_constraints`` and ``bounds`` its inclusive
+    integer or floating-point range (``ros2 param describe``; rclpy refuses a value outside).
     Raises :class:`UserError` for a start value that ``check`` refuses."""
-    from rcl_interfaces.msg import ParameterDescriptor
+    from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
     desc = ParameterDescriptor(description=description, read_only=apply is None,
                                additional_constraints=constraints)
+    if bounds is not None and isinstance(default, int):
+        desc.integer_range = [IntegerRange(from_value=int(bounds[0]), to_value=int(bounds[1]),
+                                           step=1)]
+    elif bounds is not None:
+        desc.floating_point_range = [FloatingPointRange(
+            from_value=float(bounds[0]), to_value=float(bounds[1]), step=0.0)]
     value = node.declare_parameter(name, default, desc).value
     if check is not None:
         reason = check(value)
@@ -365,16 +376,19 @@ def run_node(prog: str, make_node: Callable[[], Any], args: list[str] | None = N
                 node.destroy_node()
             if rclpy.ok():
                 rclpy.shutdown()
-            if stops:  # rclpy 7 (Jazzy) puts the C default back at shutdown: ours again
-                for name in STOP_SIGNALS:
-                    signal.signal(getattr(signal, name), on_stop)
             if len(stops) > 1:
                 print(f'{prog}: {len(stops) - 1} further stop signal(s) during the clean-up '
                       'ignored', file=sys.stderr)
+            if stops:
+                # Python's finalisation puts SIG_DFL back wherever a Python handler was set (not
+                # where SIG_IGN is): a late copy of the signal would then kill the process while
+                # the middleware shuts down (exit -2, seen with Jazzy's slower Fast DDS 2).
+                for name in STOP_SIGNALS:
+                    signal.signal(getattr(signal, name), signal.SIG_IGN)
         return int(code or 0)
     finally:
         # Stopped by a signal: the process is ending, and a late copy of the signal (launch
-        # sends its own after the terminal's) must find this handler, not Python's default.
+        # sends its own after the terminal's) must not find Python's default (SIG_IGN above).
         if not stops:
             for name, handler in previous.items():
                 signal.signal(getattr(signal, name), handler)

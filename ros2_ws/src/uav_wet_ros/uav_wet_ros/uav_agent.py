@@ -326,7 +326,7 @@ class UavAgent(Node):
                 'decision_time': itf.percentiles_ms(self.decision_s),
                 'process_start_wall': self.started_wall,
                 'first_command_wall': self.first_command_wall,
-                'torch_imported': 'torch' in sys.modules}  # never, since issue 4's start-up
+                'torch_imported': 'torch' in sys.modules}  # never: the numpy actor
 
     def close(self) -> None:
         self.write_stats()

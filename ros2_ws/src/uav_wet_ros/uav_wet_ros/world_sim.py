@@ -81,7 +81,7 @@ class WorldSim(Node):
         d = partial(itf.declare, self)
         nonneg = lambda v: None if v >= 0 else 'must be >= 0'  # noqa: E731
         self.seed = d('seed', 0, 'episode e starts from the draw of uav-wet evaluate seed + e',
-                      check=nonneg, constraints='>= 0')
+                      check=nonneg, bounds=(0, itf.INT_MAX))
         self.mode = d('mode', 'lockstep', 'lockstep or realtime', constraints='lockstep or '
                       'realtime', check=lambda v: None if v in MODES else
                       f'allowed: {", ".join(MODES)}')
@@ -98,13 +98,13 @@ class WorldSim(Node):
         self.exit_after_episode = d('exit_after_episode', False,
                                     'exit 0 after `episodes` episodes (else run forever)')
         self.episodes = d('episodes', 1, 'episodes before exit_after_episode ends the node',
-                          constraints='>= 1',
+                          bounds=(1, itf.INT_MAX),
                           check=lambda v: None if v >= 1 else 'must be >= 1')
         self.stats_path = d('stats_path', '', 'write fault counts and slot timing (JSON)')
         self.publish_markers = d('markers', True, 'publish the MarkerArray (live)',
                                  apply=self._set_markers)
         self.log_every_s = d('log_every_s', 5.0, 's between two warnings of one fault of one '
-                             'UAV (the counts are in stats_path)', constraints='>= 0 s',
+                             'UAV (the counts are in stats_path)', bounds=(0.0, math.inf),
                              check=lambda v: None if v >= 0 else 'must be >= 0 s')
         self.wait_for_controller = d('wait_for_controller', False,
                                      'the first slot also waits for a global/observation reader')

@@ -1,4 +1,4 @@
-"""Baseline policies that need no learning: ``random``, ``hover`` and ``greedy`` (issue 2, item 6).
+"""Baseline policies that need no learning: ``random``, ``hover`` and ``greedy``.
 
 Every policy, learned or not, has the same interface:
 

@@ -6,7 +6,7 @@ MAGRL) and feeds it experience records of :mod:`uav_wet.experience` instead of a
 It has no ROS in it: the node (:mod:`uav_wet_ros.central_controller`) gives it records and a
 ``publish(bytes, version)`` callback, and runs :meth:`StreamTrainer.work` on a learner thread.
 
-How it follows ``uav-wet train`` (issue 5, "equivalence"):
+How it follows ``uav-wet train`` (the equivalence):
 
 * every record is one transition; the learner owes ``updates_per_step / n_envs`` updates per
   transition once ``learning_starts`` transitions are in and the buffer holds a batch (train

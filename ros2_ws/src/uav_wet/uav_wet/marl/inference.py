@@ -3,7 +3,7 @@
 ``uav-wet evaluate`` (through :func:`uav_wet.marl.policy.load_policy`) and the ROS 2 agent node
 both run :class:`NumpyActor`, the one implementation of deployed inference, so a lockstep episode
 over ROS 2 equals the in-process one bit for bit; an agent process starts without torch (about
-1 s of CPU less per process, issue 4's start-up target).
+1 s of CPU less per process at start-up).
 
 This module is also the single source of the two pieces of arithmetic that training shares:
 :func:`features` (raw local state -> actor input) and :func:`env_action` (normalised action ->
@@ -165,7 +165,8 @@ def normalised_action(env: np.ndarray, max_speed: float, heading_scale: float = 
                       speed_map: str = 'affine') -> np.ndarray:
     """A normalised action in [-1, 1]^3 that :func:`env_action` maps onto the environment action
     ``env`` (..., 3) [speed, heading, wet_raw] (numpy): what the controller stores for an action
-    it saw applied by a world (issue 5), so that a replayed transition means what happened.
+    it saw a world apply (distributed training), so that a replayed transition means what
+    happened.
 
     Exact (up to rounding) for 'affine' and, within the action box, 'relu' (speed 0 -> a_0 = 0)
     and for 'cartesian' (a_0, a_1) = (speed / V_max)(cos, sin) heading. Where several normalised

@@ -1,5 +1,5 @@
 """Versioned actor weights as one byte string: what the central controller broadcasts to the UAV
-agents while it trains (issue 5), and what they load without torch.
+agents while it trains, and what they load without torch.
 
 The bytes are a safetensors file (the same layout as a policy's ``actor.safetensors``: the
 stacked ``Actor_L`` state_dict, float32) whose metadata holds
