@@ -67,7 +67,7 @@ def test_experience_refuses_another_scenario(tmp_path):
 
 
 def test_enforce_bounds():
-    from uav_wet_ros.world_sim import enforce_bounds
+    from uav_wet_ros.inbox import enforce_bounds
     inside = np.array([12.5, -math.pi, 0.0])
     clean, changed = enforce_bounds(inside, 20.0)
     assert not changed and clean.tobytes() == inside.tobytes()  # bit for bit
@@ -341,3 +341,53 @@ def test_live_parameters_validate_then_apply():
     with pytest.raises(UserError, match=r'parameter rate: value -2.0 is not allowed; must be > 0'):
         itf.declare(FakeNode({'rate': -2.0}), 'rate', 10.0, 'slots/s',
                     check=itf.positive('slots/s'), apply=applied.append)
+
+
+def test_command_inbox_checks_counts_and_throttles_without_dds():
+    """Every rule of the world's command inbox, fed plain messages (no DDS): the first valid
+    command wins, clamped/refused/late/duplicate/malformed/missing counted per UAV, echoes of one
+    sample through two readers taken once, warnings throttled per (fault, UAV)."""
+    from std_msgs.msg import Float64MultiArray
+
+    from uav_wet_ros import interface as itf
+    from uav_wet_ros.inbox import CommandInbox
+    now = [0.0]
+    warned = []
+    box = CommandInbox(2, 20.0, run=7, warn=warned.append, log_every_s=5.0,
+                       clock=lambda: now[0])
+
+    def cmd(ep, slot, *a, run=7):
+        return itf.tagged_array((run, ep, slot), np.array(a, dtype=float), ('action',))
+    box.open_slot(0, 3)
+    assert box.waiting() == [0, 1]
+    info = {'source_timestamp': 1, 'publication_sequence_number': 1}
+    assert box.receive(0, cmd(0, 3, 5.0, 0.5, 1.0), info)
+    assert not box.receive(0, cmd(0, 3, 5.0, 0.5, 1.0), info)  # the other reader's copy
+    assert not box.receive(0, cmd(0, 3, 6.0, 0.5, 1.0))  # duplicate: the first wins
+    assert not box.receive(1, cmd(0, 2, 1.0, 0.0, 0.0))  # late
+    assert not box.receive(1, cmd(0, 4, 1.0, 0.0, 0.0))  # not started: malformed
+    assert not box.receive(1, Float64MultiArray(data=[1.0, 2.0]))  # malformed
+    assert not box.receive(1, cmd(0, 3, 1.0, 0.0, 0.0, run=6))  # an earlier world: silent
+    assert box.receive(1, cmd(0, 3, 99.0, 7.0, -3.0))  # clamped
+    action, missing = box.close_slot(0.01)
+    np.testing.assert_array_equal(action, [[5.0, 0.5, 1.0],
+                                           [20.0, math.remainder(7.0, 2 * math.pi), -1.0]])
+    assert missing.tolist() == [0, 0] and box.flags['clamped'].tolist() == [0, 1]
+    assert {f: c for f, c in box.faults.items() if any(c)} == {
+        'clamped': [0, 1], 'late': [0, 1], 'duplicate': [1, 0], 'malformed': [0, 2]}
+
+    box.open_slot(0, 4)
+    assert box.receive(0, cmd(0, 4, math.nan, 0.0, 1.0))  # refused: the safe action
+    for t in range(5, 9):  # UAV 1 missing every slot, 1 s apart
+        action, missing = box.close_slot(0.5)
+        now[0] += 1.0
+        box.open_slot(0, t)
+    assert box.flags['refused'].tolist() == [0, 0]  # a new slot, new flags
+    assert box.faults['missing'] == [3, 4] and box.faults['refused'] == [1, 0]
+    missing_lines = [w for w in warned if 'uav1: no command' in w]
+    assert len(missing_lines) == 1  # the first; the next three within 5 s held back
+    now[0] += 5.0
+    box.close_slot(0.5)
+    assert 'more since the last message' in [w for w in warned if 'uav1: no command' in w][-1]
+    box.shut()
+    assert not box.receive(1, cmd(0, 8, 1.0, 0.0, 0.0))  # nothing open: malformed, counted

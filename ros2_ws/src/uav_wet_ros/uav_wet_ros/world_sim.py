@@ -14,7 +14,8 @@ A UAV without a valid command gets the safe action (hover, WET off): logged and 
 are *clamped* (speed to [0, V_max], heading wrapped into [-pi, pi], wet_raw to [-1, 1]) and
 counted; the model then keeps the UAV inside the area (``rules.boundary``). Commands for an
 earlier slot are *late* and dropped, a second command for a slot is a *duplicate*, a message
-without a valid tag is *malformed*: all counted, none stops the world.
+without a valid tag is *malformed*: all counted, none stops the world (the rules:
+:class:`uav_wet_ros.inbox.CommandInbox`, which the node feeds and which is tested without DDS).
 
 The world publishes its parameters' digest (:meth:`uav_wet.params.Params.digest`) on
 ``world/params_digest`` (latched), so that a training controller can refuse experience made
@@ -50,23 +51,10 @@ from uav_wet.fileio import write_json
 from uav_wet.replay import Recorder, save_npz_atomic
 from uav_wet.sim.model import initial_condition, InitialCondition, Model
 from uav_wet_ros import interface as itf
+from uav_wet_ros.inbox import CommandInbox
 from uav_wet_ros.markers import MarkerBuilder
 
 MODES = ('lockstep', 'realtime')
-FAULTS = ('missing', 'refused', 'clamped', 'late', 'duplicate', 'malformed')
-
-
-def enforce_bounds(action: np.ndarray, max_speed: float) -> tuple[np.ndarray, bool]:
-    """Clamp one finite command [speed, heading, wet_raw] into the action box; returns the
-    command and whether anything changed. Values already inside are returned bit for bit."""
-    speed, heading, wet = (float(v) for v in action)
-    out = [min(max(speed, 0.0), max_speed), heading, min(max(wet, -1.0), 1.0)]
-    if not -math.pi <= heading <= math.pi:
-        out[1] = math.remainder(heading, 2.0 * math.pi)
-    clean = np.asarray(out)
-    return clean, bool((clean != action).any())
-
-
 def sim_time(seconds: float) -> Time:
     ns = int(round(seconds * 1e9))
     return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
@@ -159,9 +147,10 @@ class WorldSim(Node):
         self.pub_clock = self.create_publisher(Clock, itf.CLOCK, stream())
         self.pub_markers = self.create_publisher(MarkerArray, itf.MARKERS, stream())
 
-        self.faults = {f: [0] * self.n_uavs for f in FAULTS}
-        self.throttle = itf.Throttle(self.log_every_s)
-        self.delivered = [itf.Deliveries() for _ in range(self.n_uavs)]
+        self.inbox = CommandInbox(self.n_uavs, s.max_speed, self.run,
+                                  lambda text: self.get_logger().warning(text),
+                                  self.log_every_s)
+        self.faults = self.inbox.faults
         self.slot_periods: deque[float] = deque(maxlen=100_000)  # the latest slots
         self.episodes_done = 0
         self.started_wall = time.perf_counter()
@@ -241,8 +230,7 @@ class WorldSim(Node):
             self.slot_periods.append(now - self.slot_started)
         self.timed = not self.startup
         self.slot_started = now
-        self.cmds: dict[int, np.ndarray] = {}
-        self.flags = {f: np.zeros(self.n_uavs, dtype=np.int8) for f in ('refused', 'clamped')}
+        self.inbox.open_slot(self.episode, self.t)
         obs = self.model.observation(self.state)[0]
         # Before the observations: an agent that needs the team's state has it when s_u comes.
         team = itf.tagged_array(self._tag(), np.column_stack(
@@ -307,58 +295,13 @@ class WorldSim(Node):
 
     # -- commands -------------------------------------------------------------------------------
     def _on_command(self, k: int, msg: Float64MultiArray, info: dict) -> None:
-        if not self.delivered[k].first(info):
-            return  # the same sample through the other reader
-        parsed = itf.untag(msg, 3)
-        log = self.get_logger()
-        if parsed is None:
-            self._count('malformed', k, 'a command that is not [run, episode, slot, speed, '
-                        'heading, wet_raw] with data_offset 3; ignored')
-            return
-        (run, episode, slot), a = parsed
-        if run != self.run:
-            log.debug(f'uav{k}: command from an earlier world run {run} ignored')
-            return
-        if self.t is None or (episode, slot) != (self.episode, self.t):
-            if self.t is not None and (episode, slot) < (self.episode, self.t):
-                self._count('late', k, f'command for episode {episode} slot {slot} arrived in '
-                            f'slot {self.t}; dropped')
-            else:
-                self._count('malformed', k, f'command for episode {episode} slot {slot}, which '
-                            'has not started; ignored')
-            return
-        if k in self.cmds:
-            self._count('duplicate', k, f'second command for slot {slot}; ignored')
-            return
-        if not np.isfinite(a).all():
-            self._count('refused', k, f'non-finite command {a.tolist()} for slot {slot}; '
-                        'applied the safe action (hover, WET off)')
-            self.flags['refused'][k] = 1
-            self.cmds[k] = np.asarray(itf.SAFE_ACTION)
-        else:
-            clean, changed = enforce_bounds(a, self.params.scenario.max_speed)
-            if changed:
-                self._count('clamped', k, f'command {a.tolist()} for slot {slot} outside the '
-                            f'action box; applied {clean.tolist()}')
-                self.flags['clamped'][k] = 1
-            self.cmds[k] = clean
-        if self.mode == 'lockstep':
+        if self.inbox.receive(k, msg, info) and self.mode == 'lockstep':
             self._maybe_advance()
-
-    def _count(self, fault: str, k: int, text: str) -> None:
-        """Count a fault; log it the first time and then at most every ``log_every_s`` per
-        (fault, UAV), with the number left unlogged since (totals: ``stats_path``, the episode
-        line and the stop)."""
-        self.faults[fault][k] += 1
-        unlogged = self.throttle.allow((fault, k), time.monotonic())
-        if unlogged is not None:
-            more = f', {unlogged} more since the last message' if unlogged else ''
-            self.get_logger().warning(f'uav{k}: {text} ({fault} #{self.faults[fault][k]}{more})')
 
     def _ready_to_start(self) -> bool:
         """The start-up handshake: every UAV has answered slot 0 (their observations are
         latched, so each gets it whenever it joins) and, if asked, a controller listens."""
-        return len(self.cmds) == self.n_uavs and (
+        return not self.inbox.waiting() and (
             not self.wait_for_controller or self.count_subscribers(itf.GLOBAL_OBSERVATION) > 0)
 
     def _maybe_advance(self) -> None:
@@ -369,7 +312,7 @@ class WorldSim(Node):
             if self._ready_to_start():
                 self._advance()
             return
-        waiting = [k for k in range(self.n_uavs) if k not in self.cmds]
+        waiting = self.inbox.waiting()
         if waiting and any(self.count_publishers(itf.uav_topic(k, itf.COMMAND)) > 0
                            for k in waiting):
             return
@@ -393,16 +336,7 @@ class WorldSim(Node):
     # -- the step -------------------------------------------------------------------------------
     def _advance(self) -> None:
         wait = time.perf_counter() - self.slot_started
-        action = np.empty((self.n_uavs, 3))
-        missing = np.zeros(self.n_uavs, dtype=np.int8)
-        for k in range(self.n_uavs):
-            if k in self.cmds:
-                action[k] = self.cmds[k]
-            else:
-                action[k] = itf.SAFE_ACTION
-                missing[k] = 1
-                self._count('missing', k, f'no command for slot {self.t} within {wait:.3f} s; '
-                            'applied the safe action (hover, WET off)')
+        action, missing = self.inbox.close_slot(wait)
         if self.startup:
             self.startup = False
             if self.poll is not None:
@@ -414,10 +348,11 @@ class WorldSim(Node):
         self.recorder.add(self.state, res)
         self.ep['action'].append(action)
         self.ep['missing'].append(missing)
+        flags = self.inbox.flags
         for f in ('refused', 'clamped'):
-            self.ep[f].append(self.flags[f])
+            self.ep[f].append(flags[f])
         tag = self._tag()
-        substituted = (missing | self.flags['refused'])[:, None]
+        substituted = (missing | flags['refused'])[:, None]
         self.pub_global_action.publish(itf.tagged_array(
             tag, np.hstack([action, substituted]), ('uav', 'action')))
         self.pub_global_reward.publish(itf.tagged_array(tag, res.reward[0], ('uav',)))
@@ -449,6 +384,7 @@ class WorldSim(Node):
         self.write_stats()
         if self.exit_after_episode and self.episodes_done >= self.episodes:
             self.t = None
+            self.inbox.shut()
             self.deadline.cancel()
             self._flush()
             self.finished.set_result(0)
