@@ -209,7 +209,7 @@ class CentralController(Node):
                                 'train: exit 0 when the run has its episodes')
         self.trainer = None
         publish_every = d('publish_every', 10, 'train: updates between actor broadcasts (live)',
-                          bounds=(1, itf.INT_MAX), check=self._check_publish_every,
+                          bounds=(1, itf.INT_MAX), check=lambda v: self._train_only(),
                           apply=partial(self._set_trainer, 'publish_every', int))
         checkpoint_every_s = d('checkpoint_every_s', 30.0,
                                'train: s between checkpoints (live)', constraints='> 0 s',
@@ -268,11 +268,8 @@ class CentralController(Node):
             return 'applies in train mode; this controller records only'
         return None
 
-    def _check_publish_every(self, value: int) -> str | None:
-        return 'must be >= 1 update' if value < 1 else self._train_only()
-
     def _check_checkpoint_every(self, value: float) -> str | None:
-        return 'must be > 0 s' if value <= 0 else self._train_only()
+        return itf.positive('s')(value) or self._train_only()
 
     def _set_trainer(self, name: str, kind: type, value: Any) -> None:
         with self.lock:

@@ -67,9 +67,9 @@ class WorldSim(Node):
         super().__init__('world_sim')
         self.params = itf.declare_model_params(self)
         d = partial(itf.declare, self)
-        nonneg = lambda v: None if v >= 0 else 'must be >= 0'  # noqa: E731
+        # bounds: rclpy itself refuses a value outside, at start and on a set
         self.seed = d('seed', 0, 'episode e starts from the draw of uav-wet evaluate seed + e',
-                      check=nonneg, bounds=(0, itf.INT_MAX))
+                      bounds=(0, itf.INT_MAX))
         self.mode = d('mode', 'lockstep', 'lockstep or realtime', constraints='lockstep or '
                       'realtime', check=lambda v: None if v in MODES else
                       f'allowed: {", ".join(MODES)}')
@@ -86,14 +86,12 @@ class WorldSim(Node):
         self.exit_after_episode = d('exit_after_episode', False,
                                     'exit 0 after `episodes` episodes (else run forever)')
         self.episodes = d('episodes', 1, 'episodes before exit_after_episode ends the node',
-                          bounds=(1, itf.INT_MAX),
-                          check=lambda v: None if v >= 1 else 'must be >= 1')
+                          bounds=(1, itf.INT_MAX))
         self.stats_path = d('stats_path', '', 'write fault counts and slot timing (JSON)')
         self.publish_markers = d('markers', True, 'publish the MarkerArray (live)',
                                  apply=self._set_markers)
         self.log_every_s = d('log_every_s', 5.0, 's between two warnings of one fault of one '
-                             'UAV (the counts are in stats_path)', bounds=(0.0, math.inf),
-                             check=lambda v: None if v >= 0 else 'must be >= 0 s')
+                             'UAV (the counts are in stats_path)', bounds=(0.0, math.inf))
         self.wait_for_controller = d('wait_for_controller', False,
                                      'the first slot also waits for a global/observation reader')
         # The world is the source of /clock: its slot timing runs on the steady wall clock,
@@ -177,12 +175,14 @@ class WorldSim(Node):
     def _timing_check(self, name: str, mode: str, unit: str):
         """The check of ``slot_timeout`` (lockstep) or ``rate`` (realtime): > 0, and once the
         world runs, refused in the other mode, where it would do nothing."""
+        positive = itf.positive(unit)
+
         def check(value: float) -> str | None:
-            if value <= 0:
-                return f'must be > 0 {unit}'
-            if getattr(self, 'deadline', None) is not None and self.mode != mode:
-                return f'{name} applies in {mode} mode; this world runs {self.mode}'
-            return None
+            reason = positive(value)
+            if reason is None and getattr(self, 'deadline', None) is not None and \
+                    self.mode != mode:
+                reason = f'{name} applies in {mode} mode; this world runs {self.mode}'
+            return reason
         return check
 
     def _set_slot_timeout(self, value: float) -> None:
