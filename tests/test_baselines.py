@@ -28,7 +28,7 @@ def rollout(params: Params, name: str, init: InitialCondition | None = None, n: 
     info = {}
     for _ in range(params.scenario.n_slots):
         state = env.state
-        action = policy.act(obs, state)
+        action = policy.act(obs, state.device_xy, state.t)
         trace.append((state, action))
         obs, _, _, _, info = env.step(action)
     return info, trace, env
@@ -69,15 +69,16 @@ def test_random_is_uniform_in_the_box_and_seeded():
     obs = env.reset()
     a1 = make_baseline('random', PAPER_TEST, 7)
     a1.reset(500)
-    x = a1.act(obs, env.state)
+    x = a1.act(obs, env.state.device_xy, env.state.t)
     assert (x[..., 0] >= 0).all() and (x[..., 0] <= PAPER_TEST.scenario.max_speed).all()
     assert (np.abs(x[..., 1]) <= np.pi).all() and (np.abs(x[..., 2]) <= 1).all()
     assert 0.4 < (x[..., 2] >= 0).mean() < 0.6  # WET on about half the time
     a1.reset(500)
-    assert np.array_equal(a1.act(obs, env.state), x)  # reset restarts the stream
+    # reset restarts the stream
+    assert np.array_equal(a1.act(obs, env.state.device_xy, env.state.t), x)
     other = make_baseline('random', PAPER_TEST, 8)
     other.reset(500)
-    assert not np.array_equal(other.act(obs, env.state), x)
+    assert not np.array_equal(other.act(obs, env.state.device_xy, env.state.t), x)
 
 
 def test_hover_stays_put_with_wet_on():
@@ -128,12 +129,12 @@ def test_greedy_flies_without_overshoot_then_hovers_and_charges():
     obs = env.reset(init=init)
     pol = make_baseline('greedy', PAPER_TEST, 0)
     pol.reset(1)
-    a = pol.act(obs, env.state)
+    a = pol.act(obs, env.state.device_xy, env.state.t)
     assert a[0, 0, 0] == pytest.approx(30.0 / 7.0)  # 30 m in one 7 s slot, no overshoot
     assert a[0, 0, 2] < 0  # nothing within reach yet: WET off
     obs, *_ = env.step(a)
     np.testing.assert_allclose(env.state.uav_xy[0, 0], [130.0, 100.0], atol=1e-9)
-    a = pol.act(obs, env.state)
+    a = pol.act(obs, env.state.device_xy, env.state.t)
     assert a[0, 0, 0] == 0.0 and a[0, 0, 2] >= 0  # hover over it, WET on
     battery = env.state.device_battery[0, 0]
     env.step(a)
@@ -161,7 +162,7 @@ def test_more_uavs_than_devices(n_uavs, n_devices):
     obs = env.reset()
     pol = make_baseline('greedy', p, 0)
     pol.reset(20)
-    pol.act(obs, env.state)
+    pol.act(obs, env.state.device_xy, env.state.t)
     for row in pol.target:
         claimed = row[row >= 0]
         assert sorted(claimed) == list(range(n_devices))
@@ -175,7 +176,7 @@ def test_greedy_with_zero_initial_hoe_goes_to_the_nearest_device():
     obs = env.reset(init=init)
     pol = make_baseline('greedy', p, 0)
     pol.reset(1)
-    a = pol.act(obs, env.state)
+    a = pol.act(obs, env.state.device_xy, env.state.t)
     assert a[0, 0, 1] == pytest.approx(np.pi)  # device 0 at 40 m, due west
     info, _, _ = rollout(p, 'greedy', n=20)
     assert info['satisfied'].all()
@@ -201,7 +202,7 @@ def test_greedy_survives_auto_reset_in_float32():
     pol.reset(16)
     done_count = 0
     for _ in range(2 * p.scenario.n_slots):
-        obs, _, _, trunc, info = env.step(pol.act(obs, env.state))
+        obs, _, _, trunc, info = env.step(pol.act(obs, env.state.device_xy, env.state.t))
         if trunc.any():
             done_count += 1
             assert info['satisfied'][trunc].all()

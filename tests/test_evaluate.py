@@ -151,7 +151,7 @@ class _NanPolicy:
     def reset(self, n_envs: int) -> None:
         pass
 
-    def act(self, obs, state):
+    def act(self, obs, device_xy, t):
         return np.full(obs.shape[:2] + (3,), np.nan)
 
 

@@ -72,3 +72,24 @@ def test_no_import_circle():
     graph = import_graph()
     assert {'uav_wet.evaluate', 'uav_wet.marl.learner', 'uav_wet_ros.world_sim'} <= graph.keys()
     assert circles(graph) == []
+
+
+MAX_LINES = 400
+
+
+def test_no_module_over_400_lines():
+    """Rooms with one job each: no source module (launch files included) over 400 lines."""
+    sizes = {str(p.relative_to(SRC)): len(p.read_text().splitlines())
+             for p in SRC.rglob('*.py') if '/build/' not in str(p)}
+    assert len(sizes) > 40
+    assert {p: n for p, n in sizes.items() if n > MAX_LINES} == {}
+
+
+def test_the_core_never_imports_the_ros_package():
+    """uav_wet knows nothing of uav_wet_ros (nor of the colcon install layout); the CLI names
+    the ROS subcommands' modules as strings, imported only when they run."""
+    graph = import_graph()
+    core = {m: deps for m, deps in graph.items() if m.startswith('uav_wet.')}
+    assert core and all(not d.startswith('uav_wet_ros') for deps in core.values() for d in deps)
+    text = '\n'.join(p.read_text() for p in (SRC / 'uav_wet' / 'uav_wet').rglob('*.py'))
+    assert "'install'" not in text and 'lib/uav_wet_ros' not in text

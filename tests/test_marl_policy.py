@@ -50,7 +50,7 @@ def test_save_load_same_action(saved, which):
     env = VecEnv(P, 7, seed=5)
     obs = env.reset()
     policy.reset(7)
-    got = policy.act(obs, env.state)
+    got = policy.act(obs, env.state.device_xy, env.state.t)
     want, _, _ = learner.act(obs, env.device_xy, deterministic=True)
     assert got.shape == (7, 2, 3) and got.dtype == np.float64
     np.testing.assert_allclose(got, want, rtol=1e-6, atol=1e-6)

@@ -41,8 +41,8 @@ class Recorder:
     def reset(self, n):
         self.policy.reset(n)
 
-    def act(self, obs, state):
-        a = self.policy.act(obs, state)
+    def act(self, obs, device_xy, t):
+        a = self.policy.act(obs, device_xy, t)
         self.actions.append(np.array(a))
         return a
 
@@ -63,7 +63,7 @@ def test_one_uav_one_device_timing_is_the_model_s():
     policy.reset(1)
     speeds = []
     for _ in range(p.scenario.n_slots):
-        a = policy.act(obs, env.state)
+        a = policy.act(obs, env.state.device_xy, env.state.t)
         speeds.append(a[0, 0, 0])
         obs, _, _, _, info = env.step(a)
     d = 150.0 - 10.0
@@ -106,13 +106,13 @@ def test_plans_once_per_episode_and_again_when_the_state_departs():
     policy = PlannerPolicy(params)
     policy.reset(n)
     for _ in range(3):
-        obs, *_ = env.step(policy.act(obs, env.state))
+        obs, *_ = env.step(policy.act(obs, env.state.device_xy, env.state.t))
     assert policy.plans_made == n  # one plan per episode while the world follows it
     # Another policy takes over environment 2 for one slot (as a substituted command would).
-    a = policy.act(obs, env.state)
+    a = policy.act(obs, env.state.device_xy, env.state.t)
     a[2, :, 0] = 0.0
     obs, *_ = env.step(a)
-    policy.act(obs, env.state)
+    policy.act(obs, env.state.device_xy, env.state.t)
     assert policy.plans_made == n + 1
 
 

@@ -260,3 +260,67 @@ def test_param_set_read_only_refused_live_applied(sh):
     assert float(numbers(param('get', '/world_sim', 'rate').stdout)[-1]) == 40.0
     fast = slots_per_s()
     assert slow < 8 and fast > 20, (slow, fast)
+
+
+def _launch_and_up(launch: str, arguments: dict[str, str], up: dict) -> dict:
+    """The processes of launch file ``launch`` and of ``uav-wet up`` (tests/launch_graph.py, run
+    by the interpreter of the ``ros2`` command, which has the launch tools)."""
+    import json
+    python = Path(shutil.which('ros2')).read_text().splitlines()[0].removeprefix('#!').strip()
+    job = {'launch': str(REPO / 'ros2_ws' / 'src' / 'uav_wet_bringup' / 'launch' / launch),
+           'arguments': arguments, 'up': up}
+    out = subprocess.run([python, str(REPO / 'tests' / 'launch_graph.py')], input=json.dumps(job),
+                         capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr[-3000:]
+    return json.loads(out.stdout)
+
+
+def _by_node(procs: list[dict]) -> dict[str, dict]:
+    return {f'{p["namespace"]}/{p["name"]}': p for p in procs}
+
+
+def test_launch_files_and_up_start_the_same_graph(tmp_path):
+    """Both launch files, evaluated as ros2 launch does, start the processes that uav-wet up
+    starts from the same arguments: executables, names, namespaces, effective parameters."""
+    rec, exp, stats = str(tmp_path / 'ep.npz'), str(tmp_path / 'x.uwx'), str(tmp_path / 's')
+    got = _launch_and_up(
+        'system.launch.py',
+        {'params_file': TEST, 'policy': 'hover', 'seed': '3', 'record_path': rec,
+         'exit_after_episode': 'true', 'episodes': '2', 'experience_path': exp,
+         'stats_dir': stats},
+        {'params_file': TEST, 'policy': 'hover', 'seed': 3, 'record': rec,
+         'exit_after_episode': True, 'episodes': 2, 'experience': exp, 'stats_dir': stats})
+    launch, up = _by_node(got['launch']), _by_node(got['up'])
+    assert sorted(launch) == ['/central_controller', '/uav0/uav_agent', '/uav1/uav_agent',
+                              '/world_sim']
+    assert launch == up
+    world = launch['/world_sim']['parameters']
+    assert (world['seed'], world['episodes'], world['exit_after_episode'],
+            world['wait_for_controller'], world['scenario.n_uavs']) == (3, 2, True, True, 2)
+    assert launch['/uav1/uav_agent']['parameters']['stats_path'] == str(Path(stats) / 'uav1.json')
+
+    # fewer agents, no controller
+    got = _launch_and_up('system.launch.py', {'params_file': TEST, 'policy': 'greedy',
+                                              'n_uavs': '1', 'experience_path': ''},
+                         {'params_file': TEST, 'policy': 'greedy', 'n_uavs': 1,
+                          'experience': ''})
+    assert _by_node(got['launch']) == _by_node(got['up'])
+    assert sorted(_by_node(got['launch'])) == ['/uav0/uav_agent', '/world_sim']
+
+    # training: 2 simulators; the run's seed as a train_params_file for the launch file
+    train_file = tmp_path / 'train.yaml'
+    train_file.write_text('/**:\n  ros__parameters:\n    train.seed: 3\n')
+    out = str(tmp_path / 'run')
+    got = _launch_and_up('train.launch.py',
+                         {'params_file': TEST, 'sims': '2', 'seed': '3', 'out': out,
+                          'train_params_file': str(train_file)},
+                         {'params_file': TEST, 'policy': '', 'train': True, 'sims': 2,
+                          'seed': 3, 'out': out})
+    launch, up = _by_node(got['launch']), _by_node(got['up'])
+    assert sorted(launch) == ['/central_controller', '/sim0/uav0/uav_agent',
+                              '/sim0/uav1/uav_agent', '/sim0/world_sim', '/sim1/uav0/uav_agent',
+                              '/sim1/uav1/uav_agent', '/sim1/world_sim']
+    assert launch == up
+    assert launch['/sim1/world_sim']['parameters']['seed'] == 20_000_003
+    assert launch['/sim1/uav0/uav_agent']['parameters']['seed'] == 3001
+    assert launch['/central_controller']['parameters']['sims'] == ['/sim0', '/sim1']

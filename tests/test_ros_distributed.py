@@ -16,7 +16,8 @@ import numpy as np
 import pytest
 
 from uav_wet.experience import read_experience
-from uav_wet.up import commands, Config, ros_env, stop_process, System
+from uav_wet_ros.supervisor import ros_env, stop_process, System
+from uav_wet_ros.up import commands, Config
 
 pytestmark = pytest.mark.ros
 

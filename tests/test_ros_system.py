@@ -23,7 +23,8 @@ from uav_wet.evaluate import episode_record, evaluate, resolve_policy
 from uav_wet.params import load_params
 from uav_wet.replay import replay
 from uav_wet.sim.model import initial_condition
-from uav_wet.up import commands, Config, executable, ros_env, stop_process, System
+from uav_wet_ros.supervisor import executable, ros_env, stop_process, System
+from uav_wet_ros.up import commands, Config
 
 pytestmark = pytest.mark.ros
 
@@ -63,7 +64,7 @@ class Procs:
         return Path(proc.log_path).read_text()
 
     def stop(self, proc: subprocess.Popen, timeout: float = 15.0) -> int | None:
-        """SIGINT and wait (see ``uav_wet.up.System.stop`` for why one node at a time)."""
+        """SIGINT and wait (``uav_wet_ros.supervisor.System.stop`` says why one at a time)."""
         code = stop_process(proc, Path(proc.args[0]).name, timeout)
         time.sleep(0.3)
         return code

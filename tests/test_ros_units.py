@@ -13,9 +13,10 @@ import pytest
 from uav_wet.errors import UserError
 from uav_wet.experience import ExperienceWriter, make_header, read_experience
 from uav_wet.params import load_params, Params
-from uav_wet.up import commands, Config
+from uav_wet_ros.up import commands, Config
 
 REPO = Path(__file__).resolve().parents[1]
+TEST_PARAMS = str(REPO / 'params' / 'paper_test.yaml')
 P = Params()
 
 
@@ -140,13 +141,13 @@ def test_declared_model_params_match_the_file(monkeypatch):
         rclpy.shutdown(context=ctx)
 
 
-def test_up_commands_mirror_the_launch_arguments(tmp_path):
+def test_up_commands_start_the_graph(tmp_path):
     cfg = Config(params_file=str(REPO / 'params' / 'paper_test.yaml'), policy='hover', seed=3,
                  record=str(tmp_path / 'ep.npz'), experience=str(tmp_path / 'x.uwx'))
     cmds = commands(cfg)
     assert list(cmds) == ['world', 'uav0', 'uav1', 'controller']
-    assert cmds['uav1'][1:4] == ['--ros-args', '-r', '__ns:=/uav1']
-    assert 'policy:=hover' in cmds['uav0'] and 'seed:=3' in cmds['world']
+    assert cmds['uav1'][1:6] == ['--ros-args', '-r', '__node:=uav_agent', '-r', '__ns:=/uav1']
+    assert 'policy:="hover"' in cmds['uav0'] and 'seed:=3' in cmds['world']
     assert all(Path(c[0]).name in ('world_sim', 'uav_agent', 'central_controller')
                for c in cmds.values())
     with pytest.raises(UserError, match='--n-uavs 3'):
@@ -226,14 +227,15 @@ def test_agent_decider_explores_in_training_and_switches_versions():
 
 
 def test_up_train_commands(tmp_path):
-    from uav_wet.up import parse_train_params, ros_literal
+    from uav_wet_ros.graph import ros_literal
+    from uav_wet_ros.up import parse_train_params
 
     cmds = commands(Config(params_file=str(REPO / 'params' / 'paper_test.yaml'), policy='',
                            train=True, sims=2, out=str(tmp_path / 'r'),
                            train_params=['width:=64', 'train-xi2:=1e-6', 'method:=magrl-hoe']))
     assert sorted(cmds) == ['controller', 'sim0_uav0', 'sim0_uav1', 'sim1_uav0', 'sim1_uav1',
                             'world0', 'world1']
-    assert '__ns:=/sim1/uav0' in cmds['sim1_uav0'] and 'mode:=train' in cmds['sim1_uav0']
+    assert '__ns:=/sim1/uav0' in cmds['sim1_uav0'] and 'mode:="train"' in cmds['sim1_uav0']
     w1 = cmds['world1']
     # The world runs the training reward: xi2 re-weighted, HoE off for the -hoe methods.
     assert 'reward.xi2:=1.0e-06' in w1 and 'reward.use_hoe:=false' in w1
@@ -260,19 +262,43 @@ def test_up_train_commands(tmp_path):
                         train=True, sims=0))
 
 
-def test_launch_files_compile_and_name_the_executables():
-    """The launch tools are not installable here (ROS2_FROM_PIP.md): at least each launch file
-    compiles and starts the installed executables with the parameters the nodes declare."""
+def test_launch_files_compile_and_build_their_nodes_from_the_graph():
+    """Without the launch tools (not on PyPI; test_ros_cli compares the evaluated launch files
+    with uav-wet up): each launch file compiles and takes its nodes from uav_wet_ros.graph."""
     launch = REPO / 'ros2_ws' / 'src' / 'uav_wet_bringup' / 'launch'
-    for name in ('system.launch.py', 'train.launch.py'):
+    for name, fn in (('system.launch.py', 'system_nodes'), ('train.launch.py', 'training_nodes')):
         text = (launch / name).read_text()
         compile(text, name, 'exec')
-        for exe in ('world_sim', 'uav_agent', 'central_controller'):
-            assert f"executable='{exe}'" in text, (name, exe)
-    train = (launch / 'train.launch.py').read_text()
-    for param in ("'mode': 'train'", "'policy': 'controller'", "'wait_for_controller': True",
-                  "'sims':", "'train.params':"):
-        assert param in train, param
+        assert f'graph.launch_nodes(graph.{fn}(' in text, name
+
+
+def test_graph_describes_the_system_and_training_nodes(tmp_path):
+    from uav_wet_ros import graph
+    specs = graph.system_nodes(TEST_PARAMS, 'hover', seed=4, experience_path='x.uwx')
+    assert [(s.key, s.executable, s.namespace) for s in specs] == [
+        ('world', 'world_sim', ''), ('uav0', 'uav_agent', 'uav0'), ('uav1', 'uav_agent', 'uav1'),
+        ('controller', 'central_controller', '')]
+    assert [s.key for s in specs if s.ends_system] == ['world']
+    assert specs[0].parameters['wait_for_controller'] is True
+    assert specs[2].parameters == {'policy': 'hover', 'seed': 4}
+    with pytest.raises(UserError, match='--n-uavs 0'):
+        graph.system_nodes(TEST_PARAMS, 'hover', n_agents=0)
+    train = graph.training_nodes(TEST_PARAMS, sims=2, seed=5, world_parameters={'x': 1})
+    assert [s.key for s in train if s.ends_system] == ['controller']
+    assert [s.parameters['seed'] for s in train if s.executable == 'world_sim'] == [
+        graph.world_seed(0, 5), graph.world_seed(1, 5)] == [10_000_005, 20_000_005]
+    assert train[-1].parameters['sims'] == ['/sim0', '/sim1'] and train[1].namespace == 'sim0/uav0'
+    assert all(s.parameters['x'] == 1 for s in train if s.executable == 'world_sim')
+    with pytest.raises(UserError, match='every|each'):
+        graph.training_nodes(TEST_PARAMS, n_uavs=1)
+    assert graph.parse_assignment('slot_timeout:=0.5', '--world-param') == ('slot_timeout', 0.5)
+    assert graph.parse_assignment("sims:=['/a']", '-p') == ('sims', ['/a'])
+    for bad in ('slot_timeout', 'x:={a: 1}', 'x:=[1, [2]]', ':=3'):
+        with pytest.raises(UserError, match='--world-param'):
+            graph.parse_assignment(bad, '--world-param')
+    assert graph.launch_bool('True', 'x') is True and graph.launch_int('', 'n') is None
+    with pytest.raises(UserError, match='n_uavs'):
+        graph.launch_int('two', 'n_uavs')
 
 
 def test_throttle_logs_first_then_once_per_period_with_the_count():

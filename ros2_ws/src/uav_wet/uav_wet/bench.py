@@ -23,8 +23,8 @@ TARGETS = {
     'sim': 'uav_wet.bench:bench_sim',
     'train': 'uav_wet.marl.magrl:bench_train_cli',
     'choice': 'uav_wet.marl.choice_bench:bench_choice_cli',
-    'ros': 'uav_wet.up:bench_ros',
-    'distributed': 'uav_wet.up:bench_distributed',
+    'ros': 'uav_wet_ros.ros_bench:bench_ros',
+    'distributed': 'uav_wet_ros.ros_bench:bench_distributed',
 }
 
 

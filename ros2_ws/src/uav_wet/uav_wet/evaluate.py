@@ -38,7 +38,7 @@ def resolve_policy(spec: Any, params: Params, seed: int = 0):
 
     if not isinstance(spec, (str, os.PathLike)):
         if not (callable(getattr(spec, 'act', None)) and callable(getattr(spec, 'reset', None))):
-            raise UserError(f'policy {spec!r} has no act(obs, state) and reset(n_envs)')
+            raise UserError(f'policy {spec!r} has no act(obs, device_xy, t) and reset(n_envs)')
         return spec
     text = os.fspath(spec)
     if text in BASELINES:
@@ -70,12 +70,12 @@ def evaluate(params: Params, policy: Any, episodes: int, seed: int,
              record: bool = False, returns: bool = False) -> dict[str, Any]:
     """Roll ``policy`` out for ``episodes`` episodes, episode k from seed ``seed`` + k.
 
-    ``policy`` is a policy object (``reset(n_envs)``, ``act(obs, state)``), a baseline name or a
-    path (see :func:`resolve_policy`). Returns ``{'episodes': [...], 'summary': {...}}`` as in
+    ``policy`` is a policy object (``reset(n_envs)``, ``act(obs, device_xy, t)``), a baseline name
+    or a path (see :func:`resolve_policy`). Returns ``{'episodes': [...], 'summary': {...}}`` as in
     docs/interfaces.md; with ``record`` also ``'record'``: per-slot arrays, the episode axis first,
     ``uav_xy`` (N, T+1, U, 2) m, ``uav_battery`` (N, T+1, U) W*s, ``device_battery`` (N, T+1, I)
-    mW*s, ``harvested`` (N, T, I) mW*s, ``hoe`` (N, T+1, I), ``wet`` (N, T, U) 0/1, ``reward``
-    and ``penalty`` (N, T, U), ``device_xy`` (N, I, 2) m (:func:`episode_record` slices one).
+    mW*s, ``harvested`` (N, T, I) mW*s, ``hoe`` (N, T+1, I), ``wet`` (N, T, U) 0/1, ``reward`` and
+    ``penalty`` (N, T, U), ``device_xy`` (N, I, 2) m (:func:`episode_record` slices one).
     With ``returns`` the summary also holds ``return_mean``, the mean r_ac = (1/U) sum_t sum_u
     r_u[t] of the paper's Fig. 2a (training's evaluations; not in the JSON of docs/interfaces.md).
     """
@@ -99,7 +99,8 @@ def evaluate(params: Params, policy: Any, episodes: int, seed: int,
         keep_state()
     info: dict[str, Any] = {}
     for _ in range(s.n_slots):
-        action = np.asarray(policy.act(obs, env.state), dtype=np.float64)
+        action = np.asarray(policy.act(obs, env.state.device_xy, env.state.t),
+                            dtype=np.float64)
         if not np.isfinite(action).all():
             raise UserError('the policy produced a non-finite action (NaN or infinite)')
         obs, reward, _, _, info = env.step(action)

@@ -2,59 +2,53 @@
 central_controller, all reading the same parameter file.
 
     ros2 launch uav_wet_bringup system.launch.py params_file:=params/paper_test.yaml \\
-        policy:=policies/paper_test n_uavs:=2
+        policy:=policies/paper_test
 
-``uav-wet up`` starts the same processes with the same arguments where the ROS 2 launch tools
-are not installed (they are not on PyPI).
+The nodes and their parameters come from ``uav_wet_ros.graph.system_nodes``, the description
+that ``uav-wet up`` starts too (where the ROS 2 launch tools are not installed: they are not on
+PyPI).
 """
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument, OpaqueFunction, Shutdown
+from launch.actions import DeclareLaunchArgument, OpaqueFunction
 from launch.substitutions import LaunchConfiguration
-from launch_ros.actions import Node
-from launch_ros.parameter_descriptions import ParameterValue
+
+from uav_wet_ros import graph
 
 
-def agents(context):
-    """One uav_agent process per UAV, namespace /uav<k> (n_uavs is only known at launch)."""
-    n = int(LaunchConfiguration('n_uavs').perform(context))
-    return [Node(package='uav_wet_ros', executable='uav_agent', name='uav_agent',
-                 namespace=f'uav{k}', output='screen',
-                 parameters=[LaunchConfiguration('params_file'), {
-                     'policy': LaunchConfiguration('policy'),
-                     'seed': ParameterValue(LaunchConfiguration('seed'), value_type=int)}])
-            for k in range(n)]
+def nodes(context):
+    def arg(name: str) -> str:
+        return LaunchConfiguration(name).perform(context)
+
+    return graph.launch_nodes(graph.system_nodes(
+        arg('params_file'), arg('policy'), n_agents=graph.launch_int(arg('n_uavs'), 'n_uavs'),
+        seed=graph.launch_int(arg('seed'), 'seed'), mode=arg('mode'),
+        record_path=arg('record_path'),
+        exit_after_episode=graph.launch_bool(arg('exit_after_episode'), 'exit_after_episode'),
+        episodes=graph.launch_int(arg('episodes'), 'episodes'),
+        experience_path=arg('experience_path'), stats_dir=arg('stats_dir')))
 
 
 def generate_launch_description():
-    params_file = LaunchConfiguration('params_file')
     return LaunchDescription([
         DeclareLaunchArgument('params_file', description='scenario parameter file (YAML)'),
         DeclareLaunchArgument('policy',
                               description='trained policy folder or file, or a baseline: '
                               'hover, random, greedy, planner'),
-        DeclareLaunchArgument('n_uavs', default_value='2',
-                              description='agent processes; scenario.n_uavs of params_file'),
+        DeclareLaunchArgument('n_uavs', default_value='',
+                              description="agent processes (default: the params file's "
+                              'scenario.n_uavs; fewer leave the others hovering)'),
         DeclareLaunchArgument('seed', default_value='0', description='episode seed'),
         DeclareLaunchArgument('mode', default_value='lockstep', description='or realtime'),
         DeclareLaunchArgument('record_path', default_value='',
                               description='write each finished episode here (OUT.npz)'),
         DeclareLaunchArgument('exit_after_episode', default_value='false',
-                              description='stop everything after the episode'),
+                              description='stop everything after the episodes'),
+        DeclareLaunchArgument('episodes', default_value='1',
+                              description='episodes before exit_after_episode stops'),
         DeclareLaunchArgument('experience_path', default_value='experience.uwx',
-                              description="the central controller's experience file"),
-        Node(package='uav_wet_ros', executable='world_sim', name='world_sim', output='screen',
-             parameters=[params_file, {
-                 'seed': ParameterValue(LaunchConfiguration('seed'), value_type=int),
-                 'mode': LaunchConfiguration('mode'),
-                 'record_path': ParameterValue(LaunchConfiguration('record_path'),
-                                               value_type=str),
-                 'exit_after_episode': ParameterValue(LaunchConfiguration('exit_after_episode'),
-                                                      value_type=bool),
-                 'wait_for_controller': True}],
-             on_exit=Shutdown(reason='world_sim exited')),
-        OpaqueFunction(function=agents),
-        Node(package='uav_wet_ros', executable='central_controller', name='central_controller',
-             output='screen',
-             parameters=[params_file, {
-                 'experience_path': LaunchConfiguration('experience_path')}]),
+                              description="the central controller's experience file ('': no "
+                              'controller)'),
+        DeclareLaunchArgument('stats_dir', default_value='',
+                              description='write per-node statistics (JSON) here'),
+        OpaqueFunction(function=nodes),
     ])

@@ -9,51 +9,42 @@ Settings of the run go to the controller as ``train.<name>`` parameters (every f
 parameter file's reward: when the run re-weights the training reward (``train.train_xi0``,
 ``train.train_xi2``, a -hoe method), give the worlds the same ``reward.*`` values in
 ``world_params_file``; the controller refuses experience from a world whose parameter digest
-differs. ``uav-wet up --train`` starts the same processes and derives those overrides itself.
+differs. ``uav-wet up --train`` starts the same graph (``uav_wet_ros.graph.training_nodes``) and
+derives those overrides itself.
 """
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument, OpaqueFunction, Shutdown
+from launch.actions import DeclareLaunchArgument, OpaqueFunction
 from launch.substitutions import LaunchConfiguration
-from launch_ros.actions import Node
+
+from uav_wet_ros import graph
 
 
 def nodes(context):
-    n = int(LaunchConfiguration('sims').perform(context))
-    u = int(LaunchConfiguration('n_uavs').perform(context))
-    params_file = LaunchConfiguration('params_file').perform(context)
-    world_extra = LaunchConfiguration('world_params_file').perform(context)
-    train_extra = LaunchConfiguration('train_params_file').perform(context)
-    seed = int(LaunchConfiguration('seed').perform(context))
-    out = []
-    for j in range(n):
-        world_params = [params_file] + ([world_extra] if world_extra else []) + [
-            {'seed': 10_000_000 * (j + 1) + seed, 'mode': 'lockstep',
-             'wait_for_controller': True, 'markers': False}]
-        out.append(Node(package='uav_wet_ros', executable='world_sim', name='world_sim',
-                        namespace=f'sim{j}', output='screen', parameters=world_params))
-        for k in range(u):
-            out.append(Node(package='uav_wet_ros', executable='uav_agent', name='uav_agent',
-                            namespace=f'sim{j}/uav{k}', output='screen',
-                            parameters=[params_file, {'mode': 'train', 'policy': 'controller',
-                                                      'seed': 1000 * seed + j}]))
-    ctrl_params = [params_file] + ([train_extra] if train_extra else []) + [
-        {'mode': 'train', 'sims': [f'/sim{j}' for j in range(n)],
-         'out': LaunchConfiguration('out').perform(context), 'train.params': params_file}]
-    out.append(Node(package='uav_wet_ros', executable='central_controller',
-                    name='central_controller', output='screen', parameters=ctrl_params,
-                    on_exit=Shutdown(reason='training finished')))
-    return out
+    def arg(name: str) -> str:
+        return LaunchConfiguration(name).perform(context)
+
+    def files(name: str) -> tuple[str, ...]:
+        return (arg(name),) if arg(name) else ()
+
+    return graph.launch_nodes(graph.training_nodes(
+        arg('params_file'), sims=graph.launch_int(arg('sims'), 'sims'),
+        n_uavs=graph.launch_int(arg('n_uavs'), 'n_uavs'),
+        seed=graph.launch_int(arg('seed'), 'seed'), out=arg('out'),
+        stats_dir=arg('stats_dir'), world_files=files('world_params_file'),
+        train_files=files('train_params_file')))
 
 
 def generate_launch_description():
     return LaunchDescription([
         DeclareLaunchArgument('params_file', description='scenario parameter file (YAML)'),
         DeclareLaunchArgument('sims', default_value='1', description='simulators'),
-        DeclareLaunchArgument('n_uavs', default_value='2',
-                              description='agents per simulator: scenario.n_uavs'),
+        DeclareLaunchArgument('n_uavs', default_value='',
+                              description='agents per simulator: scenario.n_uavs (the default)'),
         DeclareLaunchArgument('seed', default_value='0', description='base seed'),
         DeclareLaunchArgument('out', default_value='runs/distributed',
                               description="the controller's run folder"),
+        DeclareLaunchArgument('stats_dir', default_value='',
+                              description='write per-node statistics (JSON) here'),
         DeclareLaunchArgument('train_params_file', default_value='',
                               description="YAML with the controller's train.* parameters"),
         DeclareLaunchArgument('world_params_file', default_value='',

@@ -37,7 +37,7 @@ from std_msgs.msg import Float64MultiArray, Int64, UInt8MultiArray
 from uav_wet.errors import UserError
 from uav_wet.fileio import write_json
 from uav_wet.params import Params
-from uav_wet.sim.model import State
+from uav_wet.sim.model import ObsLayout
 from uav_wet_ros import interface as itf
 
 AGENT_BASELINES = ('hover', 'random', 'greedy', 'planner', 'random_options')  # all of evaluate's
@@ -129,7 +129,7 @@ class ActorDecider:
 class BaselineDecider:
     """A baseline of ``uav_wet.marl.baselines`` (hover, random, greedy, planner), asked for all
     U UAVs of one environment built from what this agent receives (its s_u, the device map, the
-    team's positions and batteries, the slot): the state ``uav-wet evaluate`` hands the
+    team's positions and batteries, the slot): the inputs ``uav-wet evaluate`` hands the
     baseline, so row k is the same action bit for bit (the random stream and greedy's and the
     planner's plans included: every agent computes the same joint decision)."""
 
@@ -146,15 +146,13 @@ class BaselineDecider:
 
     def __call__(self, obs_u: np.ndarray, device_xy: np.ndarray, t: int,
                  team: np.ndarray | None) -> np.ndarray:
-        i = self.n_devices
+        lay = ObsLayout(self.n_devices)
         obs = np.repeat(obs_u[None, None], self.n_uavs, axis=1)
         if team is not None:
-            obs[0, :, 0:2] = team[:, 0:2]
-            obs[0, :, 2 + 2 * i] = team[:, 2]
-        state = State(uav_xy=obs[..., 0:2], uav_battery=obs[..., 2 + 2 * i],
-                      device_xy=device_xy[None], device_battery=obs[:, 0, 2 + i:2 + 2 * i],
-                      hoe=obs[:, 0, 2:2 + i], t=np.array([t]))
-        return np.asarray(self.policy.act(obs, state), dtype=np.float64)[0, self.k]
+            obs[0, :, lay.xy] = team[:, 0:2]
+            obs[0, :, lay.uav_battery] = team[:, 2]
+        action = self.policy.act(obs, device_xy[None], np.array([t]))
+        return np.asarray(action, dtype=np.float64)[0, self.k]
 
 
 def uav_index(namespace: str, given: int, n_uavs: int) -> int:

@@ -29,7 +29,6 @@ ACTIONS.npz of ``uav-wet replay`` in one file) plus the per-slot fault flags.
 """
 from __future__ import annotations
 
-from collections import deque
 from functools import partial
 import math
 from pathlib import Path
@@ -51,10 +50,11 @@ from uav_wet.fileio import write_json
 from uav_wet.replay import Recorder, save_npz_atomic
 from uav_wet.sim.model import initial_condition, InitialCondition, Model
 from uav_wet_ros import interface as itf
+from uav_wet_ros.display import Display
 from uav_wet_ros.inbox import CommandInbox
-from uav_wet_ros.markers import MarkerBuilder
+from uav_wet_ros.slot_gate import MODES, SlotGate
 
-MODES = ('lockstep', 'realtime')
+
 def sim_time(seconds: float) -> Time:
     ns = int(round(seconds * 1e9))
     return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
@@ -105,7 +105,6 @@ class WorldSim(Node):
         self.n_uavs, self.n_devices, self.n_slots = s.n_uavs, s.n_devices, s.n_slots
         self.model = Model(self.params, np.float64)
         self.run = itf.new_run_id()
-        self.markers = MarkerBuilder(self.params) if self.publish_markers else None
         self.finished = Future()
 
         latched, stream = itf.qos_latched, itf.qos_stream
@@ -144,19 +143,20 @@ class WorldSim(Node):
         self.pub_digest.publish(String(data=self.params.digest()))
         self.pub_clock = self.create_publisher(Clock, itf.CLOCK, stream())
         self.pub_markers = self.create_publisher(MarkerArray, itf.MARKERS, stream())
+        self.display = Display(self.params, self.pub_pose, self.pub_battery, self.pub_markers,
+                               self.publish_markers)
 
         self.inbox = CommandInbox(self.n_uavs, s.max_speed, self.run,
                                   lambda text: self.get_logger().warning(text),
                                   self.log_every_s)
         self.faults = self.inbox.faults
-        self.slot_periods: deque[float] = deque(maxlen=100_000)  # the latest slots
+        self.gate = SlotGate(self.mode, self.startup_timeout, self.slot_timeout,
+                             self.wait_for_controller)
         self.episodes_done = 0
         self.started_wall = time.perf_counter()
         self.episode = 0
         self.clock_slots = 0  # states published so far: the sim time of /clock, in slots
         self.t: int | None = None
-        self.startup = True
-        self.timed = False
         self.kick = self.create_guard_condition(self._maybe_advance)
         if self.mode == 'lockstep':
             self.deadline = self.create_timer(self.startup_timeout, self._on_deadline,
@@ -186,8 +186,8 @@ class WorldSim(Node):
         return check
 
     def _set_slot_timeout(self, value: float) -> None:
-        self.slot_timeout = float(value)
-        if not self.startup:  # the first slot waits startup_timeout
+        self.slot_timeout = self.gate.slot_timeout = float(value)
+        if not self.gate.startup:  # the first slot waits startup_timeout
             self.deadline.timer_period_ns = int(self.slot_timeout * 1e9)
             self.deadline.reset()
         self.get_logger().info(f'slot_timeout is now {self.slot_timeout:g} s')
@@ -200,10 +200,7 @@ class WorldSim(Node):
 
     def _set_markers(self, value: bool) -> None:
         self.publish_markers = bool(value)
-        if self.publish_markers and self.markers is None:
-            self.markers = MarkerBuilder(self.params)
-        elif not self.publish_markers:
-            self.markers = None
+        self.display.show_markers(self.publish_markers)
 
     # -- episode and slot -----------------------------------------------------------------------
     def _begin_episode(self) -> None:
@@ -225,11 +222,7 @@ class WorldSim(Node):
         return self.run, self.episode, self.t
 
     def _begin_slot(self) -> None:
-        now = time.perf_counter()
-        if self.timed:  # not the first slot, which includes the start-up wait
-            self.slot_periods.append(now - self.slot_started)
-        self.timed = not self.startup
-        self.slot_started = now
+        self.gate.open(time.perf_counter())
         self.inbox.open_slot(self.episode, self.t)
         obs = self.model.observation(self.state)[0]
         # Before the observations: an agent that needs the team's state has it when s_u comes.
@@ -244,8 +237,7 @@ class WorldSim(Node):
             self.deadline.reset()
             # A UAV without a command publisher (agent stopped) will not answer: look again at
             # once rather than at the deadline (one executor round, so only when needed).
-            if not self.startup and any(self.count_publishers(itf.uav_topic(k, itf.COMMAND))
-                                        == 0 for k in range(self.n_uavs)):
+            if not self.gate.startup and not all(self._can_answer(k) for k in range(self.n_uavs)):
                 self.kick.trigger()
 
     def _publish_state(self, obs: np.ndarray) -> None:
@@ -262,87 +254,46 @@ class WorldSim(Node):
         self.pub_hoe.publish(itf.plain_array(st.hoe[0], 'device'))
         self.pub_dev_battery.publish(itf.plain_array(st.device_battery[0], 'device'))
         self.pub_clock.publish(Clock(clock=stamp))
-        e = self.params.energy
-        for k in range(self.n_uavs):
-            if self.pub_pose[k].get_subscription_count() > 0:
-                pose = PoseStamped()
-                pose.header.frame_id = itf.FRAME
-                pose.header.stamp = stamp
-                pose.pose.position.x, pose.pose.position.y = (float(v) for v in st.uav_xy[0, k])
-                pose.pose.position.z = float(self.params.scenario.altitude)
-                pose.pose.orientation.z = math.sin(0.5 * self.heading[k])
-                pose.pose.orientation.w = math.cos(0.5 * self.heading[k])
-                self.pub_pose[k].publish(pose)
-            if self.pub_battery[k].get_subscription_count() > 0:
-                b = float(st.uav_battery[0, k])
-                bat = BatteryState()
-                bat.header.frame_id = itf.FRAME
-                bat.header.stamp = stamp
-                for name in ('voltage', 'temperature', 'current', 'charge', 'capacity',
-                             'design_capacity'):
-                    setattr(bat, name, math.nan)  # not modelled (sensor_msgs: NaN = unmeasured)
-                bat.percentage = b / e.uav_battery_max
-                bat.power_supply_status = BatteryState.POWER_SUPPLY_STATUS_DISCHARGING
-                bat.power_supply_health = (BatteryState.POWER_SUPPLY_HEALTH_GOOD if b > 0 else
-                                           BatteryState.POWER_SUPPLY_HEALTH_DEAD)
-                bat.present = True
-                bat.location = f'uav{k}'
-                self.pub_battery[k].publish(bat)
-        if self.markers is not None and self.pub_markers.get_subscription_count() > 0:
-            self.pub_markers.publish(self.markers.build(
-                stamp, st.uav_xy[0], st.device_xy[0], st.device_battery[0], st.hoe[0],
-                self.last_wet))
+        self.display.publish(stamp, st.uav_xy[0], st.uav_battery[0], self.heading,
+                             st.device_xy[0], st.device_battery[0], st.hoe[0], self.last_wet)
 
     # -- commands -------------------------------------------------------------------------------
     def _on_command(self, k: int, msg: Float64MultiArray, info: dict) -> None:
         if self.inbox.receive(k, msg, info) and self.mode == 'lockstep':
             self._maybe_advance()
 
-    def _ready_to_start(self) -> bool:
-        """The start-up handshake: every UAV has answered slot 0 (their observations are
-        latched, so each gets it whenever it joins) and, if asked, a controller listens."""
-        return not self.inbox.waiting() and (
-            not self.wait_for_controller or self.count_subscribers(itf.GLOBAL_OBSERVATION) > 0)
+    # The facts the slot gate decides on. Slot 0's observations are latched: each agent gets
+    # them whenever it joins, so the start-up handshake can wait for all.
+    def _controller(self) -> bool:
+        return self.count_subscribers(itf.GLOBAL_OBSERVATION) > 0
+
+    def _can_answer(self, k: int) -> bool:
+        return self.count_publishers(itf.uav_topic(k, itf.COMMAND)) > 0
 
     def _maybe_advance(self) -> None:
         """Lockstep: step once every UAV that can still answer has answered."""
-        if self.t is None or self.mode != 'lockstep':
-            return
-        if self.startup:
-            if self._ready_to_start():
-                self._advance()
-            return
-        waiting = self.inbox.waiting()
-        if waiting and any(self.count_publishers(itf.uav_topic(k, itf.COMMAND)) > 0
-                           for k in waiting):
-            return
-        self._advance()
+        if self.t is not None and self.mode == 'lockstep' and self.gate.answered(
+                self.inbox.waiting(), self._can_answer, self._controller):
+            self._advance()
 
     def _on_deadline(self) -> None:
-        limit = self.startup_timeout if self.startup else self.slot_timeout
-        # A timer that became ready just before the slot advanced may still be dispatched.
-        if self.t is None or time.perf_counter() - self.slot_started < 0.9 * limit:
-            return
-        self._advance()
+        if self.t is not None and self.gate.timed_out(time.perf_counter()):
+            self._advance()
 
     def _on_tick(self) -> None:
-        if self.t is None:
-            return
-        if self.startup and not self._ready_to_start() and \
-                time.perf_counter() - self.slot_started < self.startup_timeout:
-            return
-        self._advance()
+        if self.t is not None and self.gate.tick(time.perf_counter(), self.inbox.waiting(),
+                                                 self._controller):
+            self._advance()
 
     # -- the step -------------------------------------------------------------------------------
     def _advance(self) -> None:
-        wait = time.perf_counter() - self.slot_started
+        wait, first = self.gate.close(time.perf_counter())
         action, missing = self.inbox.close_slot(wait)
-        if self.startup:
-            self.startup = False
+        if first:
             if self.poll is not None:
                 self.poll.cancel()
                 self.deadline.timer_period_ns = int(self.slot_timeout * 1e9)
-            if self.wait_for_controller and self.count_subscribers(itf.GLOBAL_OBSERVATION) == 0:
+            if self.wait_for_controller and not self._controller():
                 self.get_logger().warning(f'no controller after {wait:.1f} s; going on without')
         self.state, res = self.model.step(self.state, action[None])
         self.recorder.add(self.state, res)
@@ -403,11 +354,8 @@ class WorldSim(Node):
 
     def stats(self) -> dict:
         """Fault counts per UAV and slot timing (the first slot, the start-up wait, excluded)."""
-        periods = self.slot_periods
         return {'run': self.run, 'mode': self.mode, 'seed': self.seed,
-                'episodes_done': self.episodes_done, 'slots_timed': len(periods),
-                'slots_per_s': len(periods) / sum(periods) if periods else None,
-                'slot_time': itf.percentiles_ms(periods), 'faults': self.faults}
+                'episodes_done': self.episodes_done, **self.gate.stats(), 'faults': self.faults}
 
     def write_stats(self) -> None:
         if not self.stats_path:

@@ -3,12 +3,13 @@
 Every policy, learned or not, has the same interface:
 
 * ``reset(n_envs)`` before an episode batch starts;
-* ``act(obs, state) -> action``: ``obs`` (n, U, 2I+3) the local states s_u (docs/model.md),
-  ``state`` the simulator :class:`~uav_wet.sim.model.State` of the same n environments, ``action``
-  (n, U, 3) = [speed m/s, heading rad, wet_raw] with WET on iff wet_raw >= 0.
+* ``act(obs, device_xy, t) -> action``: what the UAVs of a deployed system receive each slot:
+  ``obs`` (n, U, 2I+3) the team's local states s_u (docs/model.md), ``device_xy`` (n, I, 2) the
+  device map (m), ``t`` (n,) the slot index; ``action`` (n, U, 3) = [speed m/s, heading rad,
+  wet_raw] with WET on iff wet_raw >= 0.
 
-Learned actors only read ``obs``; the greedy heuristic reads ``state`` because the local state
-carries no device positions.
+Those three hold the whole simulator state (:meth:`uav_wet.sim.model.ObsLayout.state`), which the
+heuristics below reconstruct; no policy is handed the simulator itself.
 """
 from __future__ import annotations
 
@@ -19,7 +20,7 @@ import numpy as np
 from uav_wet.errors import UserError
 from uav_wet.params import Params
 from uav_wet.sim import physics as ph
-from uav_wet.sim.model import State
+from uav_wet.sim.model import ObsLayout, State
 from uav_wet.sim.physics import charging_radius, min_power_speed
 
 BASELINES = ('random', 'hover', 'greedy', 'planner', 'random_options')
@@ -29,12 +30,17 @@ BASELINES = ('random', 'hover', 'greedy', 'planner', 'random_options')
 _HOE_FLOOR = 1e-3
 
 
-def _check_shapes(obs: np.ndarray, state: State, n_uavs: int) -> int:
-    n = state.uav_xy.shape[0]
-    if state.uav_xy.shape[1] != n_uavs or obs.shape[:2] != (n, n_uavs):
-        raise ValueError(f'observation {obs.shape} / state {state.uav_xy.shape} do not match '
-                         f'U = {n_uavs} UAVs')
+def _check_shapes(obs: np.ndarray, device_xy: np.ndarray, n_uavs: int) -> int:
+    n = np.shape(obs)[0]
+    if np.ndim(obs) != 3 or np.shape(obs)[1] != n_uavs or np.shape(device_xy)[0] != n:
+        raise ValueError(f'observation {np.shape(obs)} / device map {np.shape(device_xy)} do not '
+                         f'match U = {n_uavs} UAVs')
     return n
+
+
+def team_state(obs: np.ndarray, device_xy: np.ndarray, t: np.ndarray) -> State:
+    """The simulator state that the team's inputs describe (:class:`ObsLayout`)."""
+    return ObsLayout.of(obs).state(obs, device_xy, t)
 
 
 class RandomPolicy:
@@ -51,9 +57,9 @@ class RandomPolicy:
         """Restart the random stream (the draws depend on ``seed`` and the batch size)."""
         self.rng = np.random.default_rng(self.seed)
 
-    def act(self, obs: np.ndarray, state: State) -> np.ndarray:
+    def act(self, obs: np.ndarray, device_xy: np.ndarray, t: np.ndarray) -> np.ndarray:
         """Uniform random actions (n, U, 3)."""
-        n = _check_shapes(obs, state, self.params.scenario.n_uavs)
+        n = _check_shapes(obs, device_xy, self.params.scenario.n_uavs)
         u = self.params.scenario.n_uavs
         a = np.empty((n, u, 3))
         a[..., 0] = self.rng.uniform(0.0, self.params.scenario.max_speed, (n, u))
@@ -77,12 +83,12 @@ class RandomOptionsPolicy:
     def reset(self, n_envs: int) -> None:
         self.rng = np.random.default_rng(self.seed)
 
-    def act(self, obs: np.ndarray, state: State) -> np.ndarray:
+    def act(self, obs: np.ndarray, device_xy: np.ndarray, t: np.ndarray) -> np.ndarray:
         from uav_wet.marl.options import n_options, option_env_action
-        n = _check_shapes(obs, state, self.params.scenario.n_uavs)
+        n = _check_shapes(obs, device_xy, self.params.scenario.n_uavs)
         option = self.rng.integers(0, n_options(self.params.scenario.n_devices),
                                    (n, self.params.scenario.n_uavs))
-        return option_env_action(option, state.uav_xy, state.device_xy, self.space)
+        return option_env_action(option, obs[..., ObsLayout.xy], device_xy, self.space)
 
 
 class HoverPolicy:
@@ -94,9 +100,9 @@ class HoverPolicy:
     def reset(self, n_envs: int) -> None:
         """Nothing to reset: the policy has no memory."""
 
-    def act(self, obs: np.ndarray, state: State) -> np.ndarray:
+    def act(self, obs: np.ndarray, device_xy: np.ndarray, t: np.ndarray) -> np.ndarray:
         """Hover with WET on, (n, U, 3)."""
-        n = _check_shapes(obs, state, self.params.scenario.n_uavs)
+        n = _check_shapes(obs, device_xy, self.params.scenario.n_uavs)
         a = np.zeros((n, self.params.scenario.n_uavs, 3))
         a[..., 2] = 1.0
         return a
@@ -292,11 +298,12 @@ class GreedyPolicy:
         return target
 
     # -- the policy -----------------------------------------------------------------------------
-    def act(self, obs: np.ndarray, state: State) -> np.ndarray:
+    def act(self, obs: np.ndarray, device_xy: np.ndarray, t: np.ndarray) -> np.ndarray:
         """Greedy actions (n, U, 3) = [speed m/s, heading rad, wet_raw +-1]."""
         p = self.params
         s, e = p.scenario, p.energy
-        n = _check_shapes(obs, state, self.n_uavs)
+        n = _check_shapes(obs, device_xy, self.n_uavs)
+        state = team_state(obs, device_xy, t)
         if self.target is None or self.target.shape[0] != n:
             self.reset(n)
         # An environment at t = 0 starts a new episode (auto-reset): forget its memory.

@@ -56,7 +56,7 @@ def collect_demonstrations(lr: Learner, batch: int = 32) -> int:
         dev = env.device_xy.astype(np.float32)
         for _ in range(t_max):
             t = env.state.t.astype(np.float32)
-            action = policy.act(obs, env.state)
+            action = policy.act(obs, env.state.device_xy, env.state.t)
             option = getattr(policy, 'last_option', None)
             if a.actor == 'choice':
                 a_norm = velocity_action(action, params.scenario.max_speed)
@@ -128,7 +128,7 @@ class Dagger:
         for _ in range(params.scenario.n_slots):
             st = env.state
             unsat = (st.device_battery < params.energy.device_threshold).any(axis=1)
-            planner.act(obs, st)
+            planner.act(obs, st.device_xy, st.t)
             label = planner.last_option
             keep = unsat | (self.rng.random(a.dagger_envs) < _KEEP_DONE)
             if keep.any():

@@ -48,7 +48,7 @@ from uav_wet.marl.options import (
 )
 from uav_wet.params import Params
 from uav_wet.sim import physics as ph
-from uav_wet.sim.model import Model, State
+from uav_wet.sim.model import Model, ObsLayout, State
 
 LATE_COST = 1e6  # per device finished after T
 MAKESPAN_COST = 1e3  # per slot of the last completion
@@ -450,12 +450,12 @@ class PlannerPolicy:
                    for f in ('uav_xy', 'uav_battery', 'device_battery', 'hoe', 't'))
 
     # -- the policy interface ---------------------------------------------------------------
-    def act(self, obs: np.ndarray, state: State) -> np.ndarray:
+    def act(self, obs: np.ndarray, device_xy: np.ndarray, t: np.ndarray) -> np.ndarray:
         """Actions (n, U, 3) of the plans (planning anew where the state left its plan)."""
+        state = ObsLayout.of(obs).state(obs, device_xy, t)
         n = state.uav_xy.shape[0]
         if self.routes is None or self.routes.shape[0] != n:
             self.reset(n)
-        state = State(*(np.asarray(a) for a in state))
         stale = [k for k in range(n) if not self._on_plan(state, k)]
         self.plan(state, stale)
         option, action = follow(state, self.routes, self.params, self.space)

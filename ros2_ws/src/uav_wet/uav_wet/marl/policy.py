@@ -8,7 +8,7 @@ the paper's stacked ``Actor_L`` with its input ``obs``, or ``choice``, the devic
 recipe, seed, command and training time.
 
 * :func:`load_policy` (``uav-wet evaluate`` and the ROS 2 agent node): the policy interface
-  ``reset(n_envs)`` / ``act(obs, state) -> action`` over the numpy actor
+  ``reset(n_envs)`` / ``act(obs, device_xy, t) -> action`` over the numpy actor
   (:func:`deployed_actor`: :class:`~uav_wet.marl.inference.NumpyActor`, deterministic actions
   tanh(mean), or :class:`~uav_wet.marl.choice.ChoiceActor`, the best option); a scenario that
   differs from the recorded one is a :class:`~uav_wet.errors.UserError` naming what differs
@@ -172,12 +172,12 @@ class MagrlPolicy:
     def reset(self, n_envs: int) -> None:
         """Start ``n_envs`` episodes (the actor keeps no per-episode state)."""
 
-    def act(self, obs: np.ndarray, state: Any) -> np.ndarray:
-        """Actions (n, U, 3) for observations (n, U, 2I+3); ``state.device_xy`` (n, I, 2) and,
-        for the choice actor, the slot ``state.t`` (n,)."""
+    def act(self, obs: np.ndarray, device_xy: np.ndarray, t: np.ndarray) -> np.ndarray:
+        """Actions (n, U, 3) for observations (n, U, 2I+3), the device map ``device_xy``
+        (n, I, 2) and the slot ``t`` (n,) (read by the choice actor)."""
         if self.kind == 'choice':
-            return self.actor.act(obs, state.device_xy, state.t)
-        return self.actor.act(obs, state.device_xy)
+            return self.actor.act(obs, device_xy, t)
+        return self.actor.act(obs, device_xy)
 
 
 def scenario_mismatch(config: dict[str, Any], params: Any) -> list[str]:

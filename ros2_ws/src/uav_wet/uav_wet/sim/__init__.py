@@ -1,6 +1,6 @@
 """The system model and its simulators (no ROS, no learning)."""
 from uav_wet.params import load_params, Params
-from uav_wet.sim.model import initial_condition, InitialCondition, Model, State
+from uav_wet.sim.model import initial_condition, InitialCondition, Model, ObsLayout, State
 from uav_wet.sim.vec_env import VecEnv
 
 
@@ -11,5 +11,5 @@ def parallel_env(params: Params, **kwargs):
     return UavWetParallelEnv(params, **kwargs)
 
 
-__all__ = ['InitialCondition', 'Model', 'Params', 'State', 'VecEnv', 'initial_condition',
-           'load_params', 'parallel_env']
+__all__ = ['InitialCondition', 'Model', 'ObsLayout', 'Params', 'State', 'VecEnv',
+           'initial_condition', 'load_params', 'parallel_env']

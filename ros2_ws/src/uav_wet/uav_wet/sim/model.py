@@ -7,6 +7,7 @@ produces E_i^har[t], B_i[t+1], H_i[t+1], B_u[t+1] and r_u[t].
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
@@ -24,6 +25,66 @@ class State(NamedTuple):
     device_battery: np.ndarray  # (n, I) mW*s
     hoe: np.ndarray  # (n, I) H_i[t]
     t: np.ndarray  # (n,) int, slot index
+
+
+@dataclass(frozen=True)
+class ObsLayout:
+    """Where each quantity sits in a UAV's local state s_u = [x_u, y_u, H_1..H_I, B_1..B_I, B_u]
+    (docs/model.md, length M = 2I + 3), the observation every policy and network reads.
+
+    A team's joint observation (n, U, M) together with the device map (n, I, 2) and the slot
+    index (n,), which is what the UAVs of a deployed system receive, holds the whole simulator
+    :class:`State` (:meth:`state`): the policies act on that, never on the simulator itself.
+    """
+
+    n_devices: int
+
+    xy = slice(0, 2)
+
+    @classmethod
+    def of(cls, obs: np.ndarray) -> ObsLayout:
+        """The layout of observations ``obs`` (..., M)."""
+        m = np.shape(obs)[-1]
+        if m < 3 or (m - 3) % 2:
+            raise ValueError(f'an observation of length {m} is no local state (length 2I + 3)')
+        return cls((m - 3) // 2)
+
+    @property
+    def dim(self) -> int:
+        return 2 * self.n_devices + 3
+
+    @property
+    def hoe(self) -> slice:
+        return slice(2, 2 + self.n_devices)
+
+    @property
+    def device_battery(self) -> slice:
+        return slice(2 + self.n_devices, 2 + 2 * self.n_devices)
+
+    @property
+    def uav_battery(self) -> int:
+        return 2 + 2 * self.n_devices
+
+    def build(self, uav_xy: np.ndarray, hoe: np.ndarray, device_battery: np.ndarray,
+              uav_battery: np.ndarray, dtype=np.float64) -> np.ndarray:
+        """The joint observation (n, U, M) from (n, U, 2) positions, the (n, I) device HoE and
+        batteries (the same in every UAV's s_u) and the (n, U) UAV batteries."""
+        n, u = np.shape(uav_battery)
+        obs = np.empty((n, u, self.dim), dtype=dtype)
+        obs[:, :, self.xy] = uav_xy
+        obs[:, :, self.hoe] = np.asarray(hoe)[:, None, :]
+        obs[:, :, self.device_battery] = np.asarray(device_battery)[:, None, :]
+        obs[:, :, self.uav_battery] = uav_battery
+        return obs
+
+    def state(self, obs: np.ndarray, device_xy: np.ndarray, t: np.ndarray) -> State:
+        """The simulator state that a joint observation (n, U, M), the device map (n, I, 2) and
+        the slot index (n,) describe."""
+        obs = np.array(obs)  # a copy: a policy may keep the state while obs changes
+        return State(uav_xy=obs[..., self.xy], uav_battery=obs[..., self.uav_battery],
+                     device_xy=np.asarray(device_xy),
+                     device_battery=obs[:, 0, self.device_battery], hoe=obs[:, 0, self.hoe],
+                     t=np.asarray(t).reshape(-1))
 
 
 class SlotResult(NamedTuple):
@@ -102,14 +163,8 @@ class Model:
 
     def observation(self, state: State) -> np.ndarray:
         """Local states s_u = [x_u, y_u, H_1..H_I, B_1..B_I, B_u], (n, U, 2I+3), raw units."""
-        n, u = state.uav_battery.shape
-        i = self.n_devices
-        obs = np.empty((n, u, 2 * i + 3), dtype=self.dtype)
-        obs[:, :, 0:2] = state.uav_xy
-        obs[:, :, 2:2 + i] = state.hoe[:, None, :]
-        obs[:, :, 2 + i:2 + 2 * i] = state.device_battery[:, None, :]
-        obs[:, :, 2 + 2 * i] = state.uav_battery
-        return obs
+        return ObsLayout(self.n_devices).build(state.uav_xy, state.hoe, state.device_battery,
+                                               state.uav_battery, self.dtype)
 
     def similarity(self, state: State) -> np.ndarray:
         """Similarity matrix Z[t], (n, U, U), eq. (12)."""

@@ -1,0 +1,196 @@
+"""``uav-wet bench ros`` and ``uav-wet bench distributed``: the ROS 2 system timed as a user
+starts it (``uav-wet up``), from the nodes' own statistics files."""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+from pathlib import Path
+import subprocess
+import tempfile
+import time
+
+from uav_wet.errors import UserError
+from uav_wet.paths import REPO
+from uav_wet_ros.supervisor import ros_env, System
+from uav_wet_ros.up import commands, Config
+
+
+def _bench_actor(params, folder: Path) -> str:
+    """A policy folder for ``params``: an untrained actor of the shipped size (inference time
+    does not depend on the weights' values)."""
+    import torch
+
+    from uav_wet.marl.networks import Actor, hidden_sizes, ObsConfig
+    from uav_wet.marl.policy import save_policy
+
+    torch.manual_seed(0)
+    obs = ObsConfig.from_params(params)
+    actor = Actor(params.scenario.n_uavs, obs.dim, hidden_sizes(256, 4),
+                  params.scenario.max_speed)
+    save_policy(folder, actor, obs, {'params_digest': params.digest(), 'method': 'untrained'})
+    return str(folder)
+
+
+def _run_system(cmds: dict[str, list[str]], env: dict[str, str], log_dir: Path,
+                late: str | None = None) -> None:
+    """Run until the world exits; ``late`` names an agent started only once every other agent
+    has logged that it is ready (a node joining a running system)."""
+    first = {k: v for k, v in cmds.items() if k != late}
+    system = System(first, env, log_dir)
+    try:
+        if late is not None:
+            deadline = time.monotonic() + 120
+            while not all('ready' in (log_dir / f'{k}.log').read_text()
+                          for k in first if k.startswith('uav')):
+                if time.monotonic() > deadline or system.procs['world'].poll() is not None:
+                    raise UserError('the benchmark agents did not start')
+                time.sleep(0.1)
+            system.procs[late] = subprocess.Popen(
+                cmds[late], env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                start_new_session=True)
+        code = system.wait()
+    finally:
+        system.stop()
+    if code != 0:
+        log = (log_dir / 'world.log').read_text()[-2000:]
+        raise UserError(f'the benchmark system failed (status {code}); world log:\n{log}')
+
+
+def bench_ros(args: argparse.Namespace | None = None) -> dict:
+    """Lockstep over ROS 2 on the training scenario (U = 4 agent processes, a controller):
+    slots/s, p50/p99 slot time, actor inference per decision, process start to first command
+    (all processes started at once on this machine's cores, and one agent joining a running
+    system); and the same actor stepped in-process (``uav_wet.evaluate``, one episode)."""
+    import numpy as np
+
+    from uav_wet.evaluate import evaluate, resolve_policy
+    from uav_wet.params import load_params
+
+    params_file = getattr(args, 'params', None) or str(REPO / 'params' / 'paper_train.yaml')
+    seed = int(getattr(args, 'seed', 0) or 0)
+    episodes = 3
+    params = load_params(params_file)
+    u = params.scenario.n_uavs
+    requested = getattr(args, 'policy', None)
+    env = ros_env(os.getpid() % 100 + 1 if 'ROS_DOMAIN_ID' not in os.environ else None)
+    with tempfile.TemporaryDirectory(prefix='uav-wet-bench-ros-') as tmp:
+        tmp = Path(tmp)
+        policy = requested or _bench_actor(params, tmp / 'actor')
+        if Path(policy).exists():
+            policy = str(Path(policy).resolve())
+        # loaded once, before any process starts (a clear error for an unusable policy), and
+        # stepped in-process after the system runs
+        actor = resolve_policy(policy, params, seed)
+
+        def config(name: str, n_episodes: int) -> dict[str, list[str]]:
+            return commands(Config(params_file=params_file, policy=policy, seed=seed,
+                                   exit_after_episode=True, episodes=n_episodes,
+                                   experience=str(tmp / f'{name}.uwx'),
+                                   stats_dir=str(tmp / name)))
+
+        _run_system(config('all', episodes), env, tmp / 'logs-all')
+        world = json.loads((tmp / 'all' / 'world.json').read_text())
+        agents = [json.loads((tmp / 'all' / f'uav{k}.json').read_text()) for k in range(u)]
+        _run_system(config('join', 1), env, tmp / 'logs-join', late=f'uav{u - 1}')
+        joined = json.loads((tmp / 'join' / f'uav{u - 1}.json').read_text())
+
+        t0 = time.perf_counter()
+        evaluate(params, actor, 1, seed)
+        in_process = params.scenario.n_slots / (time.perf_counter() - t0)
+
+    def startup(a: dict) -> float:
+        return a['first_command_wall'] - a['process_start_wall']
+
+    return {
+        'benchmark': 'ros', 'params': params_file, 'policy': requested
+        or 'untrained mlp actor (4 x 256)', 'mode': 'lockstep', 'uav_processes': u,
+        'episodes': episodes, 'slots': world['slots_timed'], 'slots_per_s': world['slots_per_s'],
+        'slot_time_p50_ms': world['slot_time']['p50_ms'],
+        'slot_time_p99_ms': world['slot_time']['p99_ms'],
+        'slot_time_max_ms': world['slot_time']['max_ms'],
+        'faults': {k: sum(v) for k, v in world['faults'].items()},
+        'actor_decision_p50_ms': float(np.median([a['decision_time']['p50_ms'] for a in agents])),
+        'actor_decision_p99_ms': float(max(a['decision_time']['p99_ms'] for a in agents)),
+        'first_command_all_started_together_s': max(startup(a) for a in agents),
+        'first_command_agent_joining_s': startup(joined),
+        'in_process_slots_per_s': in_process,
+        'machine_cpus': os.cpu_count(),
+        'targets': {'slots_per_s': 100, 'slot_time_p99_ms': 20, 'actor_decision_ms': 1,
+                    'first_command_s': 3},
+    }
+
+
+def bench_distributed(args: argparse.Namespace | None = None) -> dict:
+    """``uav-wet bench distributed``: experience throughput (slots/s reaching the learner) and
+    the learner's update rate of ``uav-wet up --train`` with N = 1, 2, 4 simulators, on the
+    scenario ``--params`` (the bench default: the training scenario, 4 agents per simulator).
+
+    Each N runs the whole system (N lockstep worlds, N x U exploring agent processes, one
+    training controller with the shipped recipe's network sizes, 128 x 3) from a fresh run
+    folder; once the learner has passed its warm-up (``learning_starts`` transitions) the rates
+    are measured over ``--seconds`` (at least 10) from the controller's 1 Hz counters. The
+    learner owes updates_per_step / n_envs = 1/8 update per transition (as ``uav-wet train``);
+    ``owed_growth_per_s`` > 0 means it cannot keep up and collection runs ahead of it. The same
+    three systems then run with the learner idle (``updates_per_step 0``: collection only), which
+    shows what the simulators and agents alone can do on this machine's cores.
+    """
+    from uav_wet.params import load_params
+
+    params_file = str(Path(getattr(args, 'params', None) or REPO / 'params' / 'paper_train.yaml')
+                      .resolve())
+    seconds = max(float(getattr(args, 'seconds', 10.0) or 10.0), 10.0)
+    params = load_params(params_file)
+    env = ros_env(os.getpid() % 100 + 1 if 'ROS_DOMAIN_ID' not in os.environ else None)
+    results = []
+    for learner, n in [(True, 1), (True, 2), (True, 4), (False, 1), (False, 2), (False, 4)]:
+        with tempfile.TemporaryDirectory(prefix='uav-wet-bench-dist-') as tmp:
+            tmp = Path(tmp)
+            cfg = Config(params_file=params_file, policy='', experience='', train=True, sims=n,
+                         out=str(tmp / 'run'), stats_dir=str(tmp / 'stats'),
+                         train_params=['width:=128', 'depth:=3', 'speed_map:=cartesian',
+                                       'learning_starts:=1000', 'episodes:=1000000',
+                                       'eval_every:=0', f'seed:={int(getattr(args, "seed", 0))}',
+                                       f'updates_per_step:={1.0 if learner else 0.0}'],
+                         controller_params=['checkpoint_every_s:=3600.0'])
+            system = System(commands(cfg), env, tmp / 'logs')
+            stats = tmp / 'stats' / 'controller.json'
+            try:
+                deadline = time.monotonic() + 180
+                while True:
+                    st = _read_json(stats)
+                    if st.get('transitions', 0) >= 1500:
+                        break
+                    if time.monotonic() > deadline or system.procs['controller'].poll() \
+                            is not None:
+                        raise UserError(f'the distributed system with {n} simulators did not '
+                                        'start (logs: ' + str(tmp / 'logs') + ')')
+                    time.sleep(0.5)
+                time.sleep(seconds + 1.5)
+                st = _read_json(stats)
+            finally:
+                system.stop()
+        samples = [s for s in st['samples'] if s[1] >= 1500]
+        (t0, x0, u0), (t1, x1, u1) = samples[0], samples[-1]
+        dt = t1 - t0
+        results.append({'learner': 'on' if learner else 'off (collection only)', 'sims': n,
+                        'agent_processes': n * params.scenario.n_uavs,
+                        'seconds': round(dt, 2), 'slots_per_s': round((x1 - x0) / dt, 1),
+                        'updates_per_s': round((u1 - u0) / dt, 2),
+                        'owed_growth_per_s': round(((x1 - x0) / 8 * learner - (u1 - u0)) / dt,
+                                                   2),
+                        'refused': st.get('refused')})
+    for r in results:
+        base = next(b['slots_per_s'] for b in results
+                    if b['learner'] == r['learner'] and b['sims'] == 1)
+        r['speedup_vs_1'] = round(r['slots_per_s'] / base, 3) if base else None
+    return {'benchmark': 'distributed', 'params': params_file, 'mode': 'lockstep',
+            'network': '128 x 3', 'updates_per_transition': 1 / 8, 'results': results,
+            'machine_cpus': os.cpu_count(), 'targets': {'speedup_2_sims': 1.6}}
+
+
+def _read_json(path: Path) -> dict:
+    try:
+        return json.loads(Path(path).read_text())
+    except (OSError, ValueError):
+        return {}

@@ -1,0 +1,239 @@
+"""``uav-wet up``: start the ROS 2 system (world_sim, one uav_agent per UAV, central_controller).
+
+The processes of :mod:`uav_wet_ros.graph`, the description that ``ros2 launch uav_wet_bringup
+system.launch.py`` (and ``train.launch.py`` with ``--train``) uses too, started by
+:mod:`uav_wet_ros.supervisor` from the colcon-installed executables, for machines without the ROS 2
+launch tools (they are not on PyPI). No rclpy here. Each node runs in its own process group;
+Ctrl-C, or the world exiting (after ``--exit-after-episode``), stops all of them with SIGINT and
+waits for them.
+"""
+from __future__ import annotations
+
+import argparse
+from dataclasses import dataclass, field
+from pathlib import Path
+import signal
+import sys
+
+from uav_wet.errors import UserError
+from uav_wet.paths import REPO
+from uav_wet_ros import graph
+from uav_wet_ros.graph import NodeSpec, parse_assignment
+from uav_wet_ros.supervisor import command, ros_env, System
+
+HELP = 'Start the ROS 2 system: world_sim, one uav_agent per UAV, central_controller.'
+
+
+@dataclass
+class Config:
+    """What to start; mirrors the arguments of ``system.launch.py``."""
+
+    params_file: str
+    policy: str
+    n_uavs: int | None = None  # None: scenario.n_uavs of the params file
+    seed: int = 0
+    mode: str = 'lockstep'
+    record: str = ''  # world_sim record_path
+    exit_after_episode: bool = False
+    episodes: int = 1
+    experience: str = 'experience.uwx'  # central_controller experience_path; '' = no controller
+    stats_dir: str = ''  # per-node JSON statistics (world and agents)
+    extra_world: list[str] = field(default_factory=list)  # more -p name:=value for world_sim
+    install: Path | None = None  # the colcon install folder (default: see supervisor)
+    train: bool = False  # distributed training: N simulators, agents exploring, a learner
+    sims: int = 1  # simulators (namespaces /sim0 .. /sim<N-1>), with --train
+    out: str = 'runs/distributed'  # the controller's run folder, with --train
+    train_params: list[str] = field(default_factory=list)  # NAME:=VALUE of uav-wet train's Args
+    recipe: str = ''  # a recipe of uav-wet train (recipes/<name>.yaml), under train_params
+    controller_params: list[str] = field(default_factory=list)  # more -p for the controller
+
+
+def parse_train_params(items: list[str], recipe: str = ''):
+    """:class:`uav_wet.marl.config.Args` from a recipe (``--recipe``, as ``uav-wet train
+    --recipe``) and ``NAME:=VALUE`` items on top (``width:=64``; flag names with dashes work
+    too), each value of its field's type; a clear error otherwise."""
+    from dataclasses import fields as dc_fields
+
+    from uav_wet.marl.config import Args, args_with, convert
+    from uav_wet.marl.distributed import SET_BY_CONTROLLER
+
+    types = {f.name: str(f.type) for f in dc_fields(Args)}
+    values: dict[str, object] = {}
+    for item in items:
+        name, sep, text = item.partition(':=')
+        name = name.strip().lstrip('-').replace('-', '_')
+        if not sep or name not in types or name in SET_BY_CONTROLLER:
+            allowed = ', '.join(n for n in types if n not in SET_BY_CONTROLLER)
+            raise UserError(f'--train-param {item!r}: expected NAME:=VALUE with NAME one of '
+                            f'{allowed}')
+        try:
+            values[name] = convert(name, text, f'--train-param {item!r}')
+        except UserError:
+            raise UserError(f'--train-param {item!r}: {text!r} is not a valid '
+                            f'{types[name]}') from None
+    return args_with(recipe or None, **values)
+
+
+def training_nodes(cfg: Config, params_file: str, params) -> list[NodeSpec]:
+    """``--train``: the training run's settings (recipe, ``--train-param``) become the
+    controller's ``train.*`` parameters, and its training reward the worlds' ``reward.*``
+    overrides (see :mod:`uav_wet_ros.central_controller`)."""
+    from uav_wet.marl.distributed import SET_BY_CONTROLLER
+    from uav_wet.marl.learner import check_args, training_params
+    from uav_wet.marl.magrl import METHODS
+
+    args = parse_train_params(cfg.train_params, cfg.recipe)
+    # One seed for the run: --train-param seed:=S if given, else --seed.
+    if not any(t.partition(':=')[0].strip().lstrip('-') == 'seed' for t in cfg.train_params):
+        args.seed = cfg.seed
+    check_args(args)
+    env_params = training_params(params, args, METHODS[args.method])
+    world = {f'reward.{k}': v for k, v in env_params.to_dict()['reward'].items()
+             if params.to_dict()['reward'][k] != v}
+    world.update(parse_assignment(x, '--world-param') for x in cfg.extra_world)
+    ctrl = {}
+    defaults = parse_train_params([])
+    for name, value in vars(args).items():
+        if name in SET_BY_CONTROLLER or name == 'params':  # params: set by the graph
+            continue
+        if value != getattr(defaults, name):
+            ctrl[f'train.{name}'] = value
+    ctrl.update(parse_assignment(x, '--controller-param') for x in cfg.controller_params)
+    return graph.training_nodes(params_file, sims=cfg.sims, seed=args.seed,
+                                out=str(Path(cfg.out).resolve()),
+                                stats_dir=_resolved(cfg.stats_dir), world_parameters=world,
+                                controller_parameters=ctrl)
+
+
+def nodes(cfg: Config) -> list[NodeSpec]:
+    """The graph that ``cfg`` starts (paths made absolute: the nodes may run elsewhere)."""
+    from uav_wet.params import load_params
+
+    params_file = str(Path(cfg.params_file).resolve())
+    params = load_params(params_file)  # a bad file fails here, before anything starts
+    if cfg.train:
+        return training_nodes(cfg, params_file, params)
+    u = params.scenario.n_uavs
+    policy = cfg.policy
+    if Path(policy).exists():
+        policy = str(Path(policy).resolve())
+    specs = graph.system_nodes(
+        params_file, policy, n_agents=cfg.n_uavs, seed=cfg.seed, mode=cfg.mode,
+        record_path=_resolved(cfg.record), exit_after_episode=cfg.exit_after_episode,
+        episodes=cfg.episodes, experience_path=_resolved(cfg.experience),
+        stats_dir=_resolved(cfg.stats_dir),
+        world_parameters=dict(parse_assignment(x, '--world-param') for x in cfg.extra_world))
+    n = sum(s.executable == graph.AGENT for s in specs)
+    if n < u:
+        print(f'uav-wet up: {u - n} of the {u} UAVs get no agent; the world waits for them '
+              'startup_timeout s at the start, then flies them with the safe action (hover, WET '
+              'off)', file=sys.stderr)
+    return specs
+
+
+def commands(cfg: Config) -> dict[str, list[str]]:
+    """Command line of every process, by name (``world``, ``uav0``.., ``controller``; with
+    ``train``: ``world0``.., ``sim0_uav0``.., ``controller``)."""
+    return {s.key: command(s, cfg.install) for s in nodes(cfg)}
+
+
+def _resolved(path: str) -> str:
+    return str(Path(path).resolve()) if path else ''
+
+
+def _interrupt(signum, frame) -> None:
+    raise KeyboardInterrupt
+
+
+def print_record(path: str | Path, params_file: str) -> None:
+    """One line per quantity of a recorded episode (OUT.npz of world_sim)."""
+    import numpy as np
+
+    from uav_wet.params import load_params
+
+    params = load_params(params_file)
+    with np.load(path) as f:
+        satisfied, h_total = f['satisfied'], float(f['h_total'])
+        battery, hoe = f['uav_battery'][-1], f['hoe']
+        dev = f['device_battery']
+    thr = params.energy.device_threshold
+    done = np.flatnonzero((dev >= thr).all(axis=1))
+    print(f'episode recorded to {path}')
+    print(f'  devices satisfied      {int(satisfied.sum())} of {satisfied.size}')
+    print(f'  H_total (eq. 8)        {h_total:.2f}')
+    print(f'  HoE area               {float(hoe[1:].sum()):.2f}')
+    print(f'  slots to all satisfied {int(done[0]) if done.size else "never"}')
+    print(f'  UAV energy left        {", ".join(f"{b:.1f}" for b in battery)} W*s')
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument('--params-file', default=str(REPO / 'params' / 'paper_test.yaml'),
+                   help='scenario parameter file (default params/paper_test.yaml)')
+    p.add_argument('--policy', default='',
+                   help='trained policy folder or file, or a baseline: hover, random, '
+                   'greedy, planner (required without --train)')
+    p.add_argument('--n-uavs', type=int, help='UAV processes (default: scenario.n_uavs)')
+    p.add_argument('--seed', type=int, default=0, help='episode seed (as uav-wet evaluate)')
+    p.add_argument('--mode', choices=('lockstep', 'realtime'), default='lockstep')
+    p.add_argument('--record', default='', metavar='OUT.npz',
+                   help='world_sim record_path: write each finished episode here')
+    p.add_argument('--exit-after-episode', action='store_true',
+                   help='stop the system after --episodes episodes')
+    p.add_argument('--episodes', type=int, default=1, help='with --exit-after-episode')
+    p.add_argument('--experience', default='experience.uwx',
+                   help="central_controller's experience file ('' starts no controller)")
+    p.add_argument('--stats-dir', default='', help='write per-node statistics (JSON) here')
+    p.add_argument('--log-dir', default='', help='write per-node logs here instead of stdout')
+    p.add_argument('--world-param', action='append', default=[], metavar='NAME:=VALUE',
+                   help='another world_sim parameter, e.g. slot_timeout:=0.5 (repeatable)')
+    t = p.add_argument_group('distributed training')
+    t.add_argument('--train', action='store_true',
+                   help='train: --sims worlds with exploring agents and a learning controller; '
+                   'ends when the run has its episodes (train-param episodes, max_minutes)')
+    t.add_argument('--sims', type=int, default=1, help='simulators /sim0 .. /sim<N-1>')
+    t.add_argument('--out', default='runs/distributed',
+                   help="the controller's run folder (a restart continues it)")
+    t.add_argument('--recipe', default='', metavar='NAME',
+                   help='a recipe of uav-wet train (recipes/NAME.yaml or a YAML file); '
+                   '--train-param items override it')
+    t.add_argument('--train-param', action='append', default=[], metavar='NAME:=VALUE',
+                   help='a setting of uav-wet train, e.g. width:=64 or method:=magrl-g '
+                   '(repeatable)')
+    t.add_argument('--controller-param', action='append', default=[], metavar='NAME:=VALUE',
+                   help='another central_controller parameter, e.g. publish_every:=20')
+
+
+def run(args: argparse.Namespace) -> int:
+    if not args.train and not args.policy:
+        raise UserError('--policy is required (a trained policy folder or file, or hover, '
+                        'random, greedy, planner), unless --train')
+    cfg = Config(params_file=args.params_file, policy=args.policy, n_uavs=args.n_uavs,
+                 seed=args.seed, mode=args.mode, record=args.record,
+                 exit_after_episode=args.exit_after_episode, episodes=args.episodes,
+                 experience=args.experience, stats_dir=args.stats_dir,
+                 extra_world=args.world_param, train=args.train, sims=args.sims, out=args.out,
+                 train_params=args.train_param, recipe=args.recipe,
+                 controller_params=args.controller_param)
+    specs = nodes(cfg)
+    cmds = {s.key: command(s, cfg.install) for s in specs}
+    main = next(s.key for s in specs if s.ends_system)
+    # Ctrl-C and SIGTERM (docker, systemd) both stop the system cleanly, also when started in
+    # the background of a script, where SIGINT arrives ignored.
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    signal.signal(signal.SIGTERM, _interrupt)
+    system = System(cmds, ros_env(), args.log_dir or None)
+    try:
+        code = system.wait(main=main)
+    except KeyboardInterrupt:
+        code = 0
+    finally:
+        signal.signal(signal.SIGINT, signal.SIG_IGN)  # a second Ctrl-C must not orphan nodes
+        codes = system.stop()
+    bad = {n: c for n, c in codes.items() if c not in (0, None) and n != main}
+    if bad:
+        print(f'uav-wet up: exit status {bad}', file=sys.stderr)
+    if code == 0 and cfg.record and Path(cfg.record).exists():
+        print_record(cfg.record, cfg.params_file)
+    return code
+
+
