@@ -123,22 +123,31 @@ def test_declared_model_params_match_the_file(monkeypatch):
     import rclpy
     from rclpy.node import Node
 
-    from uav_wet_ros.interface import declare_model_params
+    from uav_wet.params import ParamError
+    from uav_wet_ros.parameters import declare_model_params, NODE_OPTIONS
     path = REPO / 'params' / 'paper_train.yaml'
     monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-    ctx = rclpy.Context()
-    rclpy.init(args=['x', '--ros-args', '--params-file', str(path), '-p', 'scenario.n_slots:=7'],
-               context=ctx, domain_id=os.getpid() % 100 + 1)
-    try:
-        node = Node('probe', context=ctx)
-        got = declare_model_params(node)
-        want = load_params(path).replace(scenario={'n_slots': 7})
-        assert got == want
-        names = {p for p in node._parameters if '.' in p}
-        assert len(names) == sum(len(v) for v in P.to_dict().values())
-        node.destroy_node()
-    finally:
-        rclpy.shutdown(context=ctx)
+    for extra, error in ((['-p', 'scenario.n_slots:=7'], None),
+                         (['-p', 'scenario.n_slotz:=7'], 'n_slotz'),
+                         (['-p', 'senario.n_slots:=7'], 'senario')):
+        ctx = rclpy.Context()
+        rclpy.init(args=['x', '--ros-args', '--params-file', str(path), *extra], context=ctx,
+                   domain_id=os.getpid() % 100 + 1)
+        try:
+            node = Node('probe', context=ctx, **NODE_OPTIONS)
+            if error is not None:  # a misspelt key or group is named, not ignored
+                with pytest.raises(ParamError, match=error):
+                    declare_model_params(node)
+                continue
+            got = declare_model_params(node)
+            want = load_params(path).replace(scenario={'n_slots': 7})
+            assert got == want
+            names = {p for p in node.list_parameters([], 0).names if '.' in p}
+            assert len(names) == sum(len(v) for v in P.to_dict().values())
+            assert node.describe_parameter('scenario.n_slots').read_only
+            node.destroy_node()
+        finally:
+            rclpy.shutdown(context=ctx)
 
 
 def test_up_commands_start_the_graph(tmp_path):
@@ -333,11 +342,15 @@ def test_live_parameters_validate_then_apply():
     without ``apply``: read-only. A fake node stands in for rclpy's."""
     from types import SimpleNamespace
 
-    from uav_wet_ros import interface as itf
+    from uav_wet_ros import parameters as prm
+
 
     class FakeNode:
         def __init__(self, overrides):
             self.overrides, self.declared, self.callbacks = overrides, {}, []
+
+        def has_parameter(self, name):
+            return name in self.declared
 
         def declare_parameter(self, name, default, desc):
             self.declared[name] = desc
@@ -348,15 +361,15 @@ def test_live_parameters_validate_then_apply():
 
     applied = []
     node = FakeNode({'rate': 4.0})
-    assert itf.declare(node, 'seed', 0, 'the seed', bounds=(0, itf.INT_MAX)) == 0
+    assert prm.declare(node, 'seed', 0, 'the seed', bounds=(0, prm.INT_MAX)) == 0
     assert node.declared['seed'].read_only and not node.callbacks
     r, = node.declared['seed'].integer_range
     assert (r.from_value, r.to_value, r.step) == (0, 2**63 - 1, 1)
-    assert itf.declare(node, 'wait', 5.0, 's', bounds=(0.0, math.inf)) == 5.0
+    assert prm.declare(node, 'wait', 5.0, 's', bounds=(0.0, math.inf)) == 5.0
     r, = node.declared['wait'].floating_point_range
     assert (r.from_value, r.to_value) == (0.0, math.inf)
-    assert itf.declare(node, 'rate', 10.0, 'slots/s', constraints='> 0',
-                       check=itf.positive('slots/s'), apply=applied.append) == 4.0
+    assert prm.declare(node, 'rate', 10.0, 'slots/s', constraints='> 0',
+                       check=prm.positive('slots/s'), apply=applied.append) == 4.0
     assert not node.declared['rate'].read_only
     assert node.declared['rate'].additional_constraints == '> 0'
     cb, = node.callbacks
@@ -365,8 +378,8 @@ def test_live_parameters_validate_then_apply():
     assert not res.successful and 'must be > 0 slots/s' in res.reason and applied == []
     assert cb([p('rate', 20.0), p('other', 1)]).successful and applied == [20.0]
     with pytest.raises(UserError, match=r'parameter rate: value -2.0 is not allowed; must be > 0'):
-        itf.declare(FakeNode({'rate': -2.0}), 'rate', 10.0, 'slots/s',
-                    check=itf.positive('slots/s'), apply=applied.append)
+        prm.declare(FakeNode({'rate': -2.0}), 'rate', 10.0, 'slots/s',
+                    check=prm.positive('slots/s'), apply=applied.append)
 
 
 def test_command_inbox_checks_counts_and_throttles_without_dds():

@@ -47,14 +47,10 @@ from uav_wet.experience import ExperienceWriter
 from uav_wet.fileio import write_json
 from uav_wet.sim import physics as ph
 from uav_wet_ros import interface as itf
+from uav_wet_ros import parameters as prm
 
 Tag = tuple[int, int, int]
 MODES = ('record', 'train')
-
-
-def sim_topic(sim: str, name: str) -> str:
-    """``name`` under simulator namespace ``sim`` ('' = relative to the node)."""
-    return f'{sim.rstrip("/")}/{name}' if sim else name
 
 
 class SlotJoiner:
@@ -75,7 +71,7 @@ class SlotJoiner:
         self.refused = 0
         qos = itf.qos_latched(256)  # as the world's: a late start still gets recent slots
         u, m = self.n_uavs, node.params.obs_dim
-        t = partial(sim_topic, sim)
+        t = partial(itf.sim_topic, sim)
         node.create_subscription(Float64MultiArray, t(itf.GLOBAL_OBSERVATION),
                                  partial(self._on, self.obs, (u, m)), qos)
         node.create_subscription(Float64MultiArray, t(itf.GLOBAL_ACTION),
@@ -184,7 +180,7 @@ def train_args(node: Node, out: str) -> Any:
     for f in fields(Args):
         if f.name in SET_BY_CONTROLLER:
             continue
-        values[f.name] = itf.declare(node, f'train.{f.name}', f.default,
+        values[f.name] = prm.declare(node, f'train.{f.name}', f.default,
                                      f'uav-wet train --{f.name.replace("_", "-")}: '
                                      f'{helps.get(f.name, "")}')
     return Args(**values, out=out, resume=False, progress=False, tensorboard=False)
@@ -194,9 +190,9 @@ class CentralController(Node):
     """The controller node; see the module docstring."""
 
     def __init__(self):
-        super().__init__('central_controller')
-        self.params = itf.declare_model_params(self, node_groups=('train',))
-        d = partial(itf.declare, self)
+        super().__init__('central_controller', **prm.NODE_OPTIONS)
+        self.params = prm.declare_model_params(self, node_groups=('train',))
+        d = partial(prm.declare, self)
         self.mode = d('mode', 'record', 'record (experience only) or train (also learn)',
                       constraints='record or train',
                       check=lambda v: None if v in MODES else f'allowed: {", ".join(MODES)}')
@@ -209,7 +205,7 @@ class CentralController(Node):
                                 'train: exit 0 when the run has its episodes')
         self.trainer = None
         publish_every = d('publish_every', 10, 'train: updates between actor broadcasts (live)',
-                          bounds=(1, itf.INT_MAX), check=lambda v: self._train_only(),
+                          bounds=(1, prm.INT_MAX), check=lambda v: self._train_only(),
                           apply=partial(self._set_trainer, 'publish_every', int))
         checkpoint_every_s = d('checkpoint_every_s', 30.0,
                                'train: s between checkpoints (live)', constraints='> 0 s',
@@ -269,7 +265,7 @@ class CentralController(Node):
         return None
 
     def _check_checkpoint_every(self, value: float) -> str | None:
-        return itf.positive('s')(value) or self._train_only()
+        return prm.positive('s')(value) or self._train_only()
 
     def _set_trainer(self, name: str, kind: type, value: Any) -> None:
         with self.lock:

@@ -1,5 +1,6 @@
-"""What the uav-wet nodes share: topic names, QoS, the slot-tagged array layout, the model
-parameters, and the ``main()`` wrapper that turns bad input into one-line errors.
+"""What the uav-wet nodes share: topic names, QoS, the slot-tagged array layout, and the
+``main()`` wrapper that turns bad input into one-line errors (the nodes' parameters:
+:mod:`uav_wet_ros.parameters`).
 
 Topic/type/field mapping (the README's table, every name relative to the node's namespace):
 
@@ -41,15 +42,13 @@ Pose, battery and markers are for displays and are built only while someone subs
 id the world draws when it starts, so nothing from an earlier world process (latched samples
 survive in the other nodes) is ever taken for the current one. *Latched* means reliable +
 transient-local: a node that joins late, or restarts, still receives the last sample(s), which
-is the start-up handshake (ROS2_FROM_PIP.md: early volatile messages are lost).
+is the start-up handshake (early volatile messages are lost).
 """
 from __future__ import annotations
 
 import array
 from collections import deque
 from collections.abc import Callable, Sequence
-from dataclasses import fields
-from functools import partial
 import os
 from pathlib import Path
 import sys
@@ -59,7 +58,6 @@ from typing import Any
 import numpy as np
 
 from uav_wet.errors import UserError
-from uav_wet.params import Params, params_from_dict
 
 TAG = 3  # [run, episode, slot] in front of every tagged array
 # Participant announcements every 0.25 s instead of Fast DDS's 3 s: a node joining a running
@@ -94,6 +92,12 @@ FRAME = 'world'
 def uav_topic(k: int, name: str) -> str:
     """The world's name for UAV ``k``'s topic ``name`` (``uav0/observation``)."""
     return f'uav{k}/{name}'
+
+
+def sim_topic(sim: str, name: str) -> str:
+    """A world's topic ``name`` seen from the root namespace: ``/sim0/global/reward`` for
+    simulator namespace ``/sim0``, ``name`` itself for '' (the controller's own namespace)."""
+    return f'{sim.rstrip("/")}/{name}' if sim else name
 
 
 def qos_latched(depth: int = 1):
@@ -155,109 +159,6 @@ def untag(msg, size: int) -> tuple[tuple[int, int, int], np.ndarray] | None:
 def new_run_id() -> int:
     """A random id for one world process (fits a float64 exactly)."""
     return int.from_bytes(os.urandom(4), 'little') & 0x7FFFFFFF or 1
-
-
-# -- model parameters (the params_file groups) ---------------------------------------------------
-def _ros_default(value: Any) -> Any:
-    return [float(v) for v in value] if isinstance(value, tuple) else value
-
-
-def _plain(value: Any) -> Any:
-    if isinstance(value, (array.array, np.ndarray)):
-        return value.tolist()
-    return value
-
-
-def declare_model_params(node, node_groups: tuple[str, ...] = ()) -> Params:
-    """Declare every key of :class:`~uav_wet.params.Params` as ``<group>.<key>`` and validate them.
-
-    ``--ros-args --params-file F.yaml`` hands the nested groups over as dotted parameters
-    (``scenario.n_uavs``). Each is declared with its default and dynamic typing, so that the core
-    (``params_from_dict``) and not rcl checks the values and names what is wrong; dotted
-    overrides that match no key (a misspelt key or group) are rejected the same way instead of
-    being silently ignored (except in ``node_groups``, the node's own dotted parameters, such
-    as the controller's ``train.*``). Raises :class:`~uav_wet.params.ParamError`.
-    """
-    from rcl_interfaces.msg import ParameterDescriptor
-    values: dict[str, dict[str, Any]] = {}
-    defaults = Params()
-    for g in fields(Params):
-        group = getattr(defaults, g.name)
-        values[g.name] = {}
-        for f in fields(group):
-            name = f'{g.name}.{f.name}'
-            desc = ParameterDescriptor(description=f'model parameter {name} (docs/model.md)',
-                                       dynamic_typing=True, read_only=True)
-            p = node.declare_parameter(name, _ros_default(getattr(group, f.name)), desc)
-            values[g.name][f.name] = _plain(p.value)
-    # rclpy has no public accessor for the overrides it did not declare.
-    overrides = getattr(node, '_parameter_overrides', {})
-    skip = ('qos_overrides.', *(f'{g}.' for g in node_groups))
-    for name, p in overrides.items():
-        if '.' not in name or name.startswith(skip) or node.has_parameter(name):
-            continue
-        group, key = name.split('.', 1)
-        values.setdefault(group, {})[key] = _plain(p.value)
-    return params_from_dict(values)
-
-
-INT_MAX = 2**63 - 1  # ROS 2 integer parameters are int64
-
-
-def declare(node, name: str, default: Any, description: str, *, constraints: str = '',
-            bounds: tuple[float, float] | None = None,
-            check: Callable[[Any], str | None] | None = None,
-            apply: Callable[[Any], None] | None = None) -> Any:
-    """Declare one typed node parameter and return its value.
-
-    Without ``apply`` the parameter is read-only (``ros2 param set`` is refused: its value is
-    read once, at start). With ``apply`` it is live: a ``ros2 param set`` is validated by
-    ``check`` (``None`` = valid, else the reason it is refused, which the CLI shows) and then
-    ``apply(value)`` makes it take effect. ``check`` also validates the value given at start;
-    ``constraints`` is the descriptor's ``additional_constraints`` and ``bounds`` its inclusive
-    integer or floating-point range (``ros2 param describe``; rclpy refuses a value outside).
-    Raises :class:`UserError` for a start value that ``check`` refuses."""
-    from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
-    desc = ParameterDescriptor(description=description, read_only=apply is None,
-                               additional_constraints=constraints)
-    if bounds is not None and isinstance(default, int):
-        desc.integer_range = [IntegerRange(from_value=int(bounds[0]), to_value=int(bounds[1]),
-                                           step=1)]
-    elif bounds is not None:
-        desc.floating_point_range = [FloatingPointRange(
-            from_value=float(bounds[0]), to_value=float(bounds[1]), step=0.0)]
-    value = node.declare_parameter(name, default, desc).value
-    if check is not None:
-        reason = check(value)
-        if reason is not None:
-            raise UserError(f'parameter {name}: value {value!r} is not allowed; {reason}')
-    if apply is not None:
-        live = getattr(node, '_uav_wet_live', None)
-        if live is None:
-            live = node._uav_wet_live = {}
-            node.add_on_set_parameters_callback(partial(_on_set_live, live))
-        live[name] = (check, apply)
-    return value
-
-
-def _on_set_live(live: dict, parameters: list) -> Any:
-    """The set-parameters callback of the live parameters: all valid, then all applied."""
-    from rcl_interfaces.msg import SetParametersResult
-    for p in parameters:
-        check = live.get(p.name, (None, None))[0]
-        reason = check(p.value) if check is not None else None
-        if reason is not None:
-            return SetParametersResult(successful=False,
-                                       reason=f'{p.name}: {p.value!r} refused: {reason}')
-    for p in parameters:
-        if p.name in live:
-            live[p.name][1](p.value)
-    return SetParametersResult(successful=True)
-
-
-def positive(unit: str) -> Callable[[Any], str | None]:
-    """A ``check`` for a number > 0 (``unit`` names it in the refusal)."""
-    return lambda v: None if v > 0 else f'must be > 0 {unit}'.rstrip()
 
 
 class Deliveries:

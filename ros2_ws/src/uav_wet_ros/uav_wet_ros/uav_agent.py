@@ -39,6 +39,7 @@ from uav_wet.fileio import write_json
 from uav_wet.params import Params
 from uav_wet.sim.model import ObsLayout
 from uav_wet_ros import interface as itf
+from uav_wet_ros import parameters as prm
 
 AGENT_BASELINES = ('hover', 'random', 'greedy', 'planner', 'random_options')  # all of evaluate's
 TEAM_BASELINES = ('greedy', 'planner')  # these read the team's positions and batteries
@@ -173,9 +174,9 @@ class UavAgent(Node):
     """The agent node; see the module docstring."""
 
     def __init__(self):
-        super().__init__('uav_agent')
-        self.params = itf.declare_model_params(self)
-        d = partial(itf.declare, self)
+        super().__init__('uav_agent', **prm.NODE_OPTIONS)
+        self.params = prm.declare_model_params(self)
+        d = partial(prm.declare, self)
         policy = d('policy', '', "trained policy path, controller (the controller's "
                    'broadcasts), or a baseline: hover, random, greedy, planner')
         self.mode = d('mode', 'eval', 'eval (deterministic actions) or train (sample from the '

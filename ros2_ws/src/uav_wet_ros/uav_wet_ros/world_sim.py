@@ -50,6 +50,7 @@ from uav_wet.fileio import write_json
 from uav_wet.replay import Recorder, save_npz_atomic
 from uav_wet.sim.model import initial_condition, InitialCondition, Model
 from uav_wet_ros import interface as itf
+from uav_wet_ros import parameters as prm
 from uav_wet_ros.display import Display
 from uav_wet_ros.inbox import CommandInbox
 from uav_wet_ros.slot_gate import MODES, SlotGate
@@ -64,12 +65,12 @@ class WorldSim(Node):
     """The world node; see the module docstring."""
 
     def __init__(self):
-        super().__init__('world_sim')
-        self.params = itf.declare_model_params(self)
-        d = partial(itf.declare, self)
+        super().__init__('world_sim', **prm.NODE_OPTIONS)
+        self.params = prm.declare_model_params(self)
+        d = partial(prm.declare, self)
         # bounds: rclpy itself refuses a value outside, at start and on a set
         self.seed = d('seed', 0, 'episode e starts from the draw of uav-wet evaluate seed + e',
-                      bounds=(0, itf.INT_MAX))
+                      bounds=(0, prm.INT_MAX))
         self.mode = d('mode', 'lockstep', 'lockstep or realtime', constraints='lockstep or '
                       'realtime', check=lambda v: None if v in MODES else
                       f'allowed: {", ".join(MODES)}')
@@ -78,7 +79,7 @@ class WorldSim(Node):
                               check=self._timing_check('slot_timeout', 'lockstep', 's'),
                               apply=self._set_slot_timeout)
         self.startup_timeout = d('startup_timeout', 30.0, 's the first slot waits for all UAVs',
-                                 constraints='> 0 s', check=itf.positive('s'))
+                                 constraints='> 0 s', check=prm.positive('s'))
         self.rate = d('rate', 10.0, 'realtime: slots per second (live)', constraints='> 0',
                       check=self._timing_check('rate', 'realtime', 'slots/s'),
                       apply=self._set_rate)
@@ -86,7 +87,7 @@ class WorldSim(Node):
         self.exit_after_episode = d('exit_after_episode', False,
                                     'exit 0 after `episodes` episodes (else run forever)')
         self.episodes = d('episodes', 1, 'episodes before exit_after_episode ends the node',
-                          bounds=(1, itf.INT_MAX))
+                          bounds=(1, prm.INT_MAX))
         self.stats_path = d('stats_path', '', 'write fault counts and slot timing (JSON)')
         self.publish_markers = d('markers', True, 'publish the MarkerArray (live)',
                                  apply=self._set_markers)
@@ -175,7 +176,7 @@ class WorldSim(Node):
     def _timing_check(self, name: str, mode: str, unit: str):
         """The check of ``slot_timeout`` (lockstep) or ``rate`` (realtime): > 0, and once the
         world runs, refused in the other mode, where it would do nothing."""
-        positive = itf.positive(unit)
+        positive = prm.positive(unit)
 
         def check(value: float) -> str | None:
             reason = positive(value)

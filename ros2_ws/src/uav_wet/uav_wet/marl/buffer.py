@@ -12,6 +12,8 @@ from typing import Any, NamedTuple
 import numpy as np
 import torch
 
+from uav_wet.sim.model import ObsLayout
+
 
 class Batch(NamedTuple):
     """A sampled mini-batch D_k, environment-sample dimension first (float32 torch tensors)."""
@@ -40,7 +42,7 @@ class ReplayBuffer:
         if capacity < 1:
             raise ValueError(f'replay capacity must be >= 1, got {capacity}')
         self.capacity = capacity
-        m = 2 * n_devices + 3
+        m = ObsLayout(n_devices).dim
         u, i = n_uavs, n_devices
         f32 = np.float32
         self.data = {

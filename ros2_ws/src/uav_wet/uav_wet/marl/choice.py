@@ -42,6 +42,7 @@ from uav_wet.marl.options import (
     option_env_action,
     OptionSpace,
 )
+from uav_wet.sim.model import ObsLayout
 
 DEVICE_FEATURES = 19
 CONTEXT_FEATURES = 8
@@ -105,14 +106,15 @@ def choice_features(obs: np.ndarray, device_xy: np.ndarray, t: np.ndarray,
     ``device_xy`` (n, I, 2) m and the slot index ``t`` (n,)."""
     obs = np.asarray(obs, dtype=np.float64)
     dev = np.asarray(device_xy, dtype=np.float64)
-    n, u, m = obs.shape
-    i = (m - 3) // 2
+    n, u, _ = obs.shape
+    lay = ObsLayout.of(obs)
+    i = lay.n_devices
     r = cfg.flight
     area = np.asarray(cfg.area)
-    xy = obs[..., 0:2]  # (n, U, 2)
-    hoe = obs[:, 0, 2:2 + i]  # (n, I), the same in every UAV's s_u
-    bat = obs[:, 0, 2 + i:2 + 2 * i]
-    b_u = obs[..., 2 + 2 * i]
+    xy = obs[..., lay.xy]  # (n, U, 2)
+    hoe = obs[:, 0, lay.hoe]  # (n, I), the same in every UAV's s_u
+    bat = obs[:, 0, lay.device_battery]
+    b_u = obs[..., lay.uav_battery]
     t = np.asarray(t, dtype=np.float64).reshape(n)
     thr = cfg.device_threshold
     unsat = bat < thr
@@ -340,10 +342,11 @@ def team_obs(k: int, obs_u: np.ndarray, team: np.ndarray) -> np.ndarray:
     obs_u = np.asarray(obs_u, dtype=np.float64)
     team = np.asarray(team, dtype=np.float64)
     u = team.shape[0]
+    lay = ObsLayout.of(obs_u)
     obs = np.repeat(obs_u[None, None, :], u, axis=1)
-    obs[0, :, 0:2] = team[:, 0:2]
+    obs[0, :, lay.xy] = team[:, 0:2]
     if team.shape[1] >= 3:
-        obs[0, :, -1] = team[:, 2]
+        obs[0, :, lay.uav_battery] = team[:, 2]
     obs[0, k] = obs_u
     return obs
 

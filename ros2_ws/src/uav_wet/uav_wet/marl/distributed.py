@@ -50,6 +50,7 @@ import numpy as np
 from uav_wet.errors import UserError
 from uav_wet.fileio import write_json
 from uav_wet.marl.run import CHECKPOINT, PROGRESS, TrainingRun
+from uav_wet.sim.model import ObsLayout
 
 # Fields of Args the controller sets itself (its out folder; resumes by itself; no bar,
 # no TensorBoard): not parameters of the node, not --train-param of uav-wet up.
@@ -229,11 +230,11 @@ class StreamTrainer:
         if t != ep.next_slot:
             ep.partial = True  # a slot lost on the way: no statistics for this episode
         ep.next_slot = t + 1
-        i = self.n_devices
+        lay = ObsLayout(self.n_devices)
         nxt = r['next_obs']
-        ep.hoe_sum += nxt[0, 2:2 + i]
+        ep.hoe_sum += nxt[0, lay.hoe]
         ep.ret += float(np.mean(r['reward']))
-        sat = nxt[0, 2 + i:2 + 2 * i] >= self.threshold
+        sat = nxt[0, lay.device_battery] >= self.threshold
         if ep.all_sat < 0 and sat.all():
             ep.all_sat = t + 1
         if r['truncated'] > 0 or t + 1 >= self.n_slots:
@@ -242,7 +243,7 @@ class StreamTrainer:
                 for row in self.run.end_episodes([{
                         'return': ep.ret, 'h_total': float(ep.hoe_sum[~sat].sum()),
                         'hoe_area': float(ep.hoe_sum.sum()), 'all_satisfied': float(sat.all()),
-                        'uav_battery_min': float(nxt[:, 2 + 2 * i].min()),
+                        'uav_battery_min': float(nxt[:, lay.uav_battery].min()),
                         'slots': float(ep.all_sat if ep.all_sat >= 0 else self.n_slots + 1)}]):
                     self._log_row(row)
         if len(self.episodes) > 64:  # episodes whose end never came (a world stopped)

@@ -31,6 +31,7 @@ from safetensors import safe_open, SafetensorError
 from safetensors.numpy import load_file
 
 from uav_wet.errors import UserError
+from uav_wet.sim.model import ObsLayout
 
 OBS_MODES = ('device_xy', 'paper')
 SPEED_MAPS = ('affine', 'relu', 'cartesian')
@@ -114,14 +115,15 @@ def features(obs: Any, device_xy: Any, config: ObsConfig, xp: Any = np) -> Any:
     """
     c = config
     i = c.n_devices
+    lay = ObsLayout(i)
     area = xp.asarray(c.area, dtype=xp.float32, device=obs.device)
-    xy = obs[..., 0:2]
+    xy = obs[..., lay.xy]
+    b_u = lay.uav_battery
     parts = [
         2.0 * xy / area - 1.0,
-        xp.log1p(xp.clip(obs[..., 2:2 + i], 0.0, None)) / math.log1p(c.n_slots),
-        obs[..., 2 + i:2 + 2 * i] / c.device_threshold - 1.0,
-        (obs[..., 2 + 2 * i:3 + 2 * i] - c.uav_battery_min)
-        / (c.uav_battery_max - c.uav_battery_min),
+        xp.log1p(xp.clip(obs[..., lay.hoe], 0.0, None)) / math.log1p(c.n_slots),
+        obs[..., lay.device_battery] / c.device_threshold - 1.0,
+        (obs[..., b_u:b_u + 1] - c.uav_battery_min) / (c.uav_battery_max - c.uav_battery_min),
     ]
     if c.mode == 'device_xy':
         rel = device_xy[..., None, :, :] - xy[..., :, None, :]  # (n, U, I, 2) m

@@ -21,6 +21,7 @@ import numpy as np
 
 from uav_wet.errors import UserError
 from uav_wet.marl.config import RESUMABLE
+from uav_wet.sim.model import ObsLayout
 
 if TYPE_CHECKING:
     from uav_wet.marl.buffer import Batch, ReplayBuffer
@@ -132,11 +133,11 @@ def shaping_potential(obs: np.ndarray, device_xy: np.ndarray, params: Any, k: fl
     paper's reward unchanged; the evaluation reward and statistics are never shaped.
     """
     s = params.scenario
-    n_dev, thr = (obs.shape[-1] - 3) // 2, params.energy.device_threshold
-    b = obs[:, 0, 2 + n_dev:2 + 2 * n_dev]  # (n, I) device batteries, the same for every UAV
+    lay, thr = ObsLayout.of(obs), params.energy.device_threshold
+    b = obs[:, 0, lay.device_battery]  # (n, I) device batteries, the same for every UAV
     unsat = b < thr
     deficit = np.clip(1.0 - b / thr, 0.0, 1.0).sum(axis=-1)[:, None]
-    d = np.linalg.norm(device_xy[:, None, :, :] - obs[:, :, None, 0:2], axis=-1)  # (n, U, I)
+    d = np.linalg.norm(device_xy[:, None, :, :] - obs[:, :, None, lay.xy], axis=-1)  # (n, U, I)
     d = np.where(unsat[:, None, :], d, np.inf).min(axis=-1)
     d = np.where(np.isfinite(d), d, 0.0)
     return -k * (unsat.sum(axis=-1)[:, None] + c * deficit + d / math.hypot(*s.area))
