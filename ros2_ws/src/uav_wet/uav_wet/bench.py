@@ -25,6 +25,7 @@ TARGETS = {
     'choice': 'uav_wet.marl.choice_bench:bench_choice_cli',
     'ros': 'uav_wet_ros.ros_bench:bench_ros',
     'distributed': 'uav_wet_ros.ros_bench:bench_distributed',
+    'sweep': 'uav_wet.sweep_bench:bench_sweep',
 }
 
 
@@ -119,6 +120,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help='batch sizes of the sim benchmark')
     p.add_argument('--loop-envs', type=int, default=16,
                    help='environments stepped one at a time in the loop baseline')
+    p.add_argument('--episodes', type=int, default=96,
+                   help='sweep: training episodes of each of the 4 trials')
     p.add_argument('--policy', default=None,
                    help='ros: the agents policy (a policy folder or baseline name; default an '
                         'untrained mlp actor of the paper size)')

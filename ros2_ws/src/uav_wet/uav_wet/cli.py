@@ -19,6 +19,7 @@ SUBCOMMANDS = {
     'train': 'uav_wet.marl.train',
     'plot': 'uav_wet.plot_cli',
     'bench': 'uav_wet.bench',
+    'sweep': 'uav_wet.sweep',
     'up': 'uav_wet_ros.up',
     'report': 'uav_wet.report',
 }

@@ -13,8 +13,10 @@ def add_arguments(p: Any) -> None:
     sub = p.add_subparsers(dest='what', required=True, metavar='WHAT')
     c = sub.add_parser('curves', help='Fig. 2 from `uav-wet train` run folders (grouped by '
                        'method, mean and 95 %% CI over the runs of each method)')
-    c.add_argument('runs', nargs='+', help='training run folders (LABEL=FOLDER groups under '
+    c.add_argument('runs', nargs='*', help='training run folders (LABEL=FOLDER groups under '
                    'LABEL instead of the method)')
+    c.add_argument('--sweep', default='', metavar='DIR',
+                   help='every trial of a uav-wet sweep folder, grouped as the sweep groups them')
     c.add_argument('--out', required=True, help='folder for the PNGs')
     c.add_argument('--window', type=int, default=20, help='moving-average window (rows)')
     c.add_argument('--x', default='episodes', choices=('episodes', 'time'),
@@ -35,7 +37,13 @@ def run(args: Any) -> int:
     if args.what == 'curves':
         if args.window < 1:
             raise UserError(f'--window must be >= 1, got {args.window}')
-        paths = plot_training_curves(args.runs, args.out, args.window, args.x)
+        runs = list(args.runs)
+        if args.sweep:
+            from uav_wet.sweep import sweep_runs
+            runs += [f'{group}={folder}' for group, folder in sweep_runs(args.sweep)]
+        if not runs:
+            raise UserError('plot curves: give run folders or --sweep DIR')
+        paths = plot_training_curves(runs, args.out, args.window, args.x)
     else:
         params = load_params(args.params)
         result = evaluate(params, args.policy, 1, args.seed, record=True)

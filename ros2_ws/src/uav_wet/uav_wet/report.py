@@ -48,11 +48,14 @@ def markdown_row(name: str, r: dict[str, float]) -> str:
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument('--params', required=True, help='scenario parameter file')
+    p.add_argument('--sweep', default='', metavar='DIR',
+                   help='the table of a uav-wet sweep folder instead: per group, mean +- 95 %% '
+                   "CI over seeds of each trial's best/ and of its training")
+    p.add_argument('--params', help='scenario parameter file')
     p.add_argument('--param', action='append', default=[], metavar='GROUP.KEY=VALUE',
                    help='change one parameter of the file, e.g. scenario.n_devices=6 '
                         '(repeatable)')
-    p.add_argument('--policy', action='append', required=True, metavar='NAME=PATH_OR_METHOD',
+    p.add_argument('--policy', action='append', default=[], metavar='NAME=PATH_OR_METHOD',
                    help='a policy folder or baseline, optionally named (repeatable)')
     p.add_argument('--episodes', type=int, default=100, help='evaluation episodes')
     p.add_argument('--seed', type=int, default=0, help='episode k starts from seed S + k')
@@ -60,8 +63,19 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from uav_wet.evaluate import evaluate
+    from uav_wet.errors import UserError
+    from uav_wet.evaluate import evaluate, write_json_atomic
     from uav_wet.params import load_params, override
+
+    if args.sweep:
+        from uav_wet.sweep_report import markdown, sweep_table
+        table = sweep_table(args.sweep, args.episodes, args.seed)
+        print(markdown(table))
+        if args.json:
+            write_json_atomic(args.json, table)
+        return 0
+    if not args.params or not args.policy:
+        raise UserError('--params and at least one --policy are required (or --sweep DIR)')
 
     params = override(load_params(args.params), args.param)
     rows, figures = [], {}
@@ -79,6 +93,5 @@ def run(args: argparse.Namespace) -> int:
     print('|---|' + '---:|' * (len(COLUMNS) - 1))
     print('\n'.join(rows))
     if args.json:
-        from uav_wet.evaluate import write_json_atomic
         write_json_atomic(args.json, figures)
     return 0

@@ -18,4 +18,20 @@ def ci95(values: np.ndarray, axis: int | None = None) -> Any:
     return float(half) if axis is None else half
 
 
-__all__ = ['ci95']
+# 97.5 % quantiles of Student's t by degrees of freedom (few seeds: the normal 1.96 is too short)
+T975 = {1: 12.706, 2: 4.303, 3: 3.182, 4: 2.776, 5: 2.571, 6: 2.447, 7: 2.365, 8: 2.306,
+        9: 2.262, 10: 2.228, 15: 2.131, 20: 2.086, 30: 2.042}
+
+
+def t_ci95(values: Any) -> tuple[float, float]:
+    """Mean and the half-width of its 95 % Student-t interval (over seeds; None values left
+    out; half-width 0 for one value, NaN mean for none)."""
+    v = np.array([x for x in values if x is not None], dtype=np.float64)
+    if v.size < 2:
+        return (float(v.mean()) if v.size else math.nan), 0.0
+    df = v.size - 1
+    t = T975.get(df) or T975[max(k for k in T975 if k <= df)] if df <= 30 else 1.96
+    return float(v.mean()), t * float(v.std(ddof=1)) / math.sqrt(v.size)
+
+
+__all__ = ['T975', 'ci95', 't_ci95']

@@ -93,6 +93,7 @@ class TrainingRun:
         self.log = log
         self.checkpoint_rows = checkpoint_rows
         self.collector_state: Callable[[], dict[str, Any]] = dict
+        self.on_row: Callable[[dict[str, Any]], None] | None = None  # after each progress row
         ckpt = self.out / CHECKPOINT
         if resume is True and not ckpt.exists():
             raise UserError(f'--resume: no checkpoint at {ckpt}')
@@ -242,6 +243,8 @@ class TrainingRun:
             self.stopped_by_time = limit and self.iteration < self.n_iter
             if not self.checkpoint_rows:
                 self.checkpoint()
+        if self.on_row is not None:
+            self.on_row(row)
         return row
 
     def _evaluate_into(self, row: dict[str, Any], train_s: float) -> None:

@@ -16,6 +16,7 @@ random generators included), progress rows, evaluation, ``best/`` and ``policy/`
 from __future__ import annotations
 
 import argparse
+from collections.abc import Callable
 import json
 from pathlib import Path
 import shlex
@@ -54,8 +55,11 @@ def episode_stats(info: dict[str, Any], n_slots: int) -> list[dict[str, float]]:
             for k in range(len(slots))]
 
 
-def train(args: Args, command: str | None = None) -> dict[str, Any]:
-    """Train per ``args``; returns a summary (iterations, updates, time, evaluations, paths)."""
+def train(args: Args, command: str | None = None,
+          on_row: Callable[[dict[str, Any]], None] | None = None) -> dict[str, Any]:
+    """Train per ``args``; returns a summary (iterations, updates, time, evaluations, paths).
+    ``on_row`` is called with each ``progress.csv`` row once it is written (``uav-wet sweep``
+    reports them to Ray Tune)."""
     from tqdm import tqdm
 
     from uav_wet.marl.imitation import collect_demonstrations, Dagger, run_dagger
@@ -64,6 +68,7 @@ def train(args: Args, command: str | None = None) -> dict[str, Any]:
 
     # -- set-up: the run (folder, learner, resume) and the collector's environments -------------
     run = TrainingRun(args, command, resume=args.resume)
+    run.on_row = on_row
     lr = run.lr
     s = lr.params.scenario
     env = VecEnv(lr.env_params, args.n_envs, seed=lr.env_seed, auto_reset=False)
