@@ -240,8 +240,9 @@ def run_trial(config: dict[str, Any]) -> None:
 
     config = config['trial']
     out = Path(config['out'])
-    args = args_with(config['recipe'] or None, **config['settings'], out=str(out),
-                     resume=(out / 'checkpoint.pt').exists(), progress=False)
+    args = args_with(config['recipe'] or None, **{
+        **config['settings'], 'out': str(out), 'resume': (out / 'checkpoint.pt').exists(),
+        'progress': False})
     summary = train(args, command=config['command'],
                     on_row=lambda row: tune.report({k: v for k, v in row.items()
                                                     if isinstance(v, (int, float))}))

@@ -48,7 +48,7 @@ def bench_sweep(args: argparse.Namespace) -> dict:
                                     '--method', m, '--seed', str(s), *sets,
                                     '--out', str(tmp / 'seq' / f'{m}_s{s}')])
         swept = _run([*py, 'sweep', '--params', params, '--methods', ','.join(METHODS),
-                      '--seeds', ','.join(map(str, SEEDS)), '--recipe', RECIPE, *sets,
+                      '--seeds', ','.join(map(str, SEEDS)), '--recipe', RECIPE, *sets[:2],
                       '--out', str(tmp / 'sweep')])
         stem = Path(params).stem
         same = all(_rows(tmp / 'seq' / f'{m}_s{s}' / 'progress.csv')
