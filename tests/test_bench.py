@@ -34,3 +34,22 @@ def test_bench_ros_rejects_an_unusable_policy_before_starting_nodes(tmp_path):
                         str(tmp_path / 'no_such_policy')], capture_output=True, text=True,
                        timeout=60)
     assert p.returncode == 2 and 'no_such_policy' in p.stderr and 'Traceback' not in p.stderr
+
+
+def test_cpu_per_slot_from_the_processes_own_counters():
+    """bench ros|distributed: cpu_ms_per_slot from /proc/<pid>/stat, summed and by process."""
+    import os
+    import time
+
+    from uav_wet_ros.ros_bench import cpu_per_slot, cpu_seconds
+
+    before = cpu_seconds(os.getpid())
+    t0 = time.process_time()
+    while time.process_time() - t0 < 0.3:  # burn 0.3 s of CPU
+        pass
+    assert cpu_seconds(os.getpid()) - before >= 0.25
+    assert cpu_seconds(2**22 + 7) is None  # above pid_max: no such process
+    total, by = cpu_per_slot({'world': 1.0, 'uav0': 2.0}, {'world': 1.5, 'uav0': 2.1}, 100)
+    assert total == 6.0 and by == {'world': 5.0, 'uav0': 1.0}
+    total, by = cpu_per_slot({'world': 1.0, 'uav0': None}, {'world': 1.5, 'uav0': 2.0}, 100)
+    assert total is None and by['uav0'] is None  # a process that was not there throughout

@@ -32,12 +32,46 @@ def _bench_actor(params, folder: Path) -> str:
     return str(folder)
 
 
+CPU_TICK_S = 1.0 / os.sysconf('SC_CLK_TCK')
+
+
+def cpu_seconds(pid: int) -> float | None:
+    """CPU time (user + system) a process has used so far, from its own counters
+    (/proc/<pid>/stat); None once it is gone."""
+    try:
+        fields = Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()
+    except OSError:
+        return None
+    return (int(fields[11]) + int(fields[12])) * CPU_TICK_S
+
+
+def cpu_sample(system: System) -> dict[str, float | None]:
+    return {name: cpu_seconds(p.pid) for name, p in system.procs.items()}
+
+
+def cpu_per_slot(a: dict[str, float | None], b: dict[str, float | None],
+                 slots: float) -> tuple[float | None, dict[str, float | None]]:
+    """CPU milliseconds per slot between two samples, summed over the processes and by
+    process (None where a process was not there for both)."""
+    if slots <= 0:
+        return None, {}
+    by = {k: (None if a.get(k) is None or b.get(k) is None else
+              round(1000.0 * (b[k] - a[k]) / slots, 3)) for k in a}
+    known = [v for v in by.values() if v is not None]
+    return (round(sum(known), 3) if len(known) == len(by) else None), by
+
+
 def _run_system(cmds: dict[str, list[str]], env: dict[str, str], log_dir: Path,
-                late: str | None = None) -> None:
+                late: str | None = None, world_stats: Path | None = None,
+                marks: tuple[int, int] = (1, 3)) -> dict:
     """Run until the world exits; ``late`` names an agent started only once every other agent
-    has logged that it is ready (a node joining a running system)."""
+    has logged that it is ready (a node joining a running system). With ``world_stats`` (the
+    world's stats file, rewritten after each episode) every process's CPU time is sampled when
+    the world has finished ``marks[0]`` and ``marks[1]`` episodes: the result holds the CPU ms
+    per slot in between (the start-up and the last episode's teardown left out)."""
     first = {k: v for k, v in cmds.items() if k != late}
     system = System(first, env, log_dir)
+    samples: dict[int, tuple[int, dict[str, float | None]]] = {}
     try:
         if late is not None:
             deadline = time.monotonic() + 120
@@ -49,12 +83,27 @@ def _run_system(cmds: dict[str, list[str]], env: dict[str, str], log_dir: Path,
             system.procs[late] = subprocess.Popen(
                 cmds[late], env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                 start_new_session=True)
+        while world_stats is not None and system.procs['world'].poll() is None \
+                and len(samples) < len(marks):
+            st = _read_json(world_stats)
+            done = st.get('episodes_done', 0)
+            if done in marks and done not in samples:
+                samples[done] = (st['slots_timed'], cpu_sample(system))
+            time.sleep(0.01)
         code = system.wait()
     finally:
         system.stop()
     if code != 0:
         log = (log_dir / 'world.log').read_text()[-2000:]
         raise UserError(f'the benchmark system failed (status {code}); world log:\n{log}')
+    if world_stats is None:
+        return {}
+    if len(samples) < len(marks):
+        raise UserError("the benchmark could not sample the processes' CPU time (the world "
+                        'ended its episodes too fast)')
+    (s0, a), (s1, b) = samples[marks[0]], samples[marks[1]]
+    total, by = cpu_per_slot(a, b, s1 - s0)
+    return {'cpu_ms_per_slot': total, 'cpu_ms_per_slot_by_process': by, 'cpu_slots': s1 - s0}
 
 
 def bench_ros(args: argparse.Namespace | None = None) -> dict:
@@ -69,7 +118,7 @@ def bench_ros(args: argparse.Namespace | None = None) -> dict:
 
     params_file = getattr(args, 'params', None) or str(REPO / 'params' / 'paper_train.yaml')
     seed = int(getattr(args, 'seed', 0) or 0)
-    episodes = 3
+    episodes = 4  # CPU sampled from the end of the first to the end of the third
     params = load_params(params_file)
     u = params.scenario.n_uavs
     requested = getattr(args, 'policy', None)
@@ -89,7 +138,8 @@ def bench_ros(args: argparse.Namespace | None = None) -> dict:
                                    experience=str(tmp / f'{name}.uwx'),
                                    stats_dir=str(tmp / name)))
 
-        _run_system(config('all', episodes), env, tmp / 'logs-all')
+        cpu = _run_system(config('all', episodes), env, tmp / 'logs-all',
+                          world_stats=tmp / 'all' / 'world.json')
         world = json.loads((tmp / 'all' / 'world.json').read_text())
         agents = [json.loads((tmp / 'all' / f'uav{k}.json').read_text()) for k in range(u)]
         _run_system(config('join', 1), env, tmp / 'logs-join', late=f'uav{u - 1}')
@@ -115,9 +165,10 @@ def bench_ros(args: argparse.Namespace | None = None) -> dict:
         'first_command_all_started_together_s': max(startup(a) for a in agents),
         'first_command_agent_joining_s': startup(joined),
         'in_process_slots_per_s': in_process,
+        **cpu,  # cpu_ms_per_slot, cpu_ms_per_slot_by_process (/proc counters), cpu_slots
         'machine_cpus': os.cpu_count(),
         'targets': {'slots_per_s': 100, 'slot_time_p99_ms': 20, 'actor_decision_ms': 1,
-                    'first_command_s': 3},
+                    'first_command_s': 3, 'cpu_ms_per_slot': 1.5},
     }
 
 
@@ -166,10 +217,13 @@ def bench_distributed(args: argparse.Namespace | None = None) -> dict:
                         raise UserError(f'the distributed system with {n} simulators did not '
                                         'start (logs: ' + str(tmp / 'logs') + ')')
                     time.sleep(0.5)
+                x_a, cpu_a = _fresh_sample(system, stats)
                 time.sleep(seconds + 1.5)
+                x_b, cpu_b = _fresh_sample(system, stats)
                 st = _read_json(stats)
             finally:
                 system.stop()
+        cpu_total, cpu_by = cpu_per_slot(cpu_a, cpu_b, x_b - x_a)
         samples = [s for s in st['samples'] if s[1] >= 1500]
         (t0, x0, u0), (t1, x1, u1) = samples[0], samples[-1]
         dt = t1 - t0
@@ -179,7 +233,8 @@ def bench_distributed(args: argparse.Namespace | None = None) -> dict:
                         'updates_per_s': round((u1 - u0) / dt, 2),
                         'owed_growth_per_s': round(((x1 - x0) / 8 * learner - (u1 - u0)) / dt,
                                                    2),
-                        'refused': st.get('refused')})
+                        'refused': st.get('refused'), 'cpu_ms_per_slot': cpu_total,
+                        'cpu_ms_per_slot_by_process': cpu_by})
     for r in results:
         base = next(b['slots_per_s'] for b in results
                     if b['learner'] == r['learner'] and b['sims'] == 1)
@@ -187,6 +242,19 @@ def bench_distributed(args: argparse.Namespace | None = None) -> dict:
     return {'benchmark': 'distributed', 'params': params_file, 'mode': 'lockstep',
             'network': '128 x 3', 'updates_per_transition': 1 / 8, 'results': results,
             'machine_cpus': os.cpu_count(), 'targets': {'speedup_2_sims': 1.6}}
+
+
+def _fresh_sample(system: System, stats: Path) -> tuple[int, dict[str, float | None]]:
+    """The controller's transition count the moment it rewrites its 1 Hz stats file, and every
+    process's CPU time at that moment."""
+    before = _read_json(stats).get('transitions')
+    deadline = time.monotonic() + 5
+    while time.monotonic() < deadline:
+        now = _read_json(stats).get('transitions')
+        if now is not None and now != before:
+            return now, cpu_sample(system)
+        time.sleep(0.005)
+    raise UserError('the training controller stopped writing its statistics')
 
 
 def _read_json(path: Path) -> dict:
