@@ -23,20 +23,11 @@ import numpy as np
 from uav_wet.errors import UserError
 from uav_wet.evaluate import episode_record, evaluate, format_summary, write_json_atomic
 from uav_wet.params import load_params
+from uav_wet.paths import REPO
 from uav_wet.report import COLUMNS, markdown_row, summarise
 
 DEFAULT_PARAMS = Path('params') / 'paper_test.yaml'
 SHIPPED = Path('policies') / 'paper_test'
-
-
-def repo_root(start: Path | None = None) -> Path:
-    """The repository root: the first folder above this package (or ``start``) that holds
-    ``params/paper_test.yaml``; the working directory if there is none."""
-    here = (start or Path(__file__)).resolve()
-    for folder in [here, *here.parents]:
-        if (folder / DEFAULT_PARAMS).is_file():
-            return folder
-    return Path.cwd()
 
 
 def table(result: dict, n_devices: int) -> str:
@@ -87,9 +78,9 @@ def main(argv: list[str] | None = None) -> int:
                         help='skip the ROS 2 part (shipped actor over world/agent/controller)')
     args = parser.parse_args(argv)
     try:
-        params_path = Path(args.params) if args.params else repo_root() / DEFAULT_PARAMS
+        params_path = Path(args.params) if args.params else REPO / DEFAULT_PARAMS
         params = load_params(params_path)
-        policy = args.policy or str(repo_root() / SHIPPED)
+        policy = args.policy or str(REPO / SHIPPED)
         result = evaluate(params, policy, args.episodes, args.seed, record=True)
         rows = [markdown_row(name, summarise(evaluate(params, spec, args.episodes, args.seed),
                                              params.scenario.n_slots))
@@ -121,7 +112,7 @@ def main(argv: list[str] | None = None) -> int:
 
 def ros_part(params, params_path: Path, seed: int, out: Path) -> int:
     """Part 2 of the demo: the shipped actor deployed over ROS 2, checked against in-process."""
-    policy = repo_root() / SHIPPED
+    policy = REPO / SHIPPED
     print(f'\nROS 2: world_sim + {params.scenario.n_uavs} uav_agent processes ({policy}) + '
           f'central_controller, lockstep, seed {seed}')
     print('  (how it was trained, and how it compares: policies/paper_test/README.md)')
