@@ -166,11 +166,9 @@ def test_sweep_interrupted_resumes_and_reports(tmp_path):
     method, seed = resumed.split('_')[2], int(resumed[-1])
     train(args_with('smoke', params=TEST, method=method, seed=seed, episodes=8,
                     checkpoint_every=1, out=str(tmp_path / 'plain'), progress=False))
-    plain = _rows(tmp_path / 'plain' / 'progress.csv')
-    swept = _rows(out / resumed / 'progress.csv')
-    timing = {k for k in plain[0] if 'time' in k or k.endswith('_per_s')}
-    assert [{k: v for k, v in r.items() if k not in timing} for r in swept] == \
-        [{k: v for k, v in r.items() if k not in timing} for r in plain]
+    from uav_wet.sweep_bench import comparable_rows
+    plain = comparable_rows(tmp_path / 'plain' / 'progress.csv')
+    assert len(plain) == 4 and comparable_rows(out / resumed / 'progress.csv') == plain
 
     report = subprocess.run([sys.executable, '-m', 'uav_wet.cli', 'report', '--sweep', str(out),
                              '--episodes', '3'], capture_output=True, text=True, timeout=300)

@@ -46,6 +46,7 @@ TRIAL_FILE = 'trial.json'  # in a trial's run folder once it has finished
 KEYS = ('description', 'params', 'methods', 'seeds', 'recipe', 'set', 'grid', 'variants',
         'early_stop')
 EARLY_STOP_KEYS = ('metric', 'mode', 'grace', 'max_t', 'reduction_factor')
+OWNED = ('params', 'method', 'seed', 'out', 'resume')  # settings the sweep gives each trial
 
 
 def seed_list(value: Any, where: str) -> list[int]:
@@ -123,7 +124,7 @@ class Sweep:
         grid = raw.get('grid') or {}
         if not isinstance(sets, dict) or not isinstance(grid, dict):
             raise UserError(f'{where}: set and grid are mappings of uav-wet train settings')
-        for k in ('params', 'method', 'seed', 'out', 'resume', 'recipe'):
+        for k in (*OWNED, 'recipe'):
             if k in sets or k in grid:
                 raise UserError(f'{where}: {k} is set by the sweep itself, not in set/grid')
         sw.set = {k: convert(k, v, f'{where}: set.{k}') for k, v in sets.items()}
@@ -138,7 +139,7 @@ class Sweep:
         for name, vs in variants.items():
             vs = dict(vs or {})
             recipe = str(vs.pop('recipe', '') or '')
-            for k in ('params', 'method', 'seed', 'out', 'resume'):
+            for k in OWNED:
                 if k in vs:
                     raise UserError(f'{where}: {k} is set by the sweep itself, not in variants')
             sw.variants[str(name)] = {**({'recipe': recipe} if recipe else {}),

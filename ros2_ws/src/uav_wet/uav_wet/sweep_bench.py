@@ -19,8 +19,10 @@ from uav_wet.errors import UserError
 METHODS, SEEDS, RECIPE = ('magrl', 'magrl-g'), (0, 1), 'choice_rl'
 
 
-def _rows(path: Path) -> list[dict[str, str]]:
-    with path.open(newline='') as f:
+def comparable_rows(path: Path) -> list[dict[str, str]]:
+    """The rows of a progress.csv without the columns that measure time (they differ between
+    two runs that compute the same)."""
+    with Path(path).open(newline='') as f:
         return [{k: v for k, v in r.items() if 'time' not in k and not k.endswith('_per_s')}
                 for r in csv.DictReader(f)]
 
@@ -51,8 +53,8 @@ def bench_sweep(args: argparse.Namespace) -> dict:
                       '--seeds', ','.join(map(str, SEEDS)), '--recipe', RECIPE, *sets[:2],
                       '--out', str(tmp / 'sweep')])
         stem = Path(params).stem
-        same = all(_rows(tmp / 'seq' / f'{m}_s{s}' / 'progress.csv')
-                   == _rows(tmp / 'sweep' / f'{stem}_{m}_s{s}' / 'progress.csv')
+        same = all(comparable_rows(tmp / 'seq' / f'{m}_s{s}' / 'progress.csv')
+                   == comparable_rows(tmp / 'sweep' / f'{stem}_{m}_s{s}' / 'progress.csv')
                    for m in METHODS for s in SEEDS)
     return {'benchmark': 'sweep', 'params': params, 'recipe': RECIPE, 'methods': METHODS,
             'seeds': SEEDS, 'episodes_per_trial': episodes, 'trials': len(METHODS) * len(SEEDS),

@@ -6,7 +6,6 @@ import argparse
 import json
 import os
 from pathlib import Path
-import subprocess
 import tempfile
 import time
 
@@ -80,9 +79,7 @@ def _run_system(cmds: dict[str, list[str]], env: dict[str, str], log_dir: Path,
                 if time.monotonic() > deadline or system.procs['world'].poll() is not None:
                     raise UserError('the benchmark agents did not start')
                 time.sleep(0.1)
-            system.procs[late] = subprocess.Popen(
-                cmds[late], env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                start_new_session=True)
+            system.start(late, cmds[late], env, log_dir)
         while world_stats is not None and system.procs['world'].poll() is None \
                 and len(samples) < len(marks):
             st = _read_json(world_stats)

@@ -74,12 +74,12 @@ class WorldSim(Node):
         self.mode = d('mode', 'lockstep', 'lockstep or realtime', constraints='lockstep or '
                       'realtime', check=lambda v: None if v in MODES else
                       f'allowed: {", ".join(MODES)}')
-        self.slot_timeout = d('slot_timeout', 1.0, 'lockstep: s to wait for commands (live)',
-                              constraints='> 0 s',
-                              check=self._timing_check('slot_timeout', 'lockstep', 's'),
-                              apply=self._set_slot_timeout)
-        self.startup_timeout = d('startup_timeout', 30.0, 's the first slot waits for all UAVs',
-                                 constraints='> 0 s', check=prm.positive('s'))
+        slot_timeout = d('slot_timeout', 1.0, 'lockstep: s to wait for commands (live)',
+                         constraints='> 0 s',
+                         check=self._timing_check('slot_timeout', 'lockstep', 's'),
+                         apply=self._set_slot_timeout)
+        startup_timeout = d('startup_timeout', 30.0, 's the first slot waits for all UAVs',
+                            constraints='> 0 s', check=prm.positive('s'))
         self.rate = d('rate', 10.0, 'realtime: slots per second (live)', constraints='> 0',
                       check=self._timing_check('rate', 'realtime', 'slots/s'),
                       apply=self._set_rate)
@@ -151,8 +151,7 @@ class WorldSim(Node):
                                   lambda text: self.get_logger().warning(text),
                                   self.log_every_s)
         self.faults = self.inbox.faults
-        self.gate = SlotGate(self.mode, self.startup_timeout, self.slot_timeout,
-                             self.wait_for_controller)
+        self.gate = SlotGate(self.mode, startup_timeout, slot_timeout, self.wait_for_controller)
         self.episodes_done = 0
         self.started_wall = time.perf_counter()
         self.episode = 0
@@ -160,7 +159,7 @@ class WorldSim(Node):
         self.t: int | None = None
         self.kick = self.create_guard_condition(self._maybe_advance)
         if self.mode == 'lockstep':
-            self.deadline = self.create_timer(self.startup_timeout, self._on_deadline,
+            self.deadline = self.create_timer(startup_timeout, self._on_deadline,
                                               clock=self.wall)
             # The controller's arrival is a graph event, not a message: poll for it.
             self.poll = self.create_timer(0.05, self._maybe_advance, clock=self.wall)
@@ -187,11 +186,11 @@ class WorldSim(Node):
         return check
 
     def _set_slot_timeout(self, value: float) -> None:
-        self.slot_timeout = self.gate.slot_timeout = float(value)
+        self.gate.slot_timeout = float(value)
         if not self.gate.startup:  # the first slot waits startup_timeout
-            self.deadline.timer_period_ns = int(self.slot_timeout * 1e9)
+            self.deadline.timer_period_ns = int(self.gate.slot_timeout * 1e9)
             self.deadline.reset()
-        self.get_logger().info(f'slot_timeout is now {self.slot_timeout:g} s')
+        self.get_logger().info(f'slot_timeout is now {self.gate.slot_timeout:g} s')
 
     def _set_rate(self, value: float) -> None:
         self.rate = float(value)
@@ -293,7 +292,7 @@ class WorldSim(Node):
         if first:
             if self.poll is not None:
                 self.poll.cancel()
-                self.deadline.timer_period_ns = int(self.slot_timeout * 1e9)
+                self.deadline.timer_period_ns = int(self.gate.slot_timeout * 1e9)
             if self.wait_for_controller and not self._controller():
                 self.get_logger().warning(f'no controller after {wait:.1f} s; going on without')
         self.state, res = self.model.step(self.state, action[None])

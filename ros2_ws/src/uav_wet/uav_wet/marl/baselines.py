@@ -38,11 +38,6 @@ def _check_shapes(obs: np.ndarray, device_xy: np.ndarray, n_uavs: int) -> int:
     return n
 
 
-def team_state(obs: np.ndarray, device_xy: np.ndarray, t: np.ndarray) -> State:
-    """The simulator state that the team's inputs describe (:class:`ObsLayout`)."""
-    return ObsLayout.of(obs).state(obs, device_xy, t)
-
-
 class RandomPolicy:
     """Uniform actions over the action box: speed in [0, V_max], heading in [-pi, pi),
     wet_raw in [-1, 1) (so WET is on half of the time). Seeded; ``reset`` restarts the stream,
@@ -303,7 +298,7 @@ class GreedyPolicy:
         p = self.params
         s, e = p.scenario, p.energy
         n = _check_shapes(obs, device_xy, self.n_uavs)
-        state = team_state(obs, device_xy, t)
+        state = ObsLayout.of(obs).state(obs, device_xy, t)
         if self.target is None or self.target.shape[0] != n:
             self.reset(n)
         # An environment at t = 0 starts a new episode (auto-reset): forget its memory.

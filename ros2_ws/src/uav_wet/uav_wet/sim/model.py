@@ -135,6 +135,7 @@ class Model:
         self.dtype = np.dtype(dtype)
         self.curve = ph.HarvesterCurve(params.harvester)
         self.expected_energy = params.expected_energy
+        self.layout = ObsLayout(params.scenario.n_devices)
 
     @property
     def n_uavs(self) -> int:
@@ -163,7 +164,7 @@ class Model:
 
     def observation(self, state: State) -> np.ndarray:
         """Local states s_u = [x_u, y_u, H_1..H_I, B_1..B_I, B_u], (n, U, 2I+3), raw units."""
-        return ObsLayout(self.n_devices).build(state.uav_xy, state.hoe, state.device_battery,
+        return self.layout.build(state.uav_xy, state.hoe, state.device_battery,
                                                state.uav_battery, self.dtype)
 
     def similarity(self, state: State) -> np.ndarray:
