@@ -16,7 +16,7 @@ VENV_STAMP := .venv/.stamp-$(ROS_DISTRO)
 COLCON_STAMP := ros2_ws/install/.stamp-$(ROS_DISTRO)
 ROS_SRC := $(shell find ros2_ws/src -name '*.py' -o -name 'package.xml' -o -name 'setup.cfg')
 
-.PHONY: venv demo test test-ros lint bench clean ros2cli
+.PHONY: venv demo test test-ros lint bench clean ros2cli browser
 
 venv: $(VENV_STAMP) $(COLCON_STAMP)
 
@@ -66,3 +66,11 @@ bench: venv
 
 clean:
 	rm -rf .venv .ros2cli ros2_ws/build ros2_ws/install ros2_ws/log demo_out
+
+# Debian's Chromium for the browser tests of the live view (playwright drives it; it downloads no
+# browser). Without it those tests skip and say why. Needs root (or sudo) and Debian's packages.
+browser:
+	@if [ -x /usr/bin/chromium ]; then echo "chromium: $$(/usr/bin/chromium --version 2>/dev/null)"; else \
+	    SUDO=$$([ "$$(id -u)" = 0 ] || echo sudo); \
+	    $$SUDO apt-get install -y -qq --no-install-recommends chromium >/dev/null 2>&1 || \
+	    ($$SUDO apt-get update -qq && $$SUDO apt-get install -y -qq --no-install-recommends chromium); fi

@@ -307,19 +307,33 @@ def test_launch_files_and_up_start_the_same_graph(tmp_path):
     assert _by_node(got['launch']) == _by_node(got['up'])
     assert sorted(_by_node(got['launch'])) == ['/uav0/uav_agent', '/world_sim']
 
+    # the observers: record:=DIR and view:=true as --bag DIR --view
+    bag = str(tmp_path / 'bag')
+    got = _launch_and_up('system.launch.py', {'params_file': TEST, 'policy': 'greedy',
+                                              'experience_path': '', 'record': bag,
+                                              'view': 'true', 'view_port': '9001'},
+                         {'params_file': TEST, 'policy': 'greedy', 'experience': '',
+                          'bag': bag, 'view': True, 'view_port': 9001})
+    launch = _by_node(got['launch'])
+    assert launch == _by_node(got['up'])
+    assert launch['/recorder']['parameters']['bag_path'] == bag
+    assert launch['/world_sim']['parameters']['wait_for_recorder'] is True
+    assert (launch['/viz']['parameters']['port'], launch['/viz']['parameters']['page_port']) \
+        == (9001, 8766)
+
     # training: 2 simulators; the run's seed as a train_params_file for the launch file
     train_file = tmp_path / 'train.yaml'
     train_file.write_text('/**:\n  ros__parameters:\n    train.seed: 3\n')
     out = str(tmp_path / 'run')
     got = _launch_and_up('train.launch.py',
                          {'params_file': TEST, 'sims': '2', 'seed': '3', 'out': out,
-                          'train_params_file': str(train_file)},
+                          'train_params_file': str(train_file), 'view': 'true'},
                          {'params_file': TEST, 'policy': '', 'train': True, 'sims': 2,
-                          'seed': 3, 'out': out})
+                          'seed': 3, 'out': out, 'view': True})
     launch, up = _by_node(got['launch']), _by_node(got['up'])
     assert sorted(launch) == ['/central_controller', '/sim0/uav0/uav_agent',
-                              '/sim0/uav1/uav_agent', '/sim0/world_sim', '/sim1/uav0/uav_agent',
-                              '/sim1/uav1/uav_agent', '/sim1/world_sim']
+                              '/sim0/uav1/uav_agent', '/sim0/viz', '/sim0/world_sim',
+                              '/sim1/uav0/uav_agent', '/sim1/uav1/uav_agent', '/sim1/world_sim']
     assert launch == up
     assert launch['/sim1/world_sim']['parameters']['seed'] == 20_000_003
     assert launch['/sim1/uav0/uav_agent']['parameters']['seed'] == 3001

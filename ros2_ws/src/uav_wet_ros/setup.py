@@ -7,7 +7,8 @@ setup(
     name=package_name,
     version='0.1.0',
     packages=find_packages(exclude=['test']),
-    package_data={package_name: ['fastdds_profiles.xml']},
+    package_data={package_name: ['fastdds_profiles.xml', 'web/view.html',
+                                 'web/foxglove_layout.json']},
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
@@ -22,5 +23,7 @@ setup(
         'world_sim = uav_wet_ros.world_sim:main',
         'uav_agent = uav_wet_ros.uav_agent:main',
         'central_controller = uav_wet_ros.central_controller:main',
+        'recorder = uav_wet_ros.recorder:main',
+        'viz = uav_wet_ros.viz:main',
     ]},
 )

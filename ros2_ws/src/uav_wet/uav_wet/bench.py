@@ -25,6 +25,7 @@ TARGETS = {
     'choice': 'uav_wet.marl.choice_bench:bench_choice_cli',
     'ros': 'uav_wet_ros.ros_bench:bench_ros',
     'distributed': 'uav_wet_ros.ros_bench:bench_distributed',
+    'record': 'uav_wet_ros.record_bench:bench_record',
     'sweep': 'uav_wet.sweep_bench:bench_sweep',
 }
 

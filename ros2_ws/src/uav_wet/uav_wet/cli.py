@@ -20,6 +20,7 @@ SUBCOMMANDS = {
     'plot': 'uav_wet.plot_cli',
     'bench': 'uav_wet.bench',
     'sweep': 'uav_wet.sweep',
+    'bag': 'uav_wet.bag_cli',
     'up': 'uav_wet_ros.up',
     'report': 'uav_wet.report',
 }

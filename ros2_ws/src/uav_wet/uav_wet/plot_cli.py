@@ -6,7 +6,8 @@ from typing import Any
 
 from uav_wet.errors import UserError
 
-HELP = 'PNG plots: training curves of runs (Fig. 2) or one evaluated episode (Figs. 3-5).'
+HELP = ('PNG plots: training curves of runs (Fig. 2) or one evaluated episode (Figs. 3-5, '
+        'optionally an animated GIF).')
 
 
 def add_arguments(p: Any) -> None:
@@ -22,11 +23,18 @@ def add_arguments(p: Any) -> None:
     c.add_argument('--x', default='episodes', choices=('episodes', 'time'),
                    help='x axis: training episodes (as the paper) or training time, which also '
                         'shows the evaluations of the imitation rounds')
-    e = sub.add_parser('episode', help='Figs. 3-5 of one episode of a policy')
-    e.add_argument('--params', required=True, help='scenario parameter file')
-    e.add_argument('--policy', required=True, help='policy folder or baseline name')
+    e = sub.add_parser('episode', help='Figs. 3-5 of one episode of a policy, or of a '
+                       'recorded one (--bag)')
+    e.add_argument('--params', default='', help='scenario parameter file (with --bag: only if '
+                   'the bag lacks world/params)')
+    e.add_argument('--policy', default='', help='policy folder or baseline name')
     e.add_argument('--seed', type=int, default=0, help='episode seed (as uav-wet evaluate)')
     e.add_argument('--out', required=True, help='folder for the PNGs')
+    e.add_argument('--gif', default='', metavar='OUT.gif',
+                   help='also write the episode as an animated GIF (one frame per slot)')
+    e.add_argument('--fps', type=int, default=10, help='frames per second of --gif (>= 1)')
+    from uav_wet.bag_cli import add_episode_arguments
+    add_episode_arguments(e, bag_flag=True)
 
 
 def run(args: Any) -> int:
@@ -45,9 +53,25 @@ def run(args: Any) -> int:
             raise UserError('plot curves: give run folders or --sweep DIR')
         paths = plot_training_curves(runs, args.out, args.window, args.x)
     else:
-        params = load_params(args.params)
-        result = evaluate(params, args.policy, 1, args.seed, record=True)
-        paths = plot_episode(params, episode_record(result['record'], 0), args.out)
+        if args.fps < 1:
+            raise UserError(f'--fps must be >= 1, got {args.fps}')
+        if args.bag:
+            from uav_wet.bag_cli import recorded_episode
+            if args.policy:
+                raise UserError('plot episode: --bag plots a recorded episode; --policy is '
+                                'for evaluating one (give one of them)')
+            params, record = recorded_episode(args, args.params)
+        else:
+            if not args.params or not args.policy:
+                raise UserError('plot episode: --params and --policy are required (or --bag DIR '
+                                'for a recorded episode)')
+            params = load_params(args.params)
+            result = evaluate(params, args.policy, 1, args.seed, record=True)
+            record = episode_record(result['record'], 0)
+        paths = plot_episode(params, record, args.out)
+        if args.gif:
+            from uav_wet.animation import animate_episode
+            paths.append(animate_episode(params, record, args.gif, args.fps))
     for path in paths:
         print(path)
     return 0

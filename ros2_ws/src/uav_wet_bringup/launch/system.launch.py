@@ -25,7 +25,8 @@ def nodes(context):
         record_path=arg('record_path'),
         exit_after_episode=graph.launch_bool(arg('exit_after_episode'), 'exit_after_episode'),
         episodes=graph.launch_int(arg('episodes'), 'episodes'),
-        experience_path=arg('experience_path'), stats_dir=arg('stats_dir')))
+        experience_path=arg('experience_path'), stats_dir=arg('stats_dir'),
+        **graph.observer_launch_values(arg)))
 
 
 def generate_launch_description():
@@ -50,5 +51,6 @@ def generate_launch_description():
                               'controller)'),
         DeclareLaunchArgument('stats_dir', default_value='',
                               description='write per-node statistics (JSON) here'),
+        *graph.observer_launch_arguments(),
         OpaqueFunction(function=nodes),
     ])

@@ -31,7 +31,7 @@ def nodes(context):
         n_uavs=graph.launch_int(arg('n_uavs'), 'n_uavs'),
         seed=graph.launch_int(arg('seed'), 'seed'), out=arg('out'),
         stats_dir=arg('stats_dir'), world_files=files('world_params_file'),
-        train_files=files('train_params_file')))
+        train_files=files('train_params_file'), **graph.observer_launch_values(arg)))
 
 
 def generate_launch_description():
@@ -49,5 +49,6 @@ def generate_launch_description():
                               description="YAML with the controller's train.* parameters"),
         DeclareLaunchArgument('world_params_file', default_value='',
                               description="YAML with the worlds' reward.* overrides"),
+        *graph.observer_launch_arguments(),
         OpaqueFunction(function=nodes),
     ])

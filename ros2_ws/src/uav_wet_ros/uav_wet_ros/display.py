@@ -57,28 +57,39 @@ class MarkerBuilder:
         self.discs = [_marker('charging', k, Marker.CYLINDER, 0.05, (d, d, 0.1), DISC)
                       for k in range(s.n_uavs)]
         self.array = MarkerArray(markers=[*self.devices, *self.uavs, *self.discs])
+        self._last: dict = {}  # what each marker holds now
 
     def build(self, stamp, uav_xy: np.ndarray, device_xy: np.ndarray, device_battery: np.ndarray,
               hoe: np.ndarray, wet: np.ndarray | None) -> MarkerArray:
         """``uav_xy`` (U, 2), ``device_xy`` (I, 2), ``device_battery`` (I,), ``hoe`` (I,),
-        ``wet`` (U,) of the last slot (``None`` before the first)."""
+        ``wet`` (U,) of the last slot (``None`` before the first). Only what changed since the
+        last call is written into the messages (each field set costs a type check)."""
         thr = self.params.energy.device_threshold
-        for i, m in enumerate(self.devices):
+        for m in self.array.markers:
             m.header.stamp = stamp
-            m.pose.position.x, m.pose.position.y = float(device_xy[i, 0]), float(device_xy[i, 1])
+        for i, m in enumerate(self.devices):
+            xy = (float(device_xy[i, 0]), float(device_xy[i, 1]))
+            if self._last.get(('d', i)) != xy:
+                self._last[('d', i)] = xy
+                m.pose.position.x, m.pose.position.y = xy
             if device_battery[i] >= thr:
                 rgba = SATISFIED
             else:
                 f = float(np.clip(hoe[i] / HOE_RED, 0.0, 1.0))
                 rgba = (1.0, 0.9 * (1.0 - f), 0.0, 1.0)
-            m.color.r, m.color.g, m.color.b, m.color.a = rgba
+            if self._last.get(('c', i)) != rgba:
+                self._last[('c', i)] = rgba
+                m.color.r, m.color.g, m.color.b, m.color.a = rgba
         for k, (uav, disc) in enumerate(zip(self.uavs, self.discs)):
             x, y = float(uav_xy[k, 0]), float(uav_xy[k, 1])
-            for m in (uav, disc):
-                m.header.stamp = stamp
-                m.pose.position.x, m.pose.position.y = x, y
+            if self._last.get(('u', k)) != (x, y):
+                self._last[('u', k)] = (x, y)
+                for m in (uav, disc):
+                    m.pose.position.x, m.pose.position.y = x, y
             on = wet is not None and wet[k] > 0 and self.radius > 0
-            disc.action = Marker.ADD if on else Marker.DELETE
+            action = Marker.ADD if on else Marker.DELETE
+            if disc.action != action:
+                disc.action = action
         return self.array
 
 

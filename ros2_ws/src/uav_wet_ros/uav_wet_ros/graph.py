@@ -17,6 +17,8 @@ from uav_wet.errors import UserError
 
 PACKAGE = 'uav_wet_ros'
 WORLD, AGENT, CONTROLLER = 'world_sim', 'uav_agent', 'central_controller'  # executable = node name
+RECORDER, VIEW = 'recorder', 'viz'  # the observers: a rosbag2 recorder, the live view
+VIEW_PORT, PAGE_PORT = 8765, 8766  # the live view's Foxglove WebSocket and its browser page
 
 
 @dataclass(frozen=True)
@@ -55,11 +57,13 @@ def scenario_uavs(params_file: str) -> int:
 def system_nodes(params_file: str, policy: str, *, n_agents: int | None = None, seed: int = 0,
                  mode: str = 'lockstep', record_path: str = '', exit_after_episode: bool = False,
                  episodes: int = 1, experience_path: str = 'experience.uwx',
-                 stats_dir: str = '', world_parameters: dict[str, Any] | None = None
-                 ) -> list[NodeSpec]:
+                 stats_dir: str = '', world_parameters: dict[str, Any] | None = None,
+                 bag: str = '', view: bool = False, view_port: int = VIEW_PORT,
+                 page_port: int = PAGE_PORT) -> list[NodeSpec]:
     """Evaluation: ``world_sim`` in the root namespace, one ``uav_agent`` per UAV in /uav<k>
     (``n_agents``, default scenario.n_uavs; fewer leave the others hovering with WET off), and
-    the ``central_controller`` recording experience unless ``experience_path`` is ''."""
+    the ``central_controller`` recording experience unless ``experience_path`` is ''; the
+    observers of :func:`observer_nodes` (``bag``, ``view``) in front."""
     u = scenario_uavs(params_file)
     n = u if n_agents is None else n_agents
     if not 1 <= n <= u:
@@ -71,8 +75,12 @@ def system_nodes(params_file: str, policy: str, *, n_agents: int | None = None, 
              'wait_for_controller': bool(experience_path)}
     if stats_dir:
         world['stats_path'] = str(Path(stats_dir) / 'world.json')
+    if bag:
+        world['wait_for_recorder'] = True
     world.update(world_parameters or {})
-    out = [NodeSpec('world', WORLD, '', files, world, ends_system=True)]
+    out = observer_nodes(params_file, bag=bag, view=view, view_port=view_port,
+                         page_port=page_port)
+    out.append(NodeSpec('world', WORLD, '', files, world, ends_system=True))
     for k in range(n):
         agent = {'policy': policy, 'seed': seed}
         if stats_dir:
@@ -89,25 +97,31 @@ def training_nodes(params_file: str, *, sims: int = 1, n_uavs: int | None = None
                    world_files: tuple[str, ...] = (),
                    world_parameters: dict[str, Any] | None = None,
                    train_files: tuple[str, ...] = (),
-                   controller_parameters: dict[str, Any] | None = None) -> list[NodeSpec]:
+                   controller_parameters: dict[str, Any] | None = None, bag: str = '',
+                   view: bool = False, view_port: int = VIEW_PORT,
+                   page_port: int = PAGE_PORT) -> list[NodeSpec]:
     """Distributed training: ``sims`` lockstep worlds in /sim<j>, their exploring agents in
     /sim<j>/uav<k> (``n_uavs``, default scenario.n_uavs: every UAV needs its agent here), and
     one training controller that ends the system. ``world_files``/``world_parameters`` carry
     the worlds' training-reward overrides (``reward.*``), ``train_files`` and
     ``controller_parameters`` the controller's ``train.*`` settings (see
-    :mod:`uav_wet_ros.central_controller`)."""
+    :mod:`uav_wet_ros.central_controller`); the observers (``bag``: every simulator's topics,
+    ``view``: simulator /sim0) in front."""
     if sims < 1:
         raise UserError(f'--sims {sims} is not allowed: at least 1 simulator')
     u = scenario_uavs(params_file)
     if n_uavs is not None and n_uavs != u:
         raise UserError(f'n_uavs {n_uavs} is not allowed: training needs an agent for each of '
                         f"the scenario's {u} UAVs")
-    nodes = []
+    nodes = observer_nodes(params_file, bag=bag, view=view, view_namespace='sim0',
+                           view_port=view_port, page_port=page_port)
     for j in range(sims):
         world = {'seed': world_seed(j, seed), 'mode': 'lockstep', 'wait_for_controller': True,
                  'markers': False}
         if stats_dir:
             world['stats_path'] = str(Path(stats_dir) / f'world{j}.json')
+        if bag:
+            world['wait_for_recorder'] = True
         world.update(world_parameters or {})
         nodes.append(NodeSpec(f'world{j}', WORLD, f'sim{j}', (params_file, *world_files), world))
         for k in range(u):
@@ -124,6 +138,22 @@ def training_nodes(params_file: str, *, sims: int = 1, n_uavs: int | None = None
     nodes.append(NodeSpec('controller', CONTROLLER, '', (params_file, *train_files), ctrl,
                           ends_system=True))
     return nodes
+
+
+def observer_nodes(params_file: str, *, bag: str = '', view: bool = False,
+                   view_namespace: str = '', view_port: int = VIEW_PORT,
+                   page_port: int = PAGE_PORT) -> list[NodeSpec]:
+    """The nodes that only watch: the ``recorder`` (a rosbag2 directory ``bag`` of every topic,
+    root namespace) and the live view ``viz`` (Foxglove WebSocket on 127.0.0.1:``view_port``,
+    the browser page on ``page_port``) of the simulator in ``view_namespace``. They start
+    before the world, so that they match its topics from its first message."""
+    out = []
+    if bag:
+        out.append(NodeSpec('recorder', RECORDER, '', (), {'bag_path': bag}))
+    if view:
+        out.append(NodeSpec('viz', VIEW, view_namespace, (params_file,),
+                            {'port': view_port, 'page_port': page_port}))
+    return out
 
 
 # -- parameter values on a command line --------------------------------------------------------
@@ -202,3 +232,27 @@ def launch_nodes(specs: list[NodeSpec]) -> list:
                  parameters=[*s.params_files, *([s.parameters] if s.parameters else [])],
                  on_exit=Shutdown(reason=f'{s.key} exited') if s.ends_system else None)
             for s in specs]
+
+
+def observer_launch_arguments() -> list:
+    """The launch arguments of the observers (both launch files)."""
+    from launch.actions import DeclareLaunchArgument
+    return [
+        DeclareLaunchArgument('record', default_value='',
+                              description='record every topic to this rosbag2 directory (MCAP; '
+                              "it must not exist); '': no recorder"),
+        DeclareLaunchArgument('view', default_value='false',
+                              description='the live view: Foxglove WebSocket and browser page'),
+        DeclareLaunchArgument('view_port', default_value=str(VIEW_PORT),
+                              description='the Foxglove WebSocket port on 127.0.0.1'),
+        DeclareLaunchArgument('page_port', default_value=str(PAGE_PORT),
+                              description='the browser page port on 127.0.0.1'),
+    ]
+
+
+def observer_launch_values(arg) -> dict[str, Any]:
+    """The observer keywords of :func:`system_nodes`/:func:`training_nodes` from the launch
+    arguments (``arg(name)`` gives a launch argument's text)."""
+    return {'bag': arg('record'), 'view': launch_bool(arg('view'), 'view'),
+            'view_port': launch_int(arg('view_port'), 'view_port', VIEW_PORT),
+            'page_port': launch_int(arg('page_port'), 'page_port', PAGE_PORT)}

@@ -28,6 +28,10 @@ topic                        type                                     data
                                                                       decreases)
 ``markers``                  visualization_msgs/MarkerArray           devices, UAVs, WET discs
 ``world/params_digest``      std_msgs/String (latched)                the world's Params.digest()
+``world/params``             std_msgs/String (latched)                the world's parameters (a
+                                                                      parameter-file YAML): a
+                                                                      recorded bag carries its
+                                                                      scenario
 ``/training/actor``          std_msgs/UInt8MultiArray (latched)       controller -> agents: actor
                                                                       weights, safetensors bytes
                                                                       (uav_wet.marl.weights)
@@ -83,6 +87,7 @@ GLOBAL_REWARD = 'global/reward'
 CLOCK = '/clock'  # absolute: where every ROS 2 node with use_sim_time listens
 MARKERS = 'markers'
 WORLD_DIGEST = 'world/params_digest'
+WORLD_PARAMS = 'world/params'
 TRAINING_ACTOR = '/training/actor'  # absolute: one controller serves every simulator namespace
 TRAINING_VERSION = '/training/version'
 POLICY_VERSION = 'policy_version'
@@ -232,6 +237,7 @@ def run_node(prog: str, make_node: Callable[[], Any], args: list[str] | None = N
     from rclpy.exceptions import InvalidParameterTypeException, ParameterException
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
     from rclpy.signals import SignalHandlerOptions
+    from rclpy.task import Future
 
     stops: list[str] = []
 
@@ -251,12 +257,19 @@ def run_node(prog: str, make_node: Callable[[], Any], args: list[str] | None = N
         code = 0
         try:
             node = make_node()
-            executor = SingleThreadedExecutor()
+            executor = _executor(node, SingleThreadedExecutor)
             executor.add_node(node)
             finished = getattr(node, 'finished', None)
-            # A Python signal handler runs between callbacks: wake up at least every 0.1 s.
-            while not stops and rclpy.ok() and not (finished is not None and finished.done()):
-                executor.spin_once(timeout_sec=0.1)
+            # A Python signal handler runs between callbacks: wake up at least every 0.1 s. The
+            # events executor runs for up to 0.1 s per call (its spin_once takes one callback,
+            # and the loop around it cost more than the callbacks).
+            events = not isinstance(executor, SingleThreadedExecutor)
+            until = finished if finished is not None else Future()
+            while not stops and rclpy.ok() and not until.done():
+                if events:
+                    executor.spin_until_future_complete(until, timeout_sec=0.1)
+                else:
+                    executor.spin_once(timeout_sec=0.1)
             if finished is not None and finished.done():
                 code = finished.result()
         except (UserError, ParameterException, InvalidParameterTypeException) as exc:
@@ -293,6 +306,20 @@ def run_node(prog: str, make_node: Callable[[], Any], args: list[str] | None = N
         if not stops:
             for name, handler in previous.items():
                 signal.signal(getattr(signal, name), handler)
+
+
+def _executor(node, default):
+    """The executor of ``node``: rclpy's C++ events executor where the node asks for it
+    (``EVENTS_EXECUTOR = True``: a node that takes many messages per slot, where the Python
+    executor's per-callback cost dominates) and this rclpy has it (rclpy 9, Kilted; not rclpy 7,
+    Jazzy), else ``default``."""
+    if getattr(node, 'EVENTS_EXECUTOR', False):
+        try:
+            from rclpy.experimental import EventsExecutor
+        except ImportError:
+            return default()
+        return EventsExecutor()
+    return default()
 
 
 def _first_line(exc: BaseException) -> str:

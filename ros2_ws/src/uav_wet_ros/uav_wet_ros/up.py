@@ -46,6 +46,15 @@ class Config:
     train_params: list[str] = field(default_factory=list)  # NAME:=VALUE of uav-wet train's Args
     recipe: str = ''  # a recipe of uav-wet train (recipes/<name>.yaml), under train_params
     controller_params: list[str] = field(default_factory=list)  # more -p for the controller
+    bag: str = ''  # a rosbag2 directory of every topic (the recorder node)
+    view: bool = False  # the live view (viz node): Foxglove WebSocket and a browser page
+    view_port: int = graph.VIEW_PORT
+    page_port: int = graph.PAGE_PORT
+
+    def observers(self) -> dict:
+        """The observer arguments of the graph functions."""
+        return {'bag': _resolved(self.bag), 'view': self.view, 'view_port': self.view_port,
+                'page_port': self.page_port}
 
 
 def parse_train_params(items: list[str], recipe: str = ''):
@@ -102,7 +111,7 @@ def training_nodes(cfg: Config, params_file: str, params) -> list[NodeSpec]:
     return graph.training_nodes(params_file, sims=cfg.sims, seed=args.seed,
                                 out=str(Path(cfg.out).resolve()),
                                 stats_dir=_resolved(cfg.stats_dir), world_parameters=world,
-                                controller_parameters=ctrl)
+                                controller_parameters=ctrl, **cfg.observers())
 
 
 def nodes(cfg: Config) -> list[NodeSpec]:
@@ -122,7 +131,8 @@ def nodes(cfg: Config) -> list[NodeSpec]:
         record_path=_resolved(cfg.record), exit_after_episode=cfg.exit_after_episode,
         episodes=cfg.episodes, experience_path=_resolved(cfg.experience),
         stats_dir=_resolved(cfg.stats_dir),
-        world_parameters=dict(parse_assignment(x, '--world-param') for x in cfg.extra_world))
+        world_parameters=dict(parse_assignment(x, '--world-param') for x in cfg.extra_world),
+        **cfg.observers())
     n = sum(s.executable == graph.AGENT for s in specs)
     if n < u:
         print(f'uav-wet up: {u - n} of the {u} UAVs get no agent; the world waits for them '
@@ -186,6 +196,17 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument('--log-dir', default='', help='write per-node logs here instead of stdout')
     p.add_argument('--world-param', action='append', default=[], metavar='NAME:=VALUE',
                    help='another world_sim parameter, e.g. slot_timeout:=0.5 (repeatable)')
+    o = p.add_argument_group('recording and live view')
+    o.add_argument('--bag', default='', metavar='DIR',
+                   help='record every topic to this rosbag2 directory (metadata.yaml + MCAP; '
+                   'it must not exist): uav-wet bag info|to-npz, Foxglove, ros2 bag read it')
+    o.add_argument('--view', action='store_true',
+                   help='the live view: a Foxglove WebSocket on 127.0.0.1:--view-port and a '
+                   'page for any browser on 127.0.0.1:--page-port')
+    o.add_argument('--view-port', type=int, default=graph.VIEW_PORT,
+                   help=f'the Foxglove WebSocket port (default {graph.VIEW_PORT})')
+    o.add_argument('--page-port', type=int, default=graph.PAGE_PORT,
+                   help=f'the browser page port (default {graph.PAGE_PORT})')
     t = p.add_argument_group('distributed training')
     t.add_argument('--train', action='store_true',
                    help='train: --sims worlds with exploring agents and a learning controller; '
@@ -213,8 +234,17 @@ def run(args: argparse.Namespace) -> int:
                  experience=args.experience, stats_dir=args.stats_dir,
                  extra_world=args.world_param, train=args.train, sims=args.sims, out=args.out,
                  train_params=args.train_param, recipe=args.recipe,
-                 controller_params=args.controller_param)
+                 controller_params=args.controller_param, bag=args.bag, view=args.view,
+                 view_port=args.view_port, page_port=args.page_port)
+    if cfg.bag and Path(cfg.bag).exists():
+        raise UserError(f'--bag {cfg.bag}: exists; a bag is written into a new directory')
+    for flag, port in (('--view-port', cfg.view_port), ('--page-port', cfg.page_port)):
+        if not 1 <= port <= 65535:
+            raise UserError(f'{flag} {port}: a TCP port is 1..65535')
     specs = nodes(cfg)
+    if cfg.view:
+        print(f'uav-wet up: live view: open http://127.0.0.1:{cfg.page_port}/ in a browser, or '
+              f'connect Foxglove to ws://127.0.0.1:{cfg.view_port}', file=sys.stderr)
     cmds = {s.key: command(s, cfg.install) for s in specs}
     main = next(s.key for s in specs if s.ends_system)
     # Ctrl-C and SIGTERM (docker, systemd) both stop the system cleanly, also when started in
@@ -234,6 +264,8 @@ def run(args: argparse.Namespace) -> int:
         print(f'uav-wet up: exit status {bad}', file=sys.stderr)
     if code == 0 and cfg.record and Path(cfg.record).exists():
         print_record(cfg.record, cfg.params_file)
+    if cfg.bag and (Path(cfg.bag) / 'metadata.yaml').exists():
+        print(f'bag recorded to {cfg.bag} (uav-wet bag info {cfg.bag})')
     return code
 
 

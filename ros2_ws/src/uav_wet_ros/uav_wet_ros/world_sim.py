@@ -47,12 +47,14 @@ from std_msgs.msg import Float64MultiArray, String
 from visualization_msgs.msg import MarkerArray
 
 from uav_wet.fileio import write_json
+from uav_wet.params import dump_params
 from uav_wet.replay import Recorder, save_npz_atomic
 from uav_wet.sim.model import initial_condition, InitialCondition, Model
 from uav_wet_ros import interface as itf
 from uav_wet_ros import parameters as prm
 from uav_wet_ros.display import Display
 from uav_wet_ros.inbox import CommandInbox
+from uav_wet_ros.recorder import OBSERVERS, own_publishers, reads_every_topic, RECORDER
 from uav_wet_ros.slot_gate import MODES, SlotGate
 
 
@@ -95,6 +97,8 @@ class WorldSim(Node):
                              'UAV (the counts are in stats_path)', bounds=(0.0, math.inf))
         self.wait_for_controller = d('wait_for_controller', False,
                                      'the first slot also waits for a global/observation reader')
+        self.wait_for_recorder = d('wait_for_recorder', False, 'publish slot 0 once a node '
+                                   'named recorder reads every topic (<= startup_timeout s)')
         # The world is the source of /clock: its slot timing runs on the steady wall clock,
         # whatever use_sim_time says (on sim time its timers would wait for itself).
         self.wall = RosClock(clock_type=ClockType.STEADY_TIME)
@@ -142,6 +146,8 @@ class WorldSim(Node):
                                                        latched(256))
         self.pub_digest = self.create_publisher(String, itf.WORLD_DIGEST, latched())
         self.pub_digest.publish(String(data=self.params.digest()))
+        self.pub_params = self.create_publisher(String, itf.WORLD_PARAMS, latched())
+        self.pub_params.publish(String(data=dump_params(self.params)))
         self.pub_clock = self.create_publisher(Clock, itf.CLOCK, stream())
         self.pub_markers = self.create_publisher(MarkerArray, itf.MARKERS, stream())
         self.display = Display(self.params, self.pub_pose, self.pub_battery, self.pub_markers,
@@ -169,7 +175,20 @@ class WorldSim(Node):
         self.get_logger().info(
             f'{self.mode} world: {self.n_uavs} UAVs, {self.n_devices} devices, '
             f'{self.n_slots} slots, seed {self.seed}, run {self.run}')
-        self._begin_episode()
+        if self.wait_for_recorder:  # publish nothing per slot before the recorder reads it
+            self.recorder_poll = self.create_timer(
+                0.05, partial(self._start_when_recorded, startup_timeout), clock=self.wall)
+        else:
+            self._begin_episode()
+
+    def _start_when_recorded(self, timeout: float) -> None:
+        waited = time.perf_counter() - self.started_wall
+        if (ready := reads_every_topic(self, RECORDER)) or waited >= timeout:
+            self.recorder_poll.cancel()
+            if not ready:
+                self.get_logger().warning(f'the recorder reads not every topic after '
+                                          f'{waited:.1f} s; going on (the bag may lack slot 0)')
+            self._begin_episode()
 
     # -- live parameters ------------------------------------------------------------------------
     def _timing_check(self, name: str, mode: str, unit: str):
@@ -264,8 +283,9 @@ class WorldSim(Node):
 
     # The facts the slot gate decides on. Slot 0's observations are latched: each agent gets
     # them whenever it joins, so the start-up handshake can wait for all.
-    def _controller(self) -> bool:
-        return self.count_subscribers(itf.GLOBAL_OBSERVATION) > 0
+    def _controller(self) -> bool:  # a reader of global/observation that is no observer
+        return any(i.node_name not in OBSERVERS
+                   for i in self.get_subscriptions_info_by_topic(itf.GLOBAL_OBSERVATION))
 
     def _can_answer(self, k: int) -> bool:
         return self.count_publishers(itf.uav_topic(k, itf.COMMAND)) > 0
@@ -347,7 +367,9 @@ class WorldSim(Node):
         """Before exiting, let reliable readers acknowledge the last slots (the controller
         needs o[T]); the data would otherwise go with this process."""
         from rclpy.duration import Duration
-        for pub in (self.pub_global_obs, self.pub_global_action, self.pub_global_reward):
+        # A bag needs the last slot of every topic.
+        for pub in own_publishers(self) if self.wait_for_recorder else [
+                self.pub_global_obs, self.pub_global_action, self.pub_global_reward]:
             if not pub.wait_for_all_acked(Duration(seconds=timeout_s)):
                 self.get_logger().warning(f'{pub.topic_name}: not acknowledged by every reader '
                                           f'within {timeout_s} s')

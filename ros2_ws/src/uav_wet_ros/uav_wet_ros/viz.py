@@ -1,0 +1,131 @@
+"""``viz``: the live view of one world, for Foxglove and for any browser.
+
+Started in the world's namespace (root for ``uav-wet up --view``, ``/sim0`` for ``up --train
+--view``, ``view:=true`` in the launch files) with the world's parameter file. It reads three
+topics that the world publishes every slot anyway, ``global/observation`` (every UAV's local
+state: positions, batteries, HoE), ``global/action`` (the applied actions: heading, WET) and the
+latched ``iot/positions``, and hands each slot to :class:`~uav_wet_ros.live_view.LiveView`: a
+Foxglove WebSocket on ``host:port`` (default 127.0.0.1:8765) with the 3-D scene ``/view/scene``,
+the page's state ``/view/state`` and these raw topics as DDS carried them, and the browser page
+on ``host:page_port`` (default 8766).
+
+It never slows the world: it is its own process, its per-slot readers are best-effort with a
+queue of one (a slow view drops frames; a best-effort reader never holds a reliable writer
+back), and the WebSocket server queues and drops per client.
+"""
+from __future__ import annotations
+
+from functools import partial
+
+import numpy as np
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import deserialize_message
+from std_msgs.msg import Float64MultiArray
+
+from uav_wet.errors import UserError
+from uav_wet.sim.model import ObsLayout
+from uav_wet_ros import interface as itf
+from uav_wet_ros import parameters as prm
+from uav_wet_ros.live_view import LiveView
+
+ARRAY = 'std_msgs/msg/Float64MultiArray'
+
+
+def latest_only() -> QoSProfile:
+    """Best effort, volatile, a queue of one: the newest slot, never back-pressure."""
+    return QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
+                      reliability=ReliabilityPolicy.BEST_EFFORT,
+                      durability=DurabilityPolicy.VOLATILE)
+
+
+class Viz(Node):
+    def __init__(self) -> None:
+        super().__init__('viz', **prm.NODE_OPTIONS)
+        self.params = prm.declare_model_params(self)
+        d = partial(prm.declare, self)
+        host = d('host', '127.0.0.1', 'address the servers listen on (loopback by default)')
+        port = d('port', 8765, 'Foxglove WebSocket port (0: any free port)', bounds=(0, 65535))
+        page_port = d('page_port', 8766, 'browser page port (0: any free port)',
+                      bounds=(0, 65535))
+        s = self.params.scenario
+        self.u, self.i = s.n_uavs, s.n_devices
+        self.layout = ObsLayout(self.i)
+        self.view = LiveView(self.params, host=host, port=port, http_port=page_port)
+        try:
+            self.view.start()
+        except OSError as exc:
+            raise UserError(f'viz: cannot listen on {host}:{port} / {page_port}: {exc}') from None
+        self.heading = np.zeros(self.u)
+        self.wet = np.zeros(self.u, dtype=bool)
+        self.key: tuple[int, int] | None = None  # (run, episode) of the last slot shown
+        self.last_action: tuple[tuple[int, int, int], np.ndarray] | None = None
+        self.bad = 0
+        self.create_subscription(Float64MultiArray, itf.DEVICE_POSITIONS, self._on_positions,
+                                 itf.qos_latched(), raw=True)
+        self.create_subscription(Float64MultiArray, itf.GLOBAL_ACTION, self._on_action,
+                                 latest_only(), raw=True)
+        self.create_subscription(Float64MultiArray, itf.GLOBAL_OBSERVATION, self._on_obs,
+                                 latest_only(), raw=True)
+        self.get_logger().info(f'live view: open {self.view.url} in a browser, or connect '
+                               f'Foxglove to ws://{host}:{self.view.port}')
+
+    def _name(self, rel: str) -> str:
+        return self.resolve_topic_name(rel)
+
+    def _decode(self, data: bytes, size: int, topic: str):
+        """``(tag, payload)`` of a tagged array, or None (counted, logged throttled)."""
+        try:
+            got = itf.untag(deserialize_message(data, Float64MultiArray), size)
+        except Exception:  # noqa: BLE001 - bytes that are no Float64MultiArray
+            got = None
+        if got is None:
+            self.bad += 1
+            self.get_logger().warning(f'malformed {topic} ignored ({self.bad} so far)',
+                                      throttle_duration_sec=5.0)
+        return got
+
+    def _on_positions(self, data: bytes) -> None:
+        self.view.raw(self._name(itf.DEVICE_POSITIONS), ARRAY, data, 0)
+        got = self._decode(data, 2 * self.i, itf.DEVICE_POSITIONS)
+        if got is not None and np.isfinite(got[1]).all():
+            self.view.devices(got[1].reshape(self.i, 2))
+
+    def _on_action(self, data: bytes) -> None:
+        got = self._decode(data, 4 * self.u, itf.GLOBAL_ACTION)
+        if got is not None:
+            self.last_action = (got[0], got[1].reshape(self.u, 4))
+
+    def _on_obs(self, data: bytes) -> None:
+        self.view.raw(self._name(itf.GLOBAL_OBSERVATION), ARRAY, data, 0)
+        got = self._decode(data, self.u * self.layout.dim, itf.GLOBAL_OBSERVATION)
+        if got is None:
+            return
+        (run, episode, slot), values = got
+        obs = values.reshape(self.u, self.layout.dim)
+        if not np.isfinite(obs).all():
+            self.bad += 1
+            return
+        if self.key != (run, episode):  # a new episode: no move, no WET yet
+            self.key = (run, episode)
+            self.heading[:] = 0.0
+        self.wet[:] = False
+        if self.last_action is not None and self.last_action[0] == (run, episode, slot - 1):
+            a = self.last_action[1]
+            moved = a[:, 0] > 0
+            self.heading = np.where(moved, a[:, 1], self.heading)
+            self.wet = a[:, 2] >= 0  # C_u = 1 iff c >= 0 (docs/model.md)
+        lay = self.layout
+        self.view.slot(run, episode, slot, obs[:, lay.xy], self.heading, self.wet,
+                       obs[:, lay.uav_battery], obs[0, lay.hoe], obs[0, lay.device_battery])
+
+    def close(self) -> None:
+        self.view.stop()
+
+
+def main(args: list[str] | None = None) -> int:
+    return itf.run_node('viz', Viz, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,326 @@
+"""The DDS-free live view (uav_wet_ros.live_view): its Foxglove WebSocket channels as a plain
+WebSocket client sees them, the forwarded CDR messages, the HTTP server, the page in a real
+headless browser (Debian's chromium) and freeing the ports on stop. No ROS nodes."""
+from __future__ import annotations
+
+import contextlib
+from io import BytesIO
+import json
+import math
+from pathlib import Path
+import struct
+import subprocess
+import sys
+import threading
+import time
+import urllib.error
+import urllib.request
+
+import numpy as np
+import pytest
+import websocket
+
+from uav_wet.params import load_params
+from uav_wet_ros import live_view as lv
+
+ROOT = Path(__file__).resolve().parents[1]
+CHROMIUM = Path('/usr/bin/chromium')
+CHROMIUM_ARGS = ['--no-sandbox', '--disable-gpu', '--disable-quic', '--no-first-run',
+                 '--disable-background-networking', '--disable-component-update',
+                 '--disable-sync']
+SUBPROTOCOL = 'foxglove.sdk.v1'  # what foxglove-sdk 0.30 accepts (not foxglove.websocket.v1)
+
+
+@pytest.fixture(scope='module')
+def params():
+    return load_params(ROOT / 'params' / 'paper_train.yaml')
+
+
+@pytest.fixture
+def view(params):
+    with lv.LiveView(params, port=0, http_port=0) as v:
+        yield v
+
+
+def slot_state(params, t: int = 3) -> dict:
+    """A slot's state with recognisable numbers: UAVs on a circle, heading along it."""
+    s = params.scenario
+    U, n_devices = s.n_uavs, s.n_devices
+    angle = 2 * math.pi * np.arange(U) / U + 0.1 * t
+    cx, cy = s.area[0] / 2, s.area[1] / 2
+    return {'run': 2, 'episode': 5, 'slot': t,
+            'uav_xy': np.stack([cx + 120 * np.cos(angle), cy + 120 * np.sin(angle)], axis=1),
+            'heading': angle + math.pi / 2, 'wet': np.arange(U) % 2 == 0,
+            'uav_battery': np.linspace(30_000.0, 140_000.0, U),
+            'hoe': np.arange(n_devices, dtype=float) * 2.0,
+            'device_battery': np.linspace(1.0, 15.0, n_devices)}
+
+
+def device_map(params) -> np.ndarray:
+    n, (W, L) = params.scenario.n_devices, params.scenario.area
+    return np.stack([np.linspace(0.15, 0.85, n) * W, np.linspace(0.8, 0.2, n) * L], axis=1)
+
+
+class Client:
+    """A minimal Foxglove WebSocket client: JSON control messages, binary message data."""
+
+    def __init__(self, port: int):
+        self.ws = websocket.create_connection(f'ws://127.0.0.1:{port}', timeout=2,
+                                              subprotocols=[SUBPROTOCOL])
+        self.channels: dict[str, dict] = {}
+        self.ops: list[str] = []
+
+    def poll(self, timeout: float = 0.05) -> tuple[int, int, bytes] | None:
+        """One message or None: records control messages, returns (sub id, time ns, payload)."""
+        self.ws.settimeout(timeout)
+        try:
+            opcode, data = self.ws.recv_data()
+        except websocket.WebSocketTimeoutException:
+            return None
+        if opcode == websocket.ABNF.OPCODE_TEXT:
+            msg = json.loads(data)
+            self.ops.append(msg['op'])
+            if msg['op'] == 'advertise':
+                self.channels.update({c['topic']: c for c in msg['channels']})
+            return None
+        assert data[0] == 0x01  # message data
+        sub, stamp = struct.unpack_from('<IQ', data, 1)
+        return sub, stamp, data[13:]
+
+    def wait_for(self, *topics: str, timeout: float = 2.0) -> None:
+        end = time.monotonic() + timeout
+        while not set(topics) <= self.channels.keys():
+            assert time.monotonic() < end, f'{topics} not advertised: {self.channels.keys()}'
+            self.poll()
+
+    def subscribe(self, *subs: tuple[int, str]) -> None:
+        self.ws.send(json.dumps({'op': 'subscribe', 'subscriptions': [
+            {'id': i, 'channelId': self.channels[topic]['id']} for i, topic in subs]}))
+
+    def collect(self, publish, want: set[int], timeout: float = 2.0) -> dict:
+        """Call ``publish`` (the world keeps publishing) until every subscription id in ``want``
+        has delivered: the subscription reaches the server asynchronously."""
+        got: dict[int, tuple[int, bytes]] = {}
+        end = time.monotonic() + timeout
+        while not want <= got.keys():
+            assert time.monotonic() < end, f'only {sorted(got)} of {sorted(want)} in {timeout} s'
+            publish()
+            while (m := self.poll(0.02)) is not None:
+                got[m[0]] = m[1:]
+        return got
+
+
+def test_state_and_scene_reach_a_websocket_client(view, params):
+    client = Client(view.port)
+    client.wait_for(lv.STATE_TOPIC, lv.SCENE_TOPIC)
+    assert client.ops[0] == 'serverInfo'
+    scene = client.channels[lv.SCENE_TOPIC]
+    assert scene['schemaName'] == 'foxglove.SceneUpdate' and scene['schema']
+    assert client.channels[lv.STATE_TOPIC]['encoding'] == 'json'
+    assert json.loads(client.channels[lv.STATE_TOPIC]['schema'])['title'] == 'uav_wet.LiveState'
+    client.subscribe((1, lv.STATE_TOPIC), (2, lv.SCENE_TOPIC))
+    view.devices(device_map(params))
+    st = slot_state(params)
+    start = time.monotonic()
+    got = client.collect(lambda: view.slot(**st), {1, 2})
+    assert time.monotonic() - start < 2.0
+    state = json.loads(got[1][1])
+    assert (state['run'], state['episode'], state['slot']) == (2, 5, 3)
+    assert state['n_slots'] == params.scenario.n_slots
+    np.testing.assert_allclose([[u['x'], u['y']] for u in state['uavs']], st['uav_xy'])
+    assert [u['wet'] for u in state['uavs']] == st['wet'].tolist()
+    np.testing.assert_allclose(state['hoe'], st['hoe'])
+    np.testing.assert_allclose(state['devices'], device_map(params))
+    assert state['satisfied'] == int(np.sum(st['device_battery'] >= 10.0))
+    assert state['charging_radius'] > 0 and len(state['trails'][0]) >= 1
+    assert len(got[2][1]) > 100  # a protobuf SceneUpdate with all its entities
+    client.ws.close()
+
+
+def test_trails_reset_when_the_episode_changes(view, params):
+    client = Client(view.port)
+    client.wait_for(lv.STATE_TOPIC)
+    client.subscribe((1, lv.STATE_TOPIC))
+    st = slot_state(params)
+    client.collect(lambda: view.slot(**st), {1})
+    for t in range(5):
+        view.slot(**slot_state(params, t))
+    got = client.collect(lambda: view.slot(**{**st, 'episode': 6}), {1})
+    assert len(json.loads(got[1][1])['trails'][0]) <= 2
+    client.ws.close()
+
+
+def test_raw_forwards_cdr_bytes_with_a_ros2msg_schema(view):
+    from rosbags.typesys import get_typestore, Stores
+    ts = get_typestore(Stores.ROS2_KILTED)
+    msgtype = 'std_msgs/msg/Float64MultiArray'
+    M, Layout = ts.types[msgtype], ts.types['std_msgs/msg/MultiArrayLayout']
+    msg = M(layout=Layout(dim=[], data_offset=0), data=np.array([1.0, 2.5, 4.0]))
+    data = bytes(ts.serialize_cdr(msg, msgtype))
+    client = Client(view.port)
+    client.wait_for(lv.STATE_TOPIC)
+    view.raw('/iot/hoe', msgtype, data, 123_456_789)
+    client.wait_for('/iot/hoe')
+    ch = client.channels['/iot/hoe']
+    assert (ch['encoding'], ch['schemaEncoding'], ch['schemaName']) == ('cdr', 'ros2msg', msgtype)
+    assert ch['schema'] == ts.generate_msgdef(msgtype, ros_version=2)[0]
+    client.subscribe((7, '/iot/hoe'))
+    got = client.collect(lambda: view.raw('/iot/hoe', msgtype, data, 123_456_789), {7})
+    assert got[7] == (123_456_789, data)
+    assert len(view._raw) == 1  # one cached channel per topic
+    client.ws.close()
+
+
+def get(url: str) -> tuple[int, str, bytes]:
+    with urllib.request.urlopen(url, timeout=2) as r:
+        return r.status, r.headers['Content-Type'], r.read()
+
+
+def test_http_serves_the_page_and_the_layout(view):
+    for path in ('', 'index.html', 'index.html?ws=1234'):
+        status, kind, body = get(view.url + path)
+        assert status == 200 and kind.startswith('text/html')
+        page = body.decode()
+        assert f"'{view.port}'" in page and lv.WS_PORT_PLACEHOLDER not in page
+    assert 'src="http' not in page and 'href="http' not in page and '<link' not in page
+    assert '<script src' not in page and '//cdn' not in page and '@import' not in page
+    status, kind, body = get(view.url + 'layout.json')
+    assert status == 200 and kind == 'application/json'
+    assert json.loads(body) == json.loads(lv.LAYOUT.read_text())
+    with pytest.raises(urllib.error.HTTPError) as err:
+        get(view.url + 'nope')
+    assert err.value.code == 404
+
+
+def test_the_layout_shows_the_views_topics():
+    layout = json.loads(lv.LAYOUT.read_text())
+    assert {'configById', 'globalVariables', 'userNodes', 'layout'} <= layout.keys()
+
+    def leaves(node) -> list[str]:
+        return [node] if isinstance(node, str) else leaves(node['first']) + leaves(node['second'])
+
+    panels = leaves(layout['layout'])
+    assert sorted(panels) == sorted(layout['configById'])
+    kinds = {p.split('!')[0]: layout['configById'][p] for p in panels}
+    assert kinds['3D']['followTf'] == lv.FRAME and lv.SCENE_TOPIC in kinds['3D']['topics']
+    assert all(s['value'].startswith(lv.STATE_TOPIC + '.') for s in kinds['Plot']['paths'])
+    assert kinds['RawMessages']['topicPath'] == lv.STATE_TOPIC
+
+
+def test_the_module_imports_without_ros():
+    code = ('import sys, uav_wet_ros.live_view; '
+            "print(sorted(m for m in sys.modules if m.split('.')[0] in "
+            "('rclpy', 'std_msgs', 'geometry_msgs', 'visualization_msgs')))")
+    out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                         check=True, timeout=30)
+    assert out.stdout.strip() == '[]'
+
+
+def test_the_colours_are_those_of_the_rviz_markers():
+    pytest.importorskip('visualization_msgs.msg', reason='ROS message types not installed')
+    from uav_wet_ros import display
+    for name in ('FRAME', 'HOE_RED', 'SATISFIED', 'UAV', 'DISC'):
+        assert getattr(lv, name) == getattr(display, name), name
+    assert lv.hoe_rgba(3.0, 12.0, 10.0) == display.SATISFIED
+    assert lv.hoe_rgba(20.0, 1.0, 10.0) == (1.0, 0.0, 0.0, 1.0)
+
+
+def test_stop_frees_the_ports(params):
+    first = lv.LiveView(params, port=0, http_port=0)
+    first.start()
+    ports = first.port, first.http_port
+    assert 0 not in ports and ports[0] != ports[1]
+    client = Client(first.port)  # a client connected when the servers stop
+    get(first.url)
+    first.stop()
+    first.stop()  # idempotent
+    client.ws.close()
+    with lv.LiveView(params, port=ports[0], http_port=ports[1]) as second:
+        assert (second.port, second.http_port) == ports
+        assert get(second.url)[0] == 200
+
+
+@contextlib.contextmanager
+def browser_page():
+    """A page of headless Chromium (Debian's, driven by playwright; no browser download)."""
+    sync_api = pytest.importorskip('playwright.sync_api', reason='playwright not installed')
+    with sync_api.sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=str(CHROMIUM), headless=True,
+                                    args=CHROMIUM_ARGS)
+        try:
+            yield browser.new_page(viewport={'width': 1000, 'height': 720})
+        finally:
+            browser.close()
+
+
+def open_and_time(page, url: str) -> float:
+    """Open ``url``; seconds until the page has drawn its first frame (at most 2)."""
+    start = time.monotonic()
+    page.goto(url)
+    page.wait_for_function('window.uavWetView && window.uavWetView.frames > 0', timeout=2000)
+    return time.monotonic() - start
+
+
+def png(data: bytes) -> np.ndarray:
+    try:
+        from PIL import Image
+        return np.asarray(Image.open(BytesIO(data)).convert('RGB'))
+    except ImportError:
+        import matplotlib.image as mpimg
+        return (mpimg.imread(BytesIO(data), format='png')[..., :3] * 255).astype(np.uint8)
+
+
+@pytest.mark.skipif(not CHROMIUM.exists(), reason=f'no browser at {CHROMIUM}')
+def test_the_page_shows_the_live_episode_in_a_browser(view, params, tmp_path):
+    view.devices(device_map(params))
+    views = [view]  # the world feeds the latest
+    stop = threading.Event()
+
+    def world() -> None:  # a slot every 50 ms, the UAVs moving along a circle
+        t = 0
+        while not stop.is_set():
+            views[-1].slot(**slot_state(params, t % params.scenario.n_slots))
+            t += 1
+            stop.wait(0.05)
+
+    sim = threading.Thread(target=world, daemon=True)
+    sim.start()
+    try:
+        with browser_page() as page:
+            shown = open_and_time(page, view.url)
+            canvas = page.locator('canvas')
+            first = canvas.screenshot()
+            time.sleep(0.5)
+            second = canvas.screenshot()
+            status = page.locator('#status').text_content()
+            last = page.evaluate('window.uavWetView.last')
+            # The servers go away and come back on the same ports: the page reconnects.
+            view.stop()
+            page.wait_for_function(
+                "document.getElementById('status').textContent !== 'live'", timeout=2000)
+            frames = page.evaluate('window.uavWetView.frames')
+            views.append(lv.LiveView(params, port=view.port, http_port=view.http_port))
+            views[-1].start()
+            views[-1].devices(device_map(params))
+            page.wait_for_function(f'window.uavWetView.frames > {frames}', timeout=3000)
+            assert page.locator('#status').text_content() == 'live'
+    finally:
+        stop.set()
+        sim.join()
+        views[-1].stop()
+    (tmp_path / 'live_view_1.png').write_bytes(first)
+    (tmp_path / 'live_view_2.png').write_bytes(second)
+    assert shown < 2.0, f'the page took {shown:.2f} s to show the episode'
+    assert status == 'live'
+    assert last['episode'] == 5 and len(last['uavs']) == params.scenario.n_uavs
+    a, b = png(first), png(second)
+    colours = {tuple(c) for c in a.reshape(-1, 3)[::7]}
+    assert len(colours) > 20, 'the canvas looks blank'
+
+    def has(rgb: tuple[int, int, int], tol: int = 12) -> bool:
+        return bool(np.any(np.all(np.abs(a.astype(int) - rgb) <= tol, axis=-1)))
+
+    assert has((51, 102, 255)), 'no UAV drawn'
+    assert has((26, 204, 51)), 'no satisfied (green) device drawn'
+    assert has((255, 0, 0), tol=40) or has((255, 229, 0), tol=40), 'no unsatisfied device'
+    assert np.count_nonzero(np.any(a != b, axis=-1)) > 100, 'the UAVs did not move'

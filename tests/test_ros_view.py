@@ -1,0 +1,104 @@
+"""The live view over ROS 2: ``uav-wet up --view`` starts the ``viz`` node beside a running world;
+a Foxglove WebSocket client gets the scene, the page's state and the raw topics, and the page in
+headless Chromium shows the live episode (real nodes, loopback, own ROS_DOMAIN_ID)."""
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+import re
+import signal
+import socket
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+from test_live_view import browser_page, CHROMIUM, Client, open_and_time, png
+
+pytestmark = pytest.mark.ros
+REPO = Path(__file__).resolve().parents[1]
+TEST = str(REPO / 'params' / 'paper_test.yaml')
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(('127.0.0.1', 0))
+        return s.getsockname()[1]
+
+
+@pytest.fixture
+def live_system(tmp_path):
+    """`uav-wet up --view` of a realtime world (10 slots/s, greedy): yields (ws port, page
+    port, log dir); stopped with SIGINT at the end."""
+    ws, page = free_port(), free_port()
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
+               ROS_DOMAIN_ID=str(os.getpid() % 90 + 5))
+    logs = tmp_path / 'logs'
+    proc = subprocess.Popen(
+        [sys.executable, '-m', 'uav_wet.cli', 'up', '--params-file', TEST, '--policy', 'greedy',
+         '--mode', 'realtime', '--world-param', 'rate:=10.0', '--experience', '', '--view',
+         '--view-port', str(ws), '--page-port', str(page), '--log-dir', str(logs)],
+        env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        start_new_session=True)
+    try:
+        deadline = time.monotonic() + 60
+        viz = logs / 'viz.log'
+        while 'live view: open' not in (viz.read_text() if viz.exists() else ''):
+            assert proc.poll() is None, proc.communicate()[1]
+            assert time.monotonic() < deadline, 'the viz node did not start'
+            time.sleep(0.2)
+        yield ws, page, logs
+    finally:
+        os.kill(proc.pid, signal.SIGINT)
+        try:
+            _, err = proc.communicate(timeout=30)
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGKILL)
+            raise
+        assert proc.returncode == 0, err
+        assert 'Traceback' not in (logs / 'viz.log').read_text()
+
+
+def test_a_websocket_client_gets_the_scene_state_and_raw_topics(live_system):
+    ws_port, _, logs = live_system
+    client = Client(ws_port)
+    client.wait_for('/view/state', '/view/scene', '/global/observation', timeout=10.0)
+    raw = client.channels['/global/observation']
+    assert (raw['encoding'], raw['schemaEncoding'], raw['schemaName']) == \
+        ('cdr', 'ros2msg', 'std_msgs/msg/Float64MultiArray')
+    client.subscribe((1, '/view/state'), (2, '/view/scene'), (3, '/global/observation'))
+    got: dict[int, list[bytes]] = {1: [], 2: [], 3: []}
+    end = time.monotonic() + 5.0
+    while time.monotonic() < end and not (len(got[1]) >= 3 and got[2] and got[3]):
+        if (m := client.poll(0.1)) is not None:
+            got[m[0]].append(m[2])
+    assert len(got[1]) >= 3 and got[2] and got[3], {k: len(v) for k, v in got.items()}
+    states = [json.loads(b) for b in got[1]]
+    slots = [s['slot'] for s in states]
+    assert slots == sorted(slots) or 0 in slots  # the world moves on (a new episode restarts)
+    assert len(states[-1]['uavs']) == 2 and len(states[-1]['devices']) == 3
+    run = int(re.search(r'run (\d+)', (logs / 'world.log').read_text()).group(1))
+    assert states[-1]['run'] == run
+
+
+@pytest.mark.skipif(not CHROMIUM.exists(), reason=f'no browser at {CHROMIUM}')
+def test_the_page_shows_the_running_world_in_a_browser(live_system, tmp_path):
+    _, page_port, _ = live_system
+    with browser_page() as page:
+        shown = open_and_time(page, f'http://127.0.0.1:{page_port}/')
+        canvas = page.locator('canvas')
+        first = canvas.screenshot()
+        slot_a = page.evaluate('window.uavWetView.last.slot')
+        time.sleep(1.0)  # 10 slots
+        second = canvas.screenshot()
+        slot_b = page.evaluate('window.uavWetView.last.slot')
+    (tmp_path / 'page_1.png').write_bytes(first)
+    (tmp_path / 'page_2.png').write_bytes(second)
+    assert shown < 2.0, f'the page took {shown:.2f} s to show the live episode'
+    assert slot_a != slot_b
+    a, b = png(first), png(second)
+    assert len({tuple(c) for c in a.reshape(-1, 3)[::7]}) > 20, 'the canvas looks blank'
+    assert np.any(np.all(np.abs(a.astype(int) - (51, 102, 255)) <= 12, axis=-1)), 'no UAV'
+    assert np.count_nonzero(np.any(a != b, axis=-1)) > 100, 'nothing moved between the shots'
