@@ -188,6 +188,7 @@ def train_args(node: Node, out: str) -> Any:
 
 class CentralController(Node):
     """The controller node; see the module docstring."""
+    EVENTS_EXECUTOR = True  # rclpy's C++ executor: about half the CPU per slot (README)
 
     def __init__(self):
         super().__init__('central_controller', **prm.NODE_OPTIONS)

@@ -309,11 +309,14 @@ def run_node(prog: str, make_node: Callable[[], Any], args: list[str] | None = N
 
 
 def _executor(node, default):
-    """The executor of ``node``: rclpy's C++ events executor where the node asks for it
-    (``EVENTS_EXECUTOR = True``: a node that takes many messages per slot, where the Python
-    executor's per-callback cost dominates) and this rclpy has it (rclpy 9, Kilted; not rclpy 7,
-    Jazzy), else ``default``."""
-    if getattr(node, 'EVENTS_EXECUTOR', False):
+    """The executor of ``node``: rclpy's C++ events executor (``rclpy.experimental``, in rclpy
+    9 and 7.1) where the node asks for it (``EVENTS_EXECUTOR = True``: the Python executor's own
+    cost per callback was about half of an agent's CPU per slot), else ``default``.
+    ``UAV_WET_EXECUTOR=single`` (or ``events``) sets it for every node. The world keeps the
+    Python executor: it uses a guard condition, which the events executor does not support, and
+    two-argument (message info) callbacks."""
+    choice = os.environ.get('UAV_WET_EXECUTOR', '')
+    if choice == 'events' or (choice != 'single' and getattr(node, 'EVENTS_EXECUTOR', False)):
         try:
             from rclpy.experimental import EventsExecutor
         except ImportError:

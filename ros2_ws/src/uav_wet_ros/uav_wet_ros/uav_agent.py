@@ -172,6 +172,7 @@ def uav_index(namespace: str, given: int, n_uavs: int) -> int:
 
 class UavAgent(Node):
     """The agent node; see the module docstring."""
+    EVENTS_EXECUTOR = True  # rclpy's C++ executor: about half the CPU per slot (README)
 
     def __init__(self):
         super().__init__('uav_agent', **prm.NODE_OPTIONS)

@@ -40,6 +40,8 @@ def latest_only() -> QoSProfile:
 
 
 class Viz(Node):
+    EVENTS_EXECUTOR = True  # rclpy's C++ executor: about half the CPU per slot (README)
+
     def __init__(self) -> None:
         super().__init__('viz', **prm.NODE_OPTIONS)
         self.params = prm.declare_model_params(self)
