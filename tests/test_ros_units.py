@@ -430,3 +430,29 @@ def test_command_inbox_checks_counts_and_throttles_without_dds():
     assert 'more since the last message' in [w for w in warned if 'uav1: no command' in w][-1]
     box.shut()
     assert not box.receive(1, cmd(0, 8, 1.0, 0.0, 0.0))  # nothing open: malformed, counted
+
+
+def test_executor_choice(monkeypatch):
+    """Nodes that ask for it spin rclpy's C++ events executor (in rclpy 9 and 7.1); the world
+    and any node with UAV_WET_EXECUTOR=single get the Python single-threaded one."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+
+    from uav_wet_ros.interface import _executor
+    from uav_wet_ros.uav_agent import UavAgent
+    from uav_wet_ros.world_sim import WorldSim
+
+    assert UavAgent.EVENTS_EXECUTOR and not getattr(WorldSim, 'EVENTS_EXECUTOR', False)
+
+    class Asks:
+        EVENTS_EXECUTOR = True
+
+    rclpy.init()
+    try:
+        monkeypatch.delenv('UAV_WET_EXECUTOR', raising=False)
+        assert not isinstance(_executor(Asks(), SingleThreadedExecutor), SingleThreadedExecutor)
+        assert isinstance(_executor(object(), SingleThreadedExecutor), SingleThreadedExecutor)
+        monkeypatch.setenv('UAV_WET_EXECUTOR', 'single')
+        assert isinstance(_executor(Asks(), SingleThreadedExecutor), SingleThreadedExecutor)
+    finally:
+        rclpy.shutdown()

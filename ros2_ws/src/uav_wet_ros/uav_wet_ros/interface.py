@@ -312,11 +312,11 @@ def _executor(node, default):
     """The executor of ``node``: rclpy's C++ events executor (``rclpy.experimental``, in rclpy
     9 and 7.1) where the node asks for it (``EVENTS_EXECUTOR = True``: the Python executor's own
     cost per callback was about half of an agent's CPU per slot), else ``default``.
-    ``UAV_WET_EXECUTOR=single`` (or ``events``) sets it for every node. The world keeps the
+    ``UAV_WET_EXECUTOR=single`` gives every node the Python executor. The world keeps the
     Python executor: it uses a guard condition, which the events executor does not support, and
     two-argument (message info) callbacks."""
-    choice = os.environ.get('UAV_WET_EXECUTOR', '')
-    if choice == 'events' or (choice != 'single' and getattr(node, 'EVENTS_EXECUTOR', False)):
+    choice = os.environ.get('UAV_WET_EXECUTOR', '')  # 'single': the Python one everywhere
+    if choice != 'single' and getattr(node, 'EVENTS_EXECUTOR', False):
         try:
             from rclpy.experimental import EventsExecutor
         except ImportError:
