@@ -26,6 +26,7 @@ TARGETS = {
     'ros': 'uav_wet_ros.ros_bench:bench_ros',
     'distributed': 'uav_wet_ros.ros_bench:bench_distributed',
     'record': 'uav_wet_ros.record_bench:bench_record',
+    'view': 'uav_wet_ros.record_bench:bench_view',
     'sweep': 'uav_wet.sweep_bench:bench_sweep',
 }
 

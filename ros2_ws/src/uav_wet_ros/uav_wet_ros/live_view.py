@@ -187,15 +187,24 @@ class LiveView:
         if self._scene.has_sinks():
             self._scene.log(self._scene_update(state))
 
+    def watched(self) -> bool:
+        """Some client subscribes to one of the channels (else a slot need not be built)."""
+        return (self._state.has_sinks() or self._scene.has_sinks()
+                or any(c.has_sinks() for c in self._raw.values()))
+
     def raw(self, topic: str, msgtype: str, data: bytes, log_time_ns: int) -> None:
         """Forward a ROS 2 message as DDS carries it (CDR ``data``) on ``topic``; the channel
         (one per topic, typed by the first ``msgtype`` seen) is created on first use."""
+        self.channel(topic, msgtype).log(bytes(data), log_time=int(log_time_ns))
+
+    def channel(self, topic: str, msgtype: str):
+        """The raw channel of ``topic`` (created, and so advertised, on the first call)."""
         channel = self._raw.get(topic)
         if channel is None:
             channel = foxglove.Channel(topic, message_encoding='cdr',
                                        schema=ros2msg_schema(msgtype), context=self.context)
             self._raw[topic] = channel
-        channel.log(bytes(data), log_time=int(log_time_ns))
+        return channel
 
     def _state_dict(self, run, episode, slot, uav_xy, heading, wet, uav_battery, hoe,
                     device_battery) -> dict:

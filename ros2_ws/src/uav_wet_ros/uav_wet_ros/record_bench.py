@@ -112,3 +112,92 @@ def bench_record(args: argparse.Namespace | None = None) -> dict:
         'machine_cpus': os.cpu_count(),
         'targets': {'cost_pct': 10.0, 'recorder_rss': 'flat over 10,000 slots'},
     }
+
+
+def _watch(port: int, stop, topics=('/view/state', '/view/scene')) -> None:
+    """A Foxglove WebSocket client subscribed to ``topics`` until ``stop`` is set (what a
+    browser page or Foxglove costs the view)."""
+    import websocket
+
+    end = time.monotonic() + 60
+    while not stop.is_set():
+        try:
+            ws = websocket.create_connection(f'ws://127.0.0.1:{port}', timeout=1,
+                                             subprotocols=['foxglove.sdk.v1'])
+            break
+        except OSError:
+            if time.monotonic() > end:
+                return
+            time.sleep(0.1)
+    else:
+        return
+    subscribed = False
+    try:
+        while not stop.is_set():
+            try:
+                opcode, data = ws.recv_data()
+            except websocket.WebSocketTimeoutException:
+                continue
+            if opcode == websocket.ABNF.OPCODE_TEXT and not subscribed:
+                msg = json.loads(data)
+                if msg.get('op') == 'advertise':
+                    ids = [c['id'] for c in msg['channels'] if c['topic'] in topics]
+                    ws.send(json.dumps({'op': 'subscribe', 'subscriptions': [
+                        {'id': i, 'channelId': c} for i, c in enumerate(ids)]}))
+                    subscribed = True
+    except (OSError, websocket.WebSocketException):
+        return  # the view went away with the system
+    finally:
+        ws.close()
+
+
+def bench_view(args: argparse.Namespace | None = None) -> dict:
+    """``uav-wet bench view``: lockstep slots/s without the live view, with it (no client) and
+    with a WebSocket client on its scene and state, alternated (3 runs each, 4 episodes), and
+    the viz process's CPU per slot."""
+    import socket
+    import threading
+
+    from uav_wet.params import load_params
+    from uav_wet_ros.ros_bench import _run_system
+
+    def free_port() -> int:
+        with socket.socket() as s:
+            s.bind(('127.0.0.1', 0))
+            return s.getsockname()[1]
+
+    params_file = str(Path(getattr(args, 'params', None) or REPO / 'params' /
+                           'paper_train.yaml').resolve())
+    params = load_params(params_file)
+    env = ros_env(os.getpid() % 100 + 1 if 'ROS_DOMAIN_ID' not in os.environ else None)
+    rates: dict[str, list[float]] = {'none': [], 'view': [], 'client': []}
+    viz_cpu: dict[str, list[float | None]] = {'view': [], 'client': []}
+    with tempfile.TemporaryDirectory(prefix='uav-wet-bench-view-') as tmp:
+        tmp = Path(tmp)
+        policy = _bench_actor(params, tmp / 'actor')
+        for _ in range(3):
+            for mode in rates:
+                port = free_port()
+                cfg = Config(params_file=params_file, policy=policy, exit_after_episode=True,
+                             episodes=4, experience=str(tmp / 'x.uwx'),
+                             stats_dir=str(tmp / 's'), view=mode != 'none', view_port=port,
+                             page_port=free_port())
+                stop = threading.Event()
+                client = threading.Thread(target=_watch, args=(port, stop), daemon=True)
+                if mode == 'client':
+                    client.start()
+                try:
+                    cpu = _run_system(commands(cfg), env, tmp / 'logs',
+                                      world_stats=tmp / 's' / 'world.json')
+                finally:
+                    stop.set()
+                rates[mode].append(round(_read_json(tmp / 's' / 'world.json')['slots_per_s'], 1))
+                if mode != 'none':
+                    viz_cpu[mode].append(cpu['cpu_ms_per_slot_by_process'].get('viz'))
+    med = {k: statistics.median(v) for k, v in rates.items()}
+    return {'benchmark': 'view', 'params': params_file, 'mode': 'lockstep',
+            'uav_processes': params.scenario.n_uavs, 'slots_per_s': rates,
+            'median_slots_per_s': med, 'viz_cpu_ms_per_slot': viz_cpu,
+            'cost_pct_no_client': round(100.0 * (1.0 - med['view'] / med['none']), 1),
+            'cost_pct_with_client': round(100.0 * (1.0 - med['client'] / med['none']), 1),
+            'machine_cpus': os.cpu_count()}

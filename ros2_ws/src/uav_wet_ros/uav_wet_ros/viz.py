@@ -16,6 +16,8 @@ back), and the WebSocket server queues and drops per client.
 from __future__ import annotations
 
 from functools import partial
+import math
+import time
 
 import numpy as np
 from rclpy.node import Node
@@ -50,6 +52,10 @@ class Viz(Node):
         port = d('port', 8765, 'Foxglove WebSocket port (0: any free port)', bounds=(0, 65535))
         page_port = d('page_port', 8766, 'browser page port (0: any free port)',
                       bounds=(0, 65535))
+        max_fps = d('max_fps', 30.0, 'slots shown per second at most (a faster world is shown '
+                    'every few slots)', bounds=(0.1, 1000.0))
+        self.min_period = 1.0 / float(max_fps)
+        self.shown = -math.inf  # when the last slot was shown (monotonic s)
         s = self.params.scenario
         self.u, self.i = s.n_uavs, s.n_devices
         self.layout = ObsLayout(self.i)
@@ -62,6 +68,7 @@ class Viz(Node):
         self.wet = np.zeros(self.u, dtype=bool)
         self.key: tuple[int, int] | None = None  # (run, episode) of the last slot shown
         self.last_action: tuple[tuple[int, int, int], np.ndarray] | None = None
+        self.action_bytes: bytes | None = None
         self.bad = 0
         self.create_subscription(Float64MultiArray, itf.DEVICE_POSITIONS, self._on_positions,
                                  itf.qos_latched(), raw=True)
@@ -69,6 +76,7 @@ class Viz(Node):
                                  latest_only(), raw=True)
         self.create_subscription(Float64MultiArray, itf.GLOBAL_OBSERVATION, self._on_obs,
                                  latest_only(), raw=True)
+        self.view.channel(self._name(itf.GLOBAL_OBSERVATION), ARRAY)  # advertised from the start
         self.get_logger().info(f'live view: open {self.view.url} in a browser, or connect '
                                f'Foxglove to ws://{host}:{self.view.port}')
 
@@ -94,12 +102,21 @@ class Viz(Node):
             self.view.devices(got[1].reshape(self.i, 2))
 
     def _on_action(self, data: bytes) -> None:
-        got = self._decode(data, 4 * self.u, itf.GLOBAL_ACTION)
-        if got is not None:
-            self.last_action = (got[0], got[1].reshape(self.u, 4))
+        self.action_bytes = data  # decoded only for a slot that is shown
 
     def _on_obs(self, data: bytes) -> None:
+        # Nobody watching, or a frame shown less than 1/max_fps s ago: nothing to build (the
+        # world may run hundreds of slots per second; a display needs a few dozen).
+        now = time.monotonic()
+        if now - self.shown < self.min_period or not self.view.watched():
+            return
+        self.shown = now
         self.view.raw(self._name(itf.GLOBAL_OBSERVATION), ARRAY, data, 0)
+        if self.action_bytes is not None:
+            got = self._decode(self.action_bytes, 4 * self.u, itf.GLOBAL_ACTION)
+            self.action_bytes = None
+            if got is not None:
+                self.last_action = (got[0], got[1].reshape(self.u, 4))
         got = self._decode(data, self.u * self.layout.dim, itf.GLOBAL_OBSERVATION)
         if got is None:
             return
