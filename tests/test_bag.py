@@ -291,3 +291,29 @@ def test_up_train_records_every_simulator(tmp_path):
         assert cli(['bag', 'to-npz', str(bag), '--sim', sim, '--out', str(out)]) == 0
     assert any(t['name'] == '/training/actor' for t in data['topics'])
     assert json.loads(json.dumps(data))  # info is JSON-serializable
+
+
+@pytest.mark.ros
+@pytest.mark.parametrize('args, message', [
+    ([], 'parameter bag_path is required'),
+    (['-p', 'bag_path:=EXISTS'], 'exists; a bag is written into a new directory'),
+    (['-p', 'bag_path:=NOPARENT/bag'], 'the folder of bag_path'),
+    (['-p', 'bag_path:=NEW', '-p', "topics:=['(']"], 'no regular expression'),
+])
+def test_recorder_bad_parameters_are_one_line_errors(tmp_path, args, message):
+    from uav_wet_ros.supervisor import executable
+    args = [a.replace('EXISTS', str(tmp_path)).replace('NOPARENT', str(tmp_path / 'no' / 'pe'))
+            .replace('NEW', str(tmp_path / 'new.bag')) for a in args]
+    res = subprocess.run([str(executable('recorder')), '--ros-args', *args], env=ros_domain(),
+                         capture_output=True, text=True, timeout=60)
+    assert res.returncode == 2, res.stderr
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1 and message in lines[0] and 'Traceback' not in res.stderr
+    assert not (tmp_path / 'new.bag').exists()
+
+
+def test_up_refuses_an_existing_bag_and_bad_ports(tmp_path, capsys):
+    assert cli(['up', '--policy', 'greedy', '--bag', str(tmp_path)]) == 2
+    assert 'exists; a bag is written into a new directory' in capsys.readouterr().err
+    assert cli(['up', '--policy', 'greedy', '--view', '--view-port', '70000']) == 2
+    assert 'a TCP port is 1..65535' in capsys.readouterr().err

@@ -102,3 +102,19 @@ def test_the_page_shows_the_running_world_in_a_browser(live_system, tmp_path):
     assert len({tuple(c) for c in a.reshape(-1, 3)[::7]}) > 20, 'the canvas looks blank'
     assert np.any(np.all(np.abs(a.astype(int) - (51, 102, 255)) <= 12, axis=-1)), 'no UAV'
     assert np.count_nonzero(np.any(a != b, axis=-1)) > 100, 'nothing moved between the shots'
+
+
+def test_viz_on_a_port_in_use_is_a_one_line_error():
+    from uav_wet_ros.supervisor import executable
+    with socket.socket() as busy:
+        busy.bind(('127.0.0.1', 0))
+        busy.listen()
+        port = busy.getsockname()[1]
+        env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
+                   ROS_DOMAIN_ID=str(os.getpid() % 90 + 6))
+        res = subprocess.run([str(executable('viz')), '--ros-args', '--params-file', TEST, '-p',
+                              f'port:={port}'], env=env, capture_output=True, text=True,
+                             timeout=60)
+    assert res.returncode == 2, res.stderr
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1 and 'viz: cannot listen on' in lines[0], res.stderr

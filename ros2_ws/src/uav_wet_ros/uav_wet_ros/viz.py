@@ -62,8 +62,10 @@ class Viz(Node):
         self.view = LiveView(self.params, host=host, port=port, http_port=page_port)
         try:
             self.view.start()
-        except OSError as exc:
-            raise UserError(f'viz: cannot listen on {host}:{port} / {page_port}: {exc}') from None
+        except (OSError, RuntimeError) as exc:  # foxglove-sdk reports a busy port as RuntimeError
+            self.view.stop()
+            raise UserError(f'viz: cannot listen on {host}:{port} (WebSocket) / {page_port} '
+                            f'(page): {str(exc).splitlines()[0]}') from None
         self.heading = np.zeros(self.u)
         self.wet = np.zeros(self.u, dtype=bool)
         self.key: tuple[int, int] | None = None  # (run, episode) of the last slot shown
