@@ -13,22 +13,12 @@ from PIL import Image
 
 from uav_wet.errors import UserError
 from uav_wet.fileio import atomic_write
+from uav_wet.palette import device_colors, HOE_RED, SATISFIED
 from uav_wet.params import Params
 from uav_wet.plots import _pyplot, EPISODE_KEYS, uav_label
 from uav_wet.sim.physics import charging_radius
 
 ANIMATION_KEYS = (*EPISODE_KEYS, 'hoe')
-HOE_RED = 10.0  # HoE shown fully red (as the ROS 2 markers, uav_wet_ros.display)
-SATISFIED = (0.1, 0.8, 0.2)
-
-
-def device_colors(battery: np.ndarray, hoe: np.ndarray, threshold: float) -> np.ndarray:
-    """RGB (I, 3) of the devices: green once B_i >= B^thr, else yellow to red as H_i grows to
-    ``HOE_RED``."""
-    f = np.clip(np.asarray(hoe, dtype=float) / HOE_RED, 0.0, 1.0)
-    rgb = np.stack([np.ones_like(f), 0.9 * (1.0 - f), np.zeros_like(f)], axis=1)
-    rgb[np.asarray(battery) >= threshold] = SATISFIED
-    return rgb
 
 
 class _GifWriter(PillowWriter):

@@ -19,14 +19,11 @@ import numpy as np
 from sensor_msgs.msg import BatteryState
 from visualization_msgs.msg import Marker, MarkerArray
 
+from uav_wet.palette import DISC, HOE_RED, hoe_rgba, SATISFIED, UAV  # noqa: F401 (re-exported)
 from uav_wet.params import Params
 from uav_wet.sim.physics import charging_radius
 
 FRAME = 'world'
-HOE_RED = 10.0  # HoE shown fully red
-SATISFIED = (0.1, 0.8, 0.2, 1.0)
-UAV = (0.2, 0.4, 1.0, 1.0)
-DISC = (0.2, 0.6, 1.0, 0.3)
 
 
 def _marker(ns: str, k: int, kind: int, z: float, scale: tuple[float, float, float],
@@ -72,11 +69,7 @@ class MarkerBuilder:
             if self._last.get(('d', i)) != xy:
                 self._last[('d', i)] = xy
                 m.pose.position.x, m.pose.position.y = xy
-            if device_battery[i] >= thr:
-                rgba = SATISFIED
-            else:
-                f = float(np.clip(hoe[i] / HOE_RED, 0.0, 1.0))
-                rgba = (1.0, 0.9 * (1.0 - f), 0.0, 1.0)
+            rgba = hoe_rgba(hoe[i], device_battery[i], thr)
             if self._last.get(('c', i)) != rgba:
                 self._last[('c', i)] = rgba
                 m.color.r, m.color.g, m.color.b, m.color.a = rgba

@@ -4,7 +4,7 @@
 
 * ``/view/state`` (JSON, with a JSON schema): everything the browser page needs to draw the slot;
 * ``/view/scene`` (``foxglove.SceneUpdate``, frame ``world``, metres): the ground, one cylinder per
-  device (coloured by HoE as in :mod:`uav_wet_ros.display`, height proportional to its battery),
+  device (coloured by HoE as :mod:`uav_wet.palette` says, height proportional to its battery),
   the UAVs as arrows along their heading at the flight altitude, the WET discs and the trails,
   for Foxglove's 3D panel;
 * any ROS 2 message forwarded as its CDR bytes (``raw``: encoding ``cdr``, schema ``ros2msg``);
@@ -30,6 +30,7 @@ from foxglove.channels import SceneUpdateChannel
 import foxglove.messages as fm
 import numpy as np
 
+from uav_wet.palette import DISC, HOE_RED, hoe_rgba, SATISFIED, UAV  # noqa: F401 (re-exported)
 from uav_wet.params import Params
 from uav_wet.sim.physics import charging_radius
 
@@ -38,11 +39,6 @@ PAGE, LAYOUT = WEB / 'view.html', WEB / 'foxglove_layout.json'
 WS_PORT_PLACEHOLDER = '__WS_PORT__'
 STATE_TOPIC, SCENE_TOPIC = '/view/state', '/view/scene'
 FRAME = 'world'
-# The colours of display.py's RViz markers (copied: display imports ROS message types).
-HOE_RED = 10.0  # HoE shown fully red
-SATISFIED = (0.1, 0.8, 0.2, 1.0)
-UAV = (0.2, 0.4, 1.0, 1.0)
-DISC = (0.2, 0.6, 1.0, 0.3)
 GROUND = (0.5, 0.5, 0.5, 0.25)
 TRAIL = (0.2, 0.4, 1.0, 0.6)
 
@@ -62,15 +58,6 @@ STATE_SCHEMA = {
         'trails': {'type': 'array', 'items': {'type': 'array', 'items': _NUMBERS}},
     },
 }
-
-
-def hoe_rgba(hoe: float, battery: float, threshold: float) -> tuple[float, float, float, float]:
-    """A device's colour: green once satisfied (B_i >= B^thr), else yellow to red as H_i grows to
-    ``HOE_RED`` (the scheme of display.py; view.html draws the same)."""
-    if battery >= threshold:
-        return SATISFIED
-    f = min(max(hoe / HOE_RED, 0.0), 1.0)
-    return (1.0, 0.9 * (1.0 - f), 0.0, 1.0)
 
 
 def _color(rgba: tuple[float, float, float, float]) -> fm.Color:
