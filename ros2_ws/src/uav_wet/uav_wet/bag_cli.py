@@ -4,7 +4,6 @@ the existing tools). See :mod:`uav_wet.bag`."""
 from __future__ import annotations
 
 import argparse
-import json
 
 HELP = 'Recorded runs (uav-wet up --bag): bag info DIR, bag to-npz DIR --out OUT.npz.'
 
@@ -77,5 +76,3 @@ def run(args: argparse.Namespace) -> int:
           f'satisfied {int(record["satisfied"].sum())}/{record["satisfied"].size}')
     return 0
 
-
-__all__ = ['add_arguments', 'add_episode_arguments', 'recorded_episode', 'run', 'json']

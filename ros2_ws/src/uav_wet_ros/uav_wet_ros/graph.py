@@ -18,6 +18,7 @@ from uav_wet.errors import UserError
 PACKAGE = 'uav_wet_ros'
 WORLD, AGENT, CONTROLLER = 'world_sim', 'uav_agent', 'central_controller'  # executable = node name
 RECORDER, VIEW = 'recorder', 'viz'  # the observers: a rosbag2 recorder, the live view
+OBSERVERS = (RECORDER, VIEW)  # nodes that only watch: no controller, whatever they read
 VIEW_PORT, PAGE_PORT = 8765, 8766  # the live view's Foxglove WebSocket and its browser page
 
 
@@ -149,9 +150,9 @@ def observer_nodes(params_file: str, *, bag: str = '', view: bool = False,
     before the world, so that they match its topics from its first message."""
     out = []
     if bag:
-        out.append(NodeSpec('recorder', RECORDER, '', (), {'bag_path': bag}))
+        out.append(NodeSpec(RECORDER, RECORDER, '', (), {'bag_path': bag}))
     if view:
-        out.append(NodeSpec('viz', VIEW, view_namespace, (params_file,),
+        out.append(NodeSpec(VIEW, VIEW, view_namespace, (params_file,),
                             {'port': view_port, 'page_port': page_port}))
     return out
 

@@ -37,6 +37,7 @@ from rclpy.qos import (
 from uav_wet.errors import UserError
 from uav_wet_ros import interface as itf
 from uav_wet_ros import parameters as prm
+from uav_wet_ros.graph import RECORDER  # the node's name, by which a world knows it
 
 STREAM_DEPTH = 1000  # reader queue of a volatile topic: a burst waits here, it is not lost
 
@@ -100,8 +101,6 @@ def offered_qos(infos) -> list:
     return out
 
 
-RECORDER = 'recorder'  # the node's name, by which a world knows it (wait_for_recorder)
-OBSERVERS = (RECORDER, 'viz')  # nodes that only watch: no controller, whatever they read
 
 
 def own_publishers(node) -> list:

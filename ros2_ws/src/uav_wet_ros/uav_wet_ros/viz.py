@@ -29,6 +29,7 @@ from uav_wet.errors import UserError
 from uav_wet.sim.model import ObsLayout
 from uav_wet_ros import interface as itf
 from uav_wet_ros import parameters as prm
+from uav_wet_ros.graph import VIEW
 from uav_wet_ros.live_view import LiveView
 
 ARRAY = 'std_msgs/msg/Float64MultiArray'
@@ -45,7 +46,7 @@ class Viz(Node):
     EVENTS_EXECUTOR = True  # rclpy's C++ executor: about half the CPU per slot (README)
 
     def __init__(self) -> None:
-        super().__init__('viz', **prm.NODE_OPTIONS)
+        super().__init__(VIEW, **prm.NODE_OPTIONS)
         self.params = prm.declare_model_params(self)
         d = partial(prm.declare, self)
         host = d('host', '127.0.0.1', 'address the servers listen on (loopback by default)')
@@ -78,12 +79,12 @@ class Viz(Node):
                                  latest_only(), raw=True)
         self.create_subscription(Float64MultiArray, itf.GLOBAL_OBSERVATION, self._on_obs,
                                  latest_only(), raw=True)
-        self.view.channel(self._name(itf.GLOBAL_OBSERVATION), ARRAY)  # advertised from the start
+        # full names of the raw channels, resolved once (the viz node's namespace is the world's)
+        self.obs_topic = self.resolve_topic_name(itf.GLOBAL_OBSERVATION)
+        self.positions_topic = self.resolve_topic_name(itf.DEVICE_POSITIONS)
+        self.view.channel(self.obs_topic, ARRAY)  # advertised from the start
         self.get_logger().info(f'live view: open {self.view.url} in a browser, or connect '
                                f'Foxglove to ws://{host}:{self.view.port}')
-
-    def _name(self, rel: str) -> str:
-        return self.resolve_topic_name(rel)
 
     def _decode(self, data: bytes, size: int, topic: str):
         """``(tag, payload)`` of a tagged array, or None (counted, logged throttled)."""
@@ -98,7 +99,7 @@ class Viz(Node):
         return got
 
     def _on_positions(self, data: bytes) -> None:
-        self.view.raw(self._name(itf.DEVICE_POSITIONS), ARRAY, data, 0)
+        self.view.raw(self.positions_topic, ARRAY, data, 0)
         got = self._decode(data, 2 * self.i, itf.DEVICE_POSITIONS)
         if got is not None and np.isfinite(got[1]).all():
             self.view.devices(got[1].reshape(self.i, 2))
@@ -113,7 +114,7 @@ class Viz(Node):
         if now - self.shown < self.min_period or not self.view.watched():
             return
         self.shown = now
-        self.view.raw(self._name(itf.GLOBAL_OBSERVATION), ARRAY, data, 0)
+        self.view.raw(self.obs_topic, ARRAY, data, 0)
         if self.action_bytes is not None:
             got = self._decode(self.action_bytes, 4 * self.u, itf.GLOBAL_ACTION)
             self.action_bytes = None
@@ -145,7 +146,7 @@ class Viz(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    return itf.run_node('viz', Viz, args)
+    return itf.run_node(VIEW, Viz, args)
 
 
 if __name__ == '__main__':

@@ -53,8 +53,9 @@ from uav_wet.sim.model import initial_condition, InitialCondition, Model
 from uav_wet_ros import interface as itf
 from uav_wet_ros import parameters as prm
 from uav_wet_ros.display import Display
+from uav_wet_ros.graph import OBSERVERS, RECORDER
 from uav_wet_ros.inbox import CommandInbox
-from uav_wet_ros.recorder import OBSERVERS, own_publishers, reads_every_topic, RECORDER
+from uav_wet_ros.recorder import own_publishers, reads_every_topic
 from uav_wet_ros.slot_gate import MODES, SlotGate
 
 
@@ -365,9 +366,8 @@ class WorldSim(Node):
 
     def _flush(self, timeout_s: float = 5.0) -> None:
         """Before exiting, let reliable readers acknowledge the last slots (the controller
-        needs o[T]); the data would otherwise go with this process."""
+        needs o[T]; a bag, the last slot of every topic); else the data goes with the process."""
         from rclpy.duration import Duration
-        # A bag needs the last slot of every topic.
         for pub in own_publishers(self) if self.wait_for_recorder else [
                 self.pub_global_obs, self.pub_global_action, self.pub_global_reward]:
             if not pub.wait_for_all_acked(Duration(seconds=timeout_s)):
