@@ -20,10 +20,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-import yaml
 
 from uav_wet.errors import UserError
-from uav_wet.params import Params, params_from_dict
+from uav_wet.params import Params, params_from_yaml
 
 TAG = 3  # [run, episode, slot] in front of the world's tagged arrays (docs/interfaces.md)
 GLOBAL = ('global/observation', 'global/action', 'global/reward')
@@ -154,16 +153,6 @@ def read_world(path: str | Path) -> Recorded:
     return rec
 
 
-def parse_params(text: str, where: str) -> Params:
-    doc = yaml.safe_load(text) or {}
-    if len(doc) == 1 and 'ros__parameters' in next(iter(doc.values())):
-        doc = next(iter(doc.values()))['ros__parameters']
-    try:
-        return params_from_dict(doc)
-    except UserError as exc:
-        raise UserError(f'{where}: {exc}') from None
-
-
 def episode_keys(rec: Recorded, params: dict[str, Params]) -> list[tuple[str, int, int]]:
     """The complete episodes (every slot recorded), in the order they were recorded."""
     out = []
@@ -198,7 +187,7 @@ def episode_record(path: str | Path, episode: int = 0, sim: str | None = None,
 
     rec = read_world(path)
     where = f'bag {str(path)!r}'
-    known = {ns: parse_params(text, f'{where}: {ns}/world/params')
+    known = {ns: params_from_yaml(text, f'{where}: {ns}/world/params')
              for ns, text in rec.params.items()}
     if params is not None:
         for ns, digest in rec.digest.items():
@@ -251,7 +240,7 @@ def info(path: str | Path) -> dict:
     """Topics (type, count), time span and the recorded episodes of bag ``path``."""
     rec = read_world(path)
     scan = rec.scan
-    known = {ns: parse_params(text, f'bag {path}') for ns, text in rec.params.items()}
+    known = {ns: params_from_yaml(text, f'bag {path}') for ns, text in rec.params.items()}
     complete = set(episode_keys(rec, known))
     episodes = [{'sim': ns or '/', 'run': run, 'episode': ep,
                  'slots': len(topics['global/action']), 'complete': (ns, run, ep) in complete}

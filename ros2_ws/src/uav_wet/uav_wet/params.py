@@ -309,23 +309,30 @@ def load_params(path: str | Path) -> Params:
         text = path.read_text()
     except OSError as exc:
         raise ParamError(f'cannot read parameter file {str(path)!r}: {exc.strerror}') from None
+    return params_from_yaml(text, f'parameter file {str(path)!r}', str(path))
+
+
+def params_from_yaml(text: str, what: str, where: str | None = None) -> Params:
+    """:class:`Params` from parameter-file YAML ``text`` (as :func:`load_params` reads a file;
+    also the world's ``world/params`` in a recorded bag); errors name ``what`` (malformed YAML)
+    or ``where`` (an invalid key or value; default ``what``)."""
     try:
         doc = yaml.safe_load(text)
     except yaml.YAMLError as exc:
         mark = getattr(exc, 'problem_mark', None)
-        where = f' at line {mark.line + 1}' if mark is not None else ''
-        raise ParamError(f'parameter file {str(path)!r} is not valid YAML{where}') from None
+        line = f' at line {mark.line + 1}' if mark is not None else ''
+        raise ParamError(f'{what} is not valid YAML{line}') from None
     if doc is None:
         doc = {}
     if not isinstance(doc, dict):
-        raise ParamError(f'parameter file {str(path)!r}: expected a mapping at the top level')
+        raise ParamError(f'{what}: expected a mapping at the top level')
     if len(doc) == 1 and isinstance(next(iter(doc.values())), dict) and \
             'ros__parameters' in next(iter(doc.values())):
         doc = next(iter(doc.values()))['ros__parameters'] or {}
     try:
         return params_from_dict(doc)
     except ParamError as exc:
-        raise ParamError(f'{path}: {exc}') from None
+        raise ParamError(f'{where or what}: {exc}') from None
 
 
 def override(params: Params, items: list[str]) -> Params:
@@ -352,4 +359,5 @@ def dump_params(params: Params) -> str:
 
 
 __all__ = ['Channel', 'Energy', 'Harvester', 'ParamError', 'Params', 'Propulsion', 'Reward',
-           'Rules', 'Scenario', 'dump_params', 'load_params', 'params_from_dict']
+           'Rules', 'Scenario', 'dump_params', 'load_params', 'params_from_dict',
+           'params_from_yaml']
