@@ -246,7 +246,7 @@ def test_sigint_mid_episode_leaves_a_readable_bag(tmp_path):
     bag = tmp_path / 'bag'
     proc = subprocess.Popen(
         [sys.executable, '-m', 'uav_wet.cli', 'up', '--params-file', TEST, '--policy', 'greedy',
-         '--mode', 'realtime', '--world-param', 'rate:=20.0', '--experience', '', '--bag',
+         '--mode', 'realtime', '--world-param', 'rate:=5.0', '--experience', '', '--bag',
          str(bag), '--log-dir', str(tmp_path / 'logs')], env=ros_domain(),
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
     try:
@@ -255,7 +255,9 @@ def test_sigint_mid_episode_leaves_a_readable_bag(tmp_path):
         while time.monotonic() < deadline and 'realtime world' not in (
                 world.read_text() if world.exists() else ''):
             time.sleep(0.2)
-        time.sleep(2.0)  # some 40 slots
+        # some 15 slots: the episode (100 slots, 20 s) is far from done when the stop comes,
+        # also with the world stopped last by `up` (it runs on while the others stop)
+        time.sleep(3.0)
         os.kill(proc.pid, signal.SIGINT)
         _, err = proc.communicate(timeout=30)
     finally:
