@@ -10,8 +10,24 @@ import pytest
 
 pytest.importorskip('rclpy')  # the message classes come with the ROS 2 wheels
 
+from builtin_interfaces.msg import Time  # noqa: E402
+from geometry_msgs.msg import PoseStamped  # noqa: E402
+from rclpy.serialization import deserialize_message, serialize_message  # noqa: E402
+from sensor_msgs.msg import BatteryState  # noqa: E402
+from visualization_msgs.msg import MarkerArray  # noqa: E402
+
 from uav_wet.params import load_params  # noqa: E402
-from uav_wet_ros.display import battery_message, Display, pose_message  # noqa: E402
+from uav_wet_ros.cdr_template import CdrTemplate  # noqa: E402
+from uav_wet_ros.display import (  # noqa: E402
+    BATTERY_FIELDS,
+    battery_message,
+    battery_values,
+    Display,
+    MarkerBuilder,
+    POSE_FIELDS,
+    pose_message,
+    pose_values,
+)
 from uav_wet_ros.slot_gate import SlotGate  # noqa: E402
 
 pytestmark = pytest.mark.ros
@@ -73,23 +89,62 @@ def test_display_publishes_only_what_someone_reads():
     xy, dev = np.array([[10.0, 20.0], [30.0, 40.0]]), np.array([[0.0, 0.0], [5, 5], [9, 9]])
     args = (xy, np.array([100.0, 0.0]), np.array([0.0, math.pi / 2]), dev, np.zeros(3),
             np.ones(3), np.array([1.0, 0.0]))
-    disp.publish(None, *args)
+    disp.publish(Time(sec=3, nanosec=5), *args)
     assert [len(p.sent) for p in (*poses, *bats, markers)] == [1, 0, 0, 1, 0]
-    assert poses[0].sent[0].pose.position.x == 10.0
-    assert bats[1].sent[0].location == 'uav1' and bats[1].sent[0].power_supply_health == \
-        bats[1].sent[0].POWER_SUPPLY_HEALTH_DEAD  # B_u = 0
+    pose = deserialize_message(poses[0].sent[0], PoseStamped)  # published serialized
+    assert (pose.pose.position.x, pose.header.stamp.sec, pose.header.stamp.nanosec) == (10, 3, 5)
+    bat = deserialize_message(bats[1].sent[0], BatteryState)
+    assert bat.location == 'uav1' and bat.power_supply_health == \
+        bat.POWER_SUPPLY_HEALTH_DEAD  # B_u = 0
     disp.show_markers(True)
-    disp.publish(None, *args)
+    disp.publish(Time(), *args)
     assert len(markers.sent) == 1
-    names = [m.ns for m in markers.sent[0].markers]
+    sent = deserialize_message(markers.sent[0], MarkerArray)
+    names = [m.ns for m in sent.markers]
     assert names.count('devices') == 3 and names.count('uavs') == 2
-    discs = [m for m in markers.sent[0].markers if m.ns == 'charging']
+    discs = [m for m in sent.markers if m.ns == 'charging']
     assert [d.action for d in discs] == [discs[0].ADD, discs[0].DELETE]  # WET on for UAV 0 only
 
 
+def _same(bytes_, msg) -> bool:
+    """Serialized ``bytes_`` hold ``msg`` (compared as messages: float32 fields rounded as the
+    wire rounds them, NaN equal to NaN through repr; serializations differ in padding)."""
+    cls = type(msg)
+    return repr(deserialize_message(bytes_, cls)) == \
+        repr(deserialize_message(serialize_message(msg), cls))
+
+
+def test_cdr_templates_fill_what_the_messages_hold():
+    """The serialized display messages (a template with fields written in place) are the
+    messages built field by field, for random states; every field of the template is found."""
+    params = load_params(Path(__file__).resolve().parents[1] / 'params' / 'paper_train.yaml')
+    u, n = params.scenario.n_uavs, params.scenario.n_devices
+    rng = np.random.default_rng(7)
+    builder = MarkerBuilder(params)
+    disp = Display(params, [FakePub(1)] * u, [FakePub(1)] * u, FakePub(1))
+    assert len(builder.template.fields) == 9 * (n + 2 * u)
+    for _ in range(20):
+        stamp = Time(sec=int(rng.integers(0, 2**31 - 1)), nanosec=int(rng.integers(0, 10**9)))
+        state = (stamp, rng.uniform(-500, 500, (u, 2)), rng.uniform(0, 100, (n, 2)),
+                 rng.uniform(0, 3, n), rng.uniform(0, 20, n), rng.integers(0, 2, u) * 1.0)
+        assert _same(builder.serialized(*state), builder.build(*state))
+        xy, heading, energy = rng.uniform(-500, 500, 2), rng.uniform(-4, 4), rng.uniform(-1, 9)
+        assert _same(disp.pose.fill(pose_values(stamp, xy, heading)),
+                     pose_message(stamp, xy, params.scenario.altitude, heading))
+        k = int(rng.integers(u))
+        assert _same(disp.battery[k].fill(battery_values(stamp, energy, 8.0)),
+                     battery_message(stamp, k, energy, 8.0))
+    # A field the template cannot fill in place is refused by name.
+    with pytest.raises(ValueError, match=r"header\.frame_id: a field of type 'string'"):
+        CdrTemplate(PoseStamped(), ['header.frame_id'])
+    with pytest.raises(ValueError, match='bad field path'):
+        CdrTemplate(PoseStamped(), ['pose.position[0]'])
+    assert POSE_FIELDS[0] == BATTERY_FIELDS[0] == 'header.stamp.sec'
+
+
 def test_pose_and_battery_messages():
-    pose = pose_message(None, np.array([1.0, 2.0]), 5.0, math.pi)
+    pose = pose_message(Time(), np.array([1.0, 2.0]), 5.0, math.pi)
     assert (pose.pose.position.z, pose.header.frame_id) == (5.0, 'world')
     assert pose.pose.orientation.z == pytest.approx(1.0) and abs(pose.pose.orientation.w) < 1e-12
-    bat = battery_message(None, 3, 50.0, 200.0)
+    bat = battery_message(Time(), 3, 50.0, 200.0)
     assert bat.percentage == pytest.approx(0.25) and math.isnan(bat.voltage)

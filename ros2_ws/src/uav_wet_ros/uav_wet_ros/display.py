@@ -2,8 +2,10 @@
 ``uav<k>/pose`` (geometry_msgs/PoseStamped: position at the flight altitude, heading of the last
 move), ``uav<k>/battery`` (sensor_msgs/BatteryState: ``percentage`` = B_u / B_max, the unmodelled
 fields NaN) and ``markers`` (visualization_msgs/MarkerArray). :class:`Display` builds each only
-while the topic has a subscriber (building them costs more than the model step). No DDS here: it
-is fed publishers and the state, and tested with stand-ins.
+while the topic has a subscriber, and publishes them serialized: their changing fields are
+written into the bytes of a :class:`~uav_wet_ros.cdr_template.CdrTemplate` (a MarkerArray built
+field by field in Python costs ~20x more to publish). No DDS here: it is fed publishers and the
+state, and tested with stand-ins.
 
 Marker namespaces: ``devices`` (cylinder per device, green once B_i >= B^thr, else yellow to red
 as its HoE H_i grows to ``HOE_RED``), ``uavs`` (sphere per UAV at the flight altitude),
@@ -22,6 +24,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 from uav_wet.palette import DISC, HOE_RED, hoe_rgba, SATISFIED, UAV  # noqa: F401 (re-exported)
 from uav_wet.params import Params
 from uav_wet.sim.physics import charging_radius
+from uav_wet_ros.cdr_template import CdrTemplate, set_fields
 
 FRAME = 'world'
 
@@ -38,81 +41,102 @@ def _marker(ns: str, k: int, kind: int, z: float, scale: tuple[float, float, flo
     return m
 
 
+# What changes from slot to slot in each message (the rest is fixed when its template is made).
+MARKER_FIELDS = ('header.stamp.sec', 'header.stamp.nanosec', 'pose.position.x',
+                 'pose.position.y', 'color.r', 'color.g', 'color.b', 'color.a', 'action')
+POSE_FIELDS = ('header.stamp.sec', 'header.stamp.nanosec', 'pose.position.x',
+               'pose.position.y', 'pose.orientation.z', 'pose.orientation.w')
+BATTERY_FIELDS = ('header.stamp.sec', 'header.stamp.nanosec', 'percentage',
+                  'power_supply_health')
+
+
 class MarkerBuilder:
-    """The markers of a slot. Built once and updated in place (message objects are costly to
-    create in Python); ``charging_radius`` comes from the core."""
+    """The markers of a slot: :meth:`values` says what each marker holds, :meth:`serialized`
+    writes that into the MarkerArray's bytes; ``charging_radius`` comes from the core."""
 
     def __init__(self, params: Params):
         self.params = params
         s = params.scenario
         self.radius = charging_radius(params)
         d = 2.0 * self.radius
-        self.devices = [_marker('devices', i, Marker.CYLINDER, 0.5, (2.0, 2.0, 1.0), SATISFIED)
-                        for i in range(s.n_devices)]
-        self.uavs = [_marker('uavs', k, Marker.SPHERE, s.altitude, (2.0, 2.0, 1.0), UAV)
-                     for k in range(s.n_uavs)]
-        self.discs = [_marker('charging', k, Marker.CYLINDER, 0.05, (d, d, 0.1), DISC)
-                      for k in range(s.n_uavs)]
-        self.array = MarkerArray(markers=[*self.devices, *self.uavs, *self.discs])
-        self._last: dict = {}  # what each marker holds now
+        markers = [
+            *(_marker('devices', i, Marker.CYLINDER, 0.5, (2.0, 2.0, 1.0), SATISFIED)
+              for i in range(s.n_devices)),
+            *(_marker('uavs', k, Marker.SPHERE, s.altitude, (2.0, 2.0, 1.0), UAV)
+              for k in range(s.n_uavs)),
+            *(_marker('charging', k, Marker.CYLINDER, 0.05, (d, d, 0.1), DISC)
+              for k in range(s.n_uavs))]
+        self.template = CdrTemplate(MarkerArray(markers=markers), [
+            f'markers[{j}].{f}' for j in range(len(markers)) for f in MARKER_FIELDS])
 
-    def build(self, stamp, uav_xy: np.ndarray, device_xy: np.ndarray, device_battery: np.ndarray,
-              hoe: np.ndarray, wet: np.ndarray | None) -> MarkerArray:
+    def values(self, stamp, uav_xy: np.ndarray, device_xy: np.ndarray,
+               device_battery: np.ndarray, hoe: np.ndarray, wet: np.ndarray | None) -> list:
         """``uav_xy`` (U, 2), ``device_xy`` (I, 2), ``device_battery`` (I,), ``hoe`` (I,),
-        ``wet`` (U,) of the last slot (``None`` before the first). Only what changed since the
-        last call is written into the messages (each field set costs a type check)."""
+        ``wet`` (U,) of the last slot (``None`` before the first): the values of
+        :data:`MARKER_FIELDS` of every marker (devices, UAVs, discs), in order."""
         thr = self.params.energy.device_threshold
-        for m in self.array.markers:
-            m.header.stamp = stamp
-        for i, m in enumerate(self.devices):
-            xy = (float(device_xy[i, 0]), float(device_xy[i, 1]))
-            if self._last.get(('d', i)) != xy:
-                self._last[('d', i)] = xy
-                m.pose.position.x, m.pose.position.y = xy
-            rgba = hoe_rgba(hoe[i], device_battery[i], thr)
-            if self._last.get(('c', i)) != rgba:
-                self._last[('c', i)] = rgba
-                m.color.r, m.color.g, m.color.b, m.color.a = rgba
-        for k, (uav, disc) in enumerate(zip(self.uavs, self.discs)):
-            x, y = float(uav_xy[k, 0]), float(uav_xy[k, 1])
-            if self._last.get(('u', k)) != (x, y):
-                self._last[('u', k)] = (x, y)
-                for m in (uav, disc):
-                    m.pose.position.x, m.pose.position.y = x, y
+        head = [int(stamp.sec), int(stamp.nanosec)]
+        out: list = []
+        for i in range(len(device_xy)):
+            out += head + [float(device_xy[i, 0]), float(device_xy[i, 1]),
+                           *hoe_rgba(hoe[i], device_battery[i], thr), Marker.ADD]
+        for k in range(len(uav_xy)):
+            out += head + [float(uav_xy[k, 0]), float(uav_xy[k, 1]), *UAV, Marker.ADD]
+        for k in range(len(uav_xy)):
             on = wet is not None and wet[k] > 0 and self.radius > 0
-            action = Marker.ADD if on else Marker.DELETE
-            if disc.action != action:
-                disc.action = action
-        return self.array
+            out += head + [float(uav_xy[k, 0]), float(uav_xy[k, 1]), *DISC,
+                           Marker.ADD if on else Marker.DELETE]
+        return out
+
+    def serialized(self, *state) -> bytes:
+        """The MarkerArray of ``state`` (the arguments of :meth:`values`), serialized."""
+        return self.template.fill(self.values(*state))
+
+    def build(self, *state) -> MarkerArray:
+        """The same as a message object (slow: for tests and callers that want one)."""
+        return self.template.message(self.values(*state))
+
+
+def pose_values(stamp, xy: np.ndarray, heading: float) -> list:
+    """:data:`POSE_FIELDS` of a UAV at ``xy`` (2,) m with yaw ``heading`` rad."""
+    return [int(stamp.sec), int(stamp.nanosec), float(xy[0]), float(xy[1]),
+            math.sin(0.5 * heading), math.cos(0.5 * heading)]
+
+
+def battery_values(stamp, energy: float, capacity: float) -> list:
+    """:data:`BATTERY_FIELDS` of a battery holding ``energy`` W*s of ``capacity``."""
+    return [int(stamp.sec), int(stamp.nanosec), float(energy) / capacity,
+            BatteryState.POWER_SUPPLY_HEALTH_GOOD if energy > 0 else
+            BatteryState.POWER_SUPPLY_HEALTH_DEAD]
+
+
+def _pose(altitude: float) -> PoseStamped:
+    pose = PoseStamped()
+    pose.header.frame_id = FRAME
+    pose.pose.position.z = float(altitude)
+    return pose
+
+
+def _battery(k: int) -> BatteryState:
+    bat = BatteryState()
+    bat.header.frame_id = FRAME
+    for name in ('voltage', 'temperature', 'current', 'charge', 'capacity', 'design_capacity'):
+        setattr(bat, name, math.nan)
+    bat.power_supply_status = BatteryState.POWER_SUPPLY_STATUS_DISCHARGING
+    bat.present = True
+    bat.location = f'uav{k}'
+    return bat
 
 
 def pose_message(stamp, xy: np.ndarray, altitude: float, heading: float) -> PoseStamped:
     """A UAV's pose: ``xy`` (2,) m at ``altitude``, yaw ``heading`` rad."""
-    pose = PoseStamped()
-    pose.header.frame_id = FRAME
-    pose.header.stamp = stamp
-    pose.pose.position.x, pose.pose.position.y = float(xy[0]), float(xy[1])
-    pose.pose.position.z = float(altitude)
-    pose.pose.orientation.z = math.sin(0.5 * heading)
-    pose.pose.orientation.w = math.cos(0.5 * heading)
-    return pose
+    return set_fields(_pose(altitude), POSE_FIELDS, pose_values(stamp, xy, heading))
 
 
 def battery_message(stamp, k: int, energy: float, capacity: float) -> BatteryState:
     """UAV ``k``'s battery: ``energy`` W*s of ``capacity``; what the model has no notion of
     (voltage, current, charge, ...) is NaN, as sensor_msgs says for unmeasured fields."""
-    bat = BatteryState()
-    bat.header.frame_id = FRAME
-    bat.header.stamp = stamp
-    for name in ('voltage', 'temperature', 'current', 'charge', 'capacity', 'design_capacity'):
-        setattr(bat, name, math.nan)
-    bat.percentage = float(energy) / capacity
-    bat.power_supply_status = BatteryState.POWER_SUPPLY_STATUS_DISCHARGING
-    bat.power_supply_health = (BatteryState.POWER_SUPPLY_HEALTH_GOOD if energy > 0 else
-                               BatteryState.POWER_SUPPLY_HEALTH_DEAD)
-    bat.present = True
-    bat.location = f'uav{k}'
-    return bat
+    return set_fields(_battery(k), BATTERY_FIELDS, battery_values(stamp, energy, capacity))
 
 
 class Display:
@@ -126,6 +150,9 @@ class Display:
                  show_markers: bool = True):
         self.params = params
         self.poses, self.batteries, self.markers = poses, batteries, markers
+        self.pose = CdrTemplate(_pose(params.scenario.altitude), list(POSE_FIELDS))
+        self.battery = [CdrTemplate(_battery(k), list(BATTERY_FIELDS))
+                        for k in range(len(batteries))]
         self.builder: MarkerBuilder | None = None
         self.show_markers(show_markers)
 
@@ -140,13 +167,14 @@ class Display:
                 wet: np.ndarray | None) -> None:
         """One slot's state (one environment: ``uav_xy`` (U, 2), ``uav_battery`` (U,),
         ``heading`` (U,) of the last move, device arrays (I, ...), ``wet`` (U,) of the slot
-        just flown or ``None``)."""
-        s, e = self.params.scenario, self.params.energy
+        just flown or ``None``); ``stamp`` a builtin_interfaces/Time."""
+        capacity = self.params.energy.uav_battery_max
         for k, (pub_pose, pub_battery) in enumerate(zip(self.poses, self.batteries)):
             if pub_pose.get_subscription_count() > 0:
-                pub_pose.publish(pose_message(stamp, uav_xy[k], s.altitude, heading[k]))
+                pub_pose.publish(self.pose.fill(pose_values(stamp, uav_xy[k], heading[k])))
             if pub_battery.get_subscription_count() > 0:
-                pub_battery.publish(battery_message(stamp, k, uav_battery[k], e.uav_battery_max))
+                pub_battery.publish(self.battery[k].fill(
+                    battery_values(stamp, uav_battery[k], capacity)))
         if self.builder is not None and self.markers.get_subscription_count() > 0:
-            self.markers.publish(self.builder.build(stamp, uav_xy, device_xy, device_battery, hoe,
-                                                    wet))
+            self.markers.publish(self.builder.serialized(stamp, uav_xy, device_xy,
+                                                         device_battery, hoe, wet))

@@ -18,7 +18,8 @@ from uav_wet.errors import UserError
 PACKAGE = 'uav_wet_ros'
 WORLD, AGENT, CONTROLLER = 'world_sim', 'uav_agent', 'central_controller'  # executable = node name
 RECORDER, VIEW = 'recorder', 'viz'  # the observers: a rosbag2 recorder, the live view
-OBSERVERS = (RECORDER, VIEW)  # nodes that only watch: no controller, whatever they read
+RECORDER_READER = RECORDER + '_reader'  # the recorder's second node: its topics' readers
+OBSERVERS = (RECORDER, RECORDER_READER, VIEW)  # nodes that only watch: no controller
 VIEW_PORT, PAGE_PORT = 8765, 8766  # the live view's Foxglove WebSocket and its browser page
 
 

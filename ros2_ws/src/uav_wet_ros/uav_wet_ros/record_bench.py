@@ -67,7 +67,7 @@ def bench_record(args: argparse.Namespace | None = None) -> dict:
     params_file = getattr(args, 'params', None) or str(REPO / 'params' / 'paper_train.yaml')
     params_file = str(Path(params_file).resolve())
     seed = int(getattr(args, 'seed', 0) or 0)
-    pairs, episodes = 3, 3
+    pairs, episodes = 5, 5  # alternated A B A B ...: this machine varies ~20 % run to run
     long_slots = int(getattr(args, 'long_slots', 10_000) or 10_000)
     params = load_params(params_file)
     env = ros_env(os.getpid() % 100 + 1 if 'ROS_DOMAIN_ID' not in os.environ else None)
@@ -102,6 +102,8 @@ def bench_record(args: argparse.Namespace | None = None) -> dict:
         'episodes_per_run': episodes, 'slots_per_s_without_bag': rates['off'],
         'slots_per_s_with_bag': rates['on'], 'median_without': round(off, 1),
         'median_with': round(on, 1), 'cost_pct': round(100.0 * (1.0 - on / off), 1),
+        # the same as time: what recording adds to a slot (less tied to how fast the rest is)
+        'added_ms_per_slot': round(1000.0 / on - 1000.0 / off, 2),
         'long_run_slots': long_episodes * t,
         'long_run_slots_per_s': world['slots_per_s'],
         'recorder_rss_mb': [[d, round(mb, 1)] for d, mb in rss],

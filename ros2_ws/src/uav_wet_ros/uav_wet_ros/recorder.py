@@ -7,19 +7,24 @@ the node discovers topics as they appear (every ``discovery_period`` s), subscri
 with raw (serialized) delivery and a QoS matched to its publishers (transient-local with their
 depth for latched topics, so that what was latched before the recorder joined is recorded too)
 and streams the bytes to disk through ``rosbags`` (1 MiB chunks: memory stays flat however long
-the run). The stamp of a message is the sim time of the last ``/clock`` the recorder received,
-never decreasing (0 before the first). Ctrl-C or SIGTERM close the bag (the MCAP summary and
-``metadata.yaml``); a bag cut short by SIGKILL keeps its complete chunks, which MCAP readers
-recover (``uav-wet bag info`` says so).
+the run). The readers belong to a second node, ``recorder_reader``, that no executor spins:
+every ``poll_period`` s the recorder takes what they hold (an executor's dispatch per message
+cost more than the take and the write together), writes it in the order it was published
+(the publishers' source timestamps) and stamps each message with the sim time of the last
+``/clock`` published before it, never decreasing (0 before the first). Ctrl-C or SIGTERM
+close the bag (the MCAP summary and ``metadata.yaml``); a bag cut short by SIGKILL keeps its
+complete chunks, which MCAP readers recover (``uav-wet bag info`` says so).
 
 Parameters: ``bag_path`` (the directory to create; it must not exist), ``topics`` (regular
 expressions, a topic is recorded if one matches in full; default every topic), ``exclude``
-(regular expressions of topics not to record), ``discovery_period`` (s).
+(regular expressions of topics not to record), ``discovery_period`` (s), ``poll_period`` (s;
+a volatile topic's reader keeps 1000 messages, so the recorder may fall behind by that much).
 """
 from __future__ import annotations
 
 from functools import partial
 import importlib
+from operator import itemgetter
 from pathlib import Path
 import re
 import struct
@@ -37,7 +42,9 @@ from rclpy.qos import (
 from uav_wet.errors import UserError
 from uav_wet_ros import interface as itf
 from uav_wet_ros import parameters as prm
-from uav_wet_ros.graph import RECORDER  # the node's name, by which a world knows it
+
+# The node's names: a world waits for RECORDER_READER to read each of its topics.
+from uav_wet_ros.graph import RECORDER, RECORDER_READER
 
 STREAM_DEPTH = 1000  # reader queue of a volatile topic: a burst waits here, it is not lost
 
@@ -120,8 +127,12 @@ def reads_every_topic(node, reader: str) -> bool:
     return True
 
 
+def _unused(_msg) -> None:
+    """The readers' callback: never called (their node is not spun; they are polled)."""
+
+
 class BagRecorder(Node):
-    EVENTS_EXECUTOR = True  # ~30 messages per slot: the Python executor's cost per callback
+    EVENTS_EXECUTOR = True  # its timers (discovery, polling); the readers are polled
 
     def __init__(self) -> None:
         super().__init__(RECORDER, **prm.NODE_OPTIONS)
@@ -132,6 +143,8 @@ class BagRecorder(Node):
         exclude = d('exclude', [''], 'regular expressions of topics not to record')
         period = d('discovery_period', 0.25, 'seconds between two looks for new topics',
                    bounds=(0.01, 60.0))
+        poll = d('poll_period', 0.02, 'seconds between two takes of what the readers hold',
+                 bounds=(0.001, 1.0))
         if not path:
             raise UserError('recorder: parameter bag_path is required (the rosbag2 directory '
                             'to write)')
@@ -153,12 +166,16 @@ class BagRecorder(Node):
         self.writer = Writer(self.path, version=9, storage_plugin=StoragePlugin.MCAP)
         self.writer.open()
         self.connections: dict[str, object] = {}
-        self.subscriptions_: list = []
+        # Polled, never spun; not renamed by the process's --ros-args (-r __node:=...).
+        self.reader = Node(RECORDER_READER, context=self.context, use_global_arguments=False)
+        self.readers: list[tuple] = []  # (subscription, connection, topic)
         self.skipped: dict[str, str] = {}
         self.counts: dict[str, int] = {}
         self.stamp_ns = 0
         self.closed = False
         self.timer = self.create_timer(float(period), self._discover)
+        self.poll_period = float(poll)
+        self.poller = self.create_timer(self.poll_period, self._poll)
         self._discover()
         self.get_logger().info(f'recording to {self.path}')
 
@@ -185,34 +202,44 @@ class BagRecorder(Node):
                 continue
             self.connections[topic] = conn
             self.counts[topic] = 0
-            on_clock = topic == itf.CLOCK
-            self.subscriptions_.append(self.create_subscription(
-                cls, topic, lambda data, t=topic, c=conn, k=on_clock: self._write(t, c, data, k),
-                reader_qos(infos), raw=True))
+            sub = self.reader.create_subscription(cls, topic, _unused, reader_qos(infos),
+                                                  raw=True)
+            self.readers.append((sub, conn, topic))
 
-    def _write(self, topic: str, conn, data: bytes, is_clock: bool) -> None:
+    def _poll(self) -> int:
+        """Take every message the readers hold and write them in publication order; the
+        number taken."""
         if self.closed:
-            return
-        if is_clock:
-            ns = clock_ns(data)
-            if ns is not None and ns > self.stamp_ns:
-                self.stamp_ns = ns
-        self.writer.write(conn, self.stamp_ns, data)
-        self.counts[topic] += 1
+            return 0
+        batch = []
+        for sub, conn, topic in self.readers:
+            handle = sub.handle
+            with handle:
+                while (got := handle.take_message(sub.msg_type, True)) is not None:
+                    batch.append((got[1]['source_timestamp'], conn, topic, got[0]))
+        batch.sort(key=itemgetter(0))  # stable: a topic's messages keep their order
+        for _, conn, topic, data in batch:
+            if topic == itf.CLOCK:
+                ns = clock_ns(data)
+                if ns is not None and ns > self.stamp_ns:
+                    self.stamp_ns = ns
+            self.writer.write(conn, self.stamp_ns, data)
+            self.counts[topic] += 1
+        return len(batch)
 
     def _drain(self, quiet_s: float = 0.2, limit_s: float = 3.0) -> None:
         """Take what the readers hold before closing: DDS acknowledges a sample when it reaches
         the reader's queue, so the world's last slots (it waits for their acknowledgement
-        before exiting) may still sit there when the stop signal arrives."""
-        executor = self.executor
-        if executor is None:
-            return
+        before exiting) may still sit there when the stop signal arrives, and samples in
+        flight arrive for a moment after it."""
         end = time.monotonic() + limit_s
+        quiet_since = time.monotonic()
         while time.monotonic() < end:
-            before, start = sum(self.counts.values()), time.monotonic()
-            executor.spin_once(timeout_sec=quiet_s)
-            if sum(self.counts.values()) == before and time.monotonic() - start >= quiet_s:
+            if self._poll():
+                quiet_since = time.monotonic()
+            elif time.monotonic() - quiet_since >= quiet_s:
                 break  # nothing arrived for quiet_s
+            time.sleep(min(self.poll_period, quiet_s))
 
     def close(self) -> None:
         """Close the bag (MCAP summary, metadata.yaml); called once the spin has ended."""
@@ -221,6 +248,7 @@ class BagRecorder(Node):
         self._drain()
         self.closed = True
         self.writer.close()
+        self.reader.destroy_node()
         total = sum(self.counts.values())
         self.get_logger().info(f'{self.path}: {total} messages on {len(self.counts)} topics')
 

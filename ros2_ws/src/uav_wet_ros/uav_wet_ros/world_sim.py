@@ -53,7 +53,7 @@ from uav_wet.sim.model import initial_condition, InitialCondition, Model
 from uav_wet_ros import interface as itf
 from uav_wet_ros import parameters as prm
 from uav_wet_ros.display import Display
-from uav_wet_ros.graph import OBSERVERS, RECORDER
+from uav_wet_ros.graph import OBSERVERS, RECORDER_READER
 from uav_wet_ros.inbox import CommandInbox
 from uav_wet_ros.recorder import own_publishers, reads_every_topic
 from uav_wet_ros.slot_gate import MODES, SlotGate
@@ -184,7 +184,7 @@ class WorldSim(Node):
 
     def _start_when_recorded(self, timeout: float) -> None:
         waited = time.perf_counter() - self.started_wall
-        if (ready := reads_every_topic(self, RECORDER)) or waited >= timeout:
+        if (ready := reads_every_topic(self, RECORDER_READER)) or waited >= timeout:
             self.recorder_poll.cancel()
             if not ready:
                 self.get_logger().warning(f'the recorder reads not every topic after '
