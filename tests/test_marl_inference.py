@@ -1,5 +1,6 @@
 """The deployed numpy actor: the same numbers as the torch training code (to float32 rounding),
 its single-UAV path bit for bit its batch row, a torch-free import path, bad weight files."""
+import json
 import math
 from pathlib import Path
 import subprocess
@@ -149,10 +150,39 @@ def test_weights_that_do_not_fit_the_config_are_refused(tmp_path):
     arrays['net.layers.1.weight'] = arrays['net.layers.1.weight'][:, :, :16].copy()
     del arrays['net.layers.2.bias']
     save_file(arrays, folder / 'actor.safetensors')
+    with pytest.raises(UserError, match='do not match their tensors_sha256'):
+        load_policy(folder, P)
+    # a policy.json of before the checksum: the shapes are still checked against the config
+    cfg = json.loads((folder / 'policy.json').read_text())
+    del cfg['tensors_sha256']
+    (folder / 'policy.json').write_text(json.dumps(cfg))
     with pytest.raises(UserError, match='do not match its config') as exc:
         load_policy(folder, P)
     assert 'missing net.layers.2.bias' in str(exc.value)
     assert 'net.layers.1.weight has shape (2, 32, 16), config says (2, 32, 32)' in str(exc.value)
+
+
+def test_corrupted_or_non_finite_policy_weights_are_refused(tmp_path):
+    """#12: a policy whose weight bytes were changed (one byte of the data) is refused by its
+    checksum; one with NaN weights (checksum and all, as a diverged training writes it) is
+    refused as non-finite; both name the file."""
+    from uav_wet.marl.policy import write_policy_files
+
+    _, _, folder = saved_actor(P, tmp_path / 'p', (32, 32))
+    w = folder / 'actor.safetensors'
+    data = bytearray(w.read_bytes())
+    data[-5] ^= 0x40  # inside the last tensor
+    w.write_bytes(bytes(data))
+    with pytest.raises(UserError, match=r"actor\.safetensors' do not match their tensors_sha"):
+        load_policy(folder, P)
+    _, _, folder = saved_actor(P, tmp_path / 'q', (32, 32))
+    cfg = json.loads((folder / 'policy.json').read_text())
+    arrays = load_file(folder / 'actor.safetensors')
+    arrays['net.layers.0.bias'][0, 0, 3] = np.nan
+    write_policy_files(folder, cfg, arrays)
+    with pytest.raises(UserError, match=r"q/actor\.safetensors': non-finite or non-float values "
+                                        r"in net\.layers\.0\.bias"):
+        load_policy(folder, P)
 
 
 def test_numpy_actor_refuses_unknown_speed_map():

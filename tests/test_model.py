@@ -118,3 +118,35 @@ def test_wet_position_after_move_radiates_from_the_new_point():
             [[2.0, 0.0, 1.0], [0.0, 0.0, -1.0]])  # flies 14 m onto the device
     assert one_slot(p, *args)['harvested'][0, 0] == pytest.approx(3.013, abs=1e-3)
     assert one_slot(P2.replace(scenario={'n_slots': 1}), *args)['harvested'][0, 0] == 0.0
+
+
+def test_check_transition_takes_the_models_slots_and_refuses_forged_ones():
+    """#12: what the controller asks of every recorded slot. Each slot of a float64 episode
+    (random actions, training scenario) passes; a forged reward, a NaN, a next state from
+    another slot or UAV rows that disagree on the devices do not."""
+    from pathlib import Path
+
+    from uav_wet.params import load_params
+    from uav_wet.sim import VecEnv
+    from uav_wet.sim.model import Model
+
+    params = load_params(Path(__file__).resolve().parents[1] / 'params' / 'paper_train.yaml')
+    model, u = Model(params), params.scenario.n_uavs
+    env = VecEnv(params, 1, seed=5, dtype=np.float64, auto_reset=False)
+    obs, rng, slots = env.reset(), np.random.default_rng(1), []
+    for t in range(params.scenario.n_slots):
+        a = np.stack([rng.uniform(-5, 25, u), rng.uniform(-4, 4, u), rng.uniform(-1, 1, u)], -1)
+        nxt, rew = env.step(a[None])[:2]
+        slots.append((obs[0].copy(), a, nxt[0].copy(), rew[0].copy(), t))
+        obs = nxt
+    dev = env.device_xy[0]
+    assert all(model.check_transition(o, a, o2, r, dev, t) is None for o, a, o2, r, t in slots)
+    o, a, o2, r, t = slots[40]
+    assert 'reward' in model.check_transition(o, a, o2, r + np.eye(u)[0] * 1e6, dev, t)
+    nan = a.copy()
+    nan[1, 0] = np.nan
+    assert 'non-finite values in action' == model.check_transition(o, nan, o2, r, dev, t)
+    assert 'next state' in model.check_transition(o, a, slots[41][2], r, dev, t)
+    rows = o.copy()
+    rows[1, model.layout.hoe] += 1.0
+    assert 'disagree' in model.check_transition(rows, a, o2, r, dev, t)

@@ -69,6 +69,7 @@ def test_up_train_two_sims(domain, tmp_path):
     ctrl = read_json(stats / 'controller.json')
     assert ctrl['finished'] and ctrl['version'] == version and version >= 2
     assert ctrl['refused'] == {'/sim0': 0, '/sim1': 0}
+    assert ctrl['invalid'] == {'/sim0': 0, '/sim1': 0}  # every true slot passes the model check
     assert ctrl['updates'] > 0 and ctrl['transitions'] == ctrl['records']
     for j in range(2):
         for k in range(2):

@@ -235,6 +235,67 @@ def test_agent_decider_explores_in_training_and_switches_versions():
     assert evaluation.version == 5
 
 
+def _forged(params, version: int = 1, run: int = 1, config=None, arrays=None):
+    """A broadcast with the given config and/or arrays in place of the real ones."""
+    from safetensors.numpy import load
+
+    from uav_wet.marl.weights import decode_weights, encode_weights
+
+    real = decode_weights(_broadcast(params, version, run))
+    return encode_weights(real.config if config is None else config,
+                          dict(load(_broadcast(params, version, run))) if arrays is None
+                          else arrays, version, run)
+
+
+def test_agent_refuses_forged_broadcasts_and_never_raises():
+    """Forged /training/actor messages (#12): each is refused with a UserError naming what is
+    wrong, the actor in use stays; the node's callback counts it and never raises."""
+    import copy
+    from types import SimpleNamespace
+
+    from safetensors.numpy import load
+    from std_msgs.msg import UInt8MultiArray
+
+    from uav_wet.marl.weights import decode_weights, MAX_BYTES
+    from uav_wet_ros.uav_agent import ActorDecider, UavAgent
+
+    params = load_params(REPO / 'params' / 'paper_test.yaml')
+    agent = ActorDecider('', params, 0, explore=True, max_step=10)
+    assert agent.set_weights(_broadcast(params, 1)) == 1
+    config = decode_weights(_broadcast(params, 1)).config
+    arrays = dict(load(_broadcast(params, 1)))
+    two = copy.deepcopy(config)
+    two['scenario']['n_uavs'] = 'two'
+    nan = {k: v.copy() for k, v in arrays.items()}
+    next(iter(nan.values())).flat[0] = np.nan
+    cases = {
+        'empty config': (_forged(params, 2, config={}), 'bad scenario'),
+        'n_uavs "two"': (_forged(params, 2, config=two), 'bad scenario'),
+        'NaN weights': (_forged(params, 2, arrays=nan), 'non-finite'),
+        'a far version': (_broadcast(params, 10**15), 'max_version_step'),
+        'missing layer': (_forged(params, 2, arrays={'x': np.zeros(3, np.float32)}),
+                          'do not match'),
+        'no safetensors': (b'\x07' * 64, 'not an actor-weights message'),
+    }
+    for name, (data, why) in cases.items():
+        with pytest.raises(UserError, match=why):
+            agent.set_weights(data)
+        assert (agent.version, agent.run) == (1, 1), name
+    with pytest.raises(UserError, match='bytes refused'):
+        agent.set_weights(b'\x00' * (MAX_BYTES + 1))
+    # the node's callback: counted and logged, no exception whatever the bytes
+    logged = []
+    node = SimpleNamespace(decide=agent, weights_refused=0, get_logger=lambda: SimpleNamespace(
+        error=lambda m, **kw: logged.append(m)))
+    for data, _ in cases.values():
+        UavAgent._on_weights(node, UInt8MultiArray(data=data))
+    assert node.weights_refused == len(cases) == len(logged) and agent.version == 1
+    assert agent.set_weights(_broadcast(params, 11)) == 11  # within max_step: taken
+    agent.set_weights = lambda data: 1 / 0  # a bug or a case not foreseen: still no raise
+    UavAgent._on_weights(node, UInt8MultiArray(data=b'x'))
+    assert node.weights_refused == len(cases) + 1 and 'ZeroDivisionError' in logged[-1]
+
+
 def test_up_train_commands(tmp_path):
     from uav_wet_ros.graph import ros_literal
     from uav_wet_ros.up import parse_train_params

@@ -20,7 +20,11 @@ latched). Settings of the run are parameters ``train.<name>`` (every field of
 controller continues from ``out/checkpoint.pt``. The worlds must run the training reward
 (``reward.*`` overrides of ``train_xi0``/``train_xi2``/the -hoe methods): each publishes its
 parameter digest on ``world/params_digest``, and experience from a world with another digest is
-refused (counted, logged). With ``exit_when_done`` the node exits 0 once the run's episodes or
+refused (counted, logged). Every joined slot is checked against the model before it is written
+or learnt from (``verify_records``, default true: the world's model is deterministic, so that
+o' and r must be what ``Model.step`` gives from o and the applied a, bit for bit): a forged,
+corrupted or non-finite record is dropped and counted (``invalid`` in the stats), ~0.3-0.5 ms
+of CPU per slot. With ``exit_when_done`` the node exits 0 once the run's episodes or
 ``train.max_minutes`` are reached.
 """
 from __future__ import annotations
@@ -46,6 +50,7 @@ from uav_wet.errors import UserError
 from uav_wet.experience import ExperienceWriter
 from uav_wet.fileio import write_json
 from uav_wet.sim import physics as ph
+from uav_wet.sim.model import Model
 from uav_wet_ros import interface as itf
 from uav_wet_ros import parameters as prm
 
@@ -69,6 +74,9 @@ class SlotJoiner:
         self.returns: dict[tuple[int, int], float] = {}
         self.digest: str | None = None
         self.refused = 0
+        self.invalid = 0  # slots that are no transition of the model (forged, corrupted)
+        # The worlds' model: under training the scenario with the training reward.
+        self.model = Model(node.world_params, np.float64) if node.verify_records else None
         qos = itf.qos_latched(256)  # as the world's: a late start still gets recent slots
         u, m = self.n_uavs, node.params.obs_dim
         t = partial(itf.sim_topic, sim)
@@ -140,6 +148,15 @@ class SlotJoiner:
             return
         o, o2 = self.obs[tag], self.obs[nxt]
         act, rew = self.act.pop(tag), self.rew.pop(tag)
+        why = None if self.model is None else self.model.check_transition(
+            o, act[:, :3], o2, rew, self.devices[(run, episode)], t)
+        if why is not None:
+            self.invalid += 1
+            self.node.get_logger().warning(
+                f'{self.sim or "/"} slot {tag} dropped: {why} ({self.invalid} so far)',
+                throttle_duration_sec=5.0)
+            self._prune(run, episode, t)
+            return
         z, z2 = self.z[tag], self.z[nxt]
         last = t + 1 >= self.n_slots
         self.emit({'run': run, 'episode': episode, 'slot': t, 'obs': o, 'action': act[:, :3],
@@ -205,6 +222,8 @@ class CentralController(Node):
         self.exit_when_done = d('exit_when_done', True,
                                 'train: exit 0 when the run has its episodes')
         self.trainer = None
+        self.verify_records = d('verify_records', True, 'check each slot against the model '
+                                "before it is recorded (o' and r from o and a)")
         publish_every = d('publish_every', 10, 'train: updates between actor broadcasts (live)',
                           bounds=(1, prm.INT_MAX), check=lambda v: self._train_only(),
                           apply=partial(self._set_trainer, 'publish_every', int))
@@ -219,6 +238,7 @@ class CentralController(Node):
             path = str(Path(out) / 'experience.uwx') if self.mode == 'train' else 'experience.uwx'
         self.finished = Future()
         self.expected_digest: str | None = None
+        self.world_params = self.params  # what the worlds run
         # (wall, transitions, updates) once a second: the last 10 minutes
         self.samples: deque[tuple[float, int, int]] = deque(maxlen=600)
         self.lock = threading.Lock()
@@ -239,7 +259,8 @@ class CentralController(Node):
                                          lambda m: self.get_logger().info(m),
                                          command='central_controller mode:=train',
                                          params=self.params)
-            self.expected_digest = self.trainer.lr.env_params.digest()
+            self.world_params = self.trainer.lr.env_params
+            self.expected_digest = self.world_params.digest()
             self.queue: queue.SimpleQueue = queue.SimpleQueue()
         # After the trainer took in what the file holds: the writer appends from here on.
         self.writer = ExperienceWriter(path, self.params)
@@ -317,7 +338,8 @@ class CentralController(Node):
     def _write_stats(self) -> None:
         now = time.time()
         st: dict[str, Any] = {'mode': self.mode, 'wall': now, 'records': self.writer.count,
-                              'refused': {j.sim: j.refused for j in self.joiners}}
+                              'refused': {j.sim: j.refused for j in self.joiners},
+                              'invalid': {j.sim: j.invalid for j in self.joiners}}
         if self.trainer is not None:
             with self.lock:
                 st.update(self.trainer.stats())

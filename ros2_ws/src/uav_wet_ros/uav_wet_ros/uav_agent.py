@@ -36,6 +36,7 @@ from std_msgs.msg import Float64MultiArray, Int64, UInt8MultiArray
 
 from uav_wet.errors import UserError
 from uav_wet.fileio import write_json
+from uav_wet.marl.weights import MAX_BYTES
 from uav_wet.params import Params
 from uav_wet.sim.model import ObsLayout
 from uav_wet_ros import interface as itf
@@ -64,10 +65,11 @@ class ActorDecider:
     """
 
     def __init__(self, path: str, params: Params, k: int, explore: bool = False,
-                 seed: int = 0):
+                 seed: int = 0, max_step: int = 1000):
         self.params, self.k, self.explore = params, k, explore
         self.actor = None
         self.version, self.run, self.mode = 0, 0, 'actor'
+        self.max_step = max_step
         self.rng = np.random.default_rng([seed, k])
         if path:
             from uav_wet.marl.policy import load_policy
@@ -84,18 +86,26 @@ class ActorDecider:
 
     def set_weights(self, data: bytes) -> int:
         """Take a broadcast (:mod:`uav_wet.marl.weights`); returns its version. Refuses
-        (UserError) weights for another scenario; ignores (returns the current version) an older
-        version of the same training run."""
+        (UserError) a malformed one, weights for another scenario, and a version more than
+        ``max_step`` ahead of the one of the same training run in use; ignores (returns the
+        current version) an older version of that run."""
         from uav_wet.marl.policy import deployed_actor, scenario_mismatch
         from uav_wet.marl.weights import decode_weights
 
         w = decode_weights(data)
-        diff = scenario_mismatch(w.config, self.params)
+        try:
+            diff = scenario_mismatch(w.config, self.params)
+        except (KeyError, TypeError, ValueError, AttributeError) as exc:
+            raise UserError(f'actor weights v{w.version}: bad scenario in the config '
+                            f'({type(exc).__name__}: {exc})') from None
         if diff:
             raise UserError(f'actor weights v{w.version} are for another scenario: '
                             f'{"; ".join(diff)}')
         if w.run == self.run and w.version <= self.version:
             return self.version
+        if w.run == self.run and w.version > self.version + self.max_step:
+            raise UserError(f'actor weights v{w.version} refused: more than max_version_step '
+                            f'= {self.max_step} versions ahead of v{self.version} of this run')
         actor = deployed_actor(w.config, w.arrays, f'broadcast v{w.version}')
         self.actor, self.version, self.run, self.mode = actor, w.version, w.run, w.explore
         return w.version
@@ -185,6 +195,8 @@ class UavAgent(Node):
         weights_topic = d('weights_topic', itf.TRAINING_ACTOR,
                           "the controller's actor broadcasts")
         seed = d('seed', 0, 'seed of the random baseline and of exploration')
+        max_step = d('max_version_step', 1000, 'a broadcast more versions than this ahead of '
+                     'the one in use (same training run) is refused', bounds=(1, 2**62))
         given = d('uav_index', -1, 'UAV index k; -1 takes it from the namespace /uav<k>')
         self.stats_path = d('stats_path', '', 'write decision timing (JSON) at exit')
         s = self.params.scenario
@@ -230,7 +242,8 @@ class UavAgent(Node):
             self.decide = BaselineDecider(policy, self.params, self.k, seed)
         else:
             self.decide = ActorDecider('' if policy == CONTROLLER else policy, self.params,
-                                       self.k, explore=self.mode == 'train', seed=seed)
+                                       self.k, explore=self.mode == 'train', seed=seed,
+                                       max_step=int(max_step))
             self.pub_version.publish(Int64(data=0))
         if self.mode == 'train' or policy == CONTROLLER:
             self.create_subscription(UInt8MultiArray, weights_topic, self._on_weights,
@@ -238,14 +251,19 @@ class UavAgent(Node):
         self.get_logger().info(f'UAV {self.k} ready, policy {policy}, mode {self.mode}')
 
     def _on_weights(self, msg: UInt8MultiArray) -> None:
-        """A broadcast of the controller: the next decision uses it (single-threaded executor:
-        never in the middle of one)."""
+        """A broadcast of the controller: the next decision uses it (never in the middle of
+        one). Untrusted: whatever is wrong with it, it is refused and counted."""
         before = self.decide.version
         try:
+            if len(msg.data) > MAX_BYTES:  # before copying it
+                raise UserError(f'actor-weights message of {len(msg.data)} bytes refused (at '
+                                f'most {MAX_BYTES})')
             version = self.decide.set_weights(bytes(msg.data))
-        except UserError as exc:
+        except Exception as exc:  # noqa: BLE001 (a forged message must not stop the agent)
             self.weights_refused += 1
-            self.get_logger().error(f'{exc}; keeping version {before}')
+            why = str(exc) if isinstance(exc, UserError) else f'{type(exc).__name__}: {exc}'
+            self.get_logger().error(f'{why}; keeping version {before}',
+                                    throttle_duration_sec=5.0)
             return
         if version != before:
             self.pub_version.publish(Int64(data=int(version)))

@@ -32,11 +32,13 @@ from safetensors.numpy import save_file
 from uav_wet.errors import UserError
 from uav_wet.fileio import atomic_write
 from uav_wet.marl.inference import (
+    CHECKSUM,
     CONFIG,
     FORMAT,
     NumpyActor,
     ObsConfig,
     read_policy,
+    tensors_digest,
     VERSION,
     WEIGHTS,
 )
@@ -66,6 +68,7 @@ def write_policy_files(folder: str | Path, config: dict[str, Any],
                        arrays: dict[str, np.ndarray]) -> Path:
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
+    config = {**config, CHECKSUM: tensors_digest(arrays)}  # verified by read_policy
     text = json.dumps(config, indent=2, sort_keys=False) + '\n'
     _atomic(folder / WEIGHTS, lambda p: save_file(arrays, p, metadata={'config': text}))
     _atomic(folder / CONFIG, lambda p: Path(p).write_text(text))

@@ -13,7 +13,9 @@ stacked ``Actor_L`` state_dict, float32) whose metadata holds
   agents draw uniform random normalised actions, as ``uav-wet train`` does) or ``actor`` (sample
   from the actor).
 
-Nothing is unpickled: safetensors holds only arrays and strings.
+Nothing is unpickled: safetensors holds only arrays and strings. A broadcast is untrusted input:
+:func:`decode_weights` refuses (``UserError``) anything over :data:`MAX_BYTES`, malformed
+metadata, a config that is no JSON object, and non-finite weights.
 """
 from __future__ import annotations
 
@@ -28,6 +30,7 @@ from safetensors.numpy import load, save
 from uav_wet.errors import UserError
 
 EXPLORE = ('uniform', 'actor')
+MAX_BYTES = 64 * 2**20  # the shipped actors are < 1 MB; a broadcast over this is refused
 
 
 @dataclass(frozen=True)
@@ -53,6 +56,9 @@ def encode_weights(config: dict[str, Any], arrays: dict[str, np.ndarray], versio
 
 def decode_weights(data: bytes) -> ActorWeights:
     """The :class:`ActorWeights` of broadcast bytes; anything else is a :class:`UserError`."""
+    if len(data) > MAX_BYTES:
+        raise UserError(f'actor-weights message of {len(data)} bytes refused (at most '
+                        f'{MAX_BYTES})')
     data = bytes(data)
     try:
         n = int.from_bytes(data[:8], 'little')
@@ -66,7 +72,12 @@ def decode_weights(data: bytes) -> ActorWeights:
     if explore not in EXPLORE or version < 0 or not isinstance(config, dict):
         raise UserError(f'actor-weights message with bad metadata (version {version}, explore '
                         f'{explore!r})')
+    bad = sorted(k for k, v in arrays.items()
+                 if not np.issubdtype(v.dtype, np.floating) or not np.isfinite(v).all())
+    if bad:
+        raise UserError(f'actor-weights message v{version} refused: non-finite or non-float '
+                        f'weights in {", ".join(bad[:3])}')
     return ActorWeights(config, arrays, version, run, explore)
 
 
-__all__ = ['ActorWeights', 'EXPLORE', 'decode_weights', 'encode_weights']
+__all__ = ['ActorWeights', 'EXPLORE', 'MAX_BYTES', 'decode_weights', 'encode_weights']

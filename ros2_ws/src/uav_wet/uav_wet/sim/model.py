@@ -224,3 +224,29 @@ class Model:
         nxt = State(new_xy, uav_battery, state.device_xy, device_battery, hoe, state.t + 1)
         return nxt, SlotResult(harvested, wet, reward, penalty, collision, out_of_area, flown,
                                sq_dist)
+
+    def check_transition(self, obs: np.ndarray, action: np.ndarray, next_obs: np.ndarray,
+                         reward: np.ndarray, device_xy: np.ndarray, t: int) -> str | None:
+        """Whether one recorded slot of one environment (``obs`` (U, M), ``action`` (U, 3) as
+        applied, ``next_obs``, ``reward`` (U,), ``device_xy`` (I, 2), slot ``t``) is what this
+        model does: None if :meth:`step` from ``obs`` gives ``next_obs`` and ``reward`` bit for
+        bit, else what is wrong. The model is deterministic, so that a record from a world of
+        these parameters always passes, and a forged or corrupted one only if it is a true
+        transition (what a learner may take from its experience)."""
+        arrays = {'obs': obs, 'action': action, 'next_obs': next_obs, 'reward': reward,
+                  'device_xy': device_xy}
+        bad = [k for k, v in arrays.items() if not np.isfinite(np.asarray(v, float)).all()]
+        if bad:
+            return f'non-finite values in {", ".join(bad)}'
+        obs = np.asarray(obs, self.dtype)
+        if not (obs[:, self.layout.device_battery] == obs[0, self.layout.device_battery]).all() \
+                or not (obs[:, self.layout.hoe] == obs[0, self.layout.hoe]).all():
+            return "the UAVs' states disagree on the devices"
+        state = self.layout.state(obs[None], np.asarray(device_xy, self.dtype)[None],
+                                  np.array([t]))
+        nxt, res = self.step(state, np.asarray(action, self.dtype)[None])
+        if not np.array_equal(self.observation(nxt)[0], next_obs):
+            return 'the next state is not what the model gives'
+        if not np.array_equal(res.reward[0], reward):
+            return 'the reward is not what the model gives'
+        return None
