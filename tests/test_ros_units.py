@@ -67,6 +67,50 @@ def test_experience_refuses_another_scenario(tmp_path):
         read_experience(path)
 
 
+def test_experience_writer_memory_is_bounded(tmp_path, monkeypatch):
+    """#12: the writer remembers only the latest KEYS_KEPT slots (flat memory over a long run;
+    a recent duplicate is still refused), also when it reopens a longer file."""
+    from uav_wet import experience
+
+    monkeypatch.setattr(experience, 'KEYS_KEPT', 4)
+    path = tmp_path / 'x.uwx'
+    w = ExperienceWriter(path, P)
+    for t in range(10):
+        assert w.append(record(P, t))
+    assert len(w.keys) == len(w.order) == 4 and not w.append(record(P, 8))
+    w.close()
+    w = ExperienceWriter(path, P)
+    assert w.existing == 10 and w.keys == {(7, 0, t) for t in range(6, 10)}
+    assert not w.append(record(P, 9)) and w.append(record(P, 10))
+    w.close()
+    assert read_experience(path)[1]['slot'].size == 11
+
+
+@pytest.mark.parametrize('case', ['huge header length', 'zero record size', 'not an object',
+                                  'fields of the wrong kind'])
+def test_malformed_experience_headers_are_one_line_errors(tmp_path, case):
+    """#12: each ends in a UserError naming the file, for readers and the writer."""
+    import json
+    import struct
+
+    from uav_wet.experience import MAGIC
+
+    path = tmp_path / 'x.uwx'
+    header = make_header(P)
+    if case == 'huge header length':
+        path.write_bytes(MAGIC + struct.pack('<Q', 1 << 40) + b'{}')
+    else:
+        header = {'zero record size': {**header, 'record_values': 0},
+                  'not an object': [1, 2], 'fields of the wrong kind': {
+                      **header, 'fields': [['run', 'x']]}}[case]
+        text = json.dumps(header).encode()
+        path.write_bytes(MAGIC + struct.pack('<Q', len(text)) + text)
+    for read in (read_experience, lambda p: ExperienceWriter(p, P)):
+        with pytest.raises(UserError, match=r"x\.uwx'") as exc:
+            read(path)
+        assert '\n' not in str(exc.value)
+
+
 def test_enforce_bounds():
     from uav_wet_ros.inbox import enforce_bounds
     inside = np.array([12.5, -math.pi, 0.0])

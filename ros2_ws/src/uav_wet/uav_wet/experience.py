@@ -36,10 +36,12 @@ are refused by the writer (another header) and read by :func:`read_experience` a
 Append-safe: each record is written with one ``write`` on a file opened in append mode, so a
 crash can leave at most one partial record at the end; readers ignore it and the writer cuts it
 off before appending again. A reopened file must have the same header (scenario and fields);
-records already in it (same run, episode, slot) are not written twice.
+a slot (run, episode, slot) among the latest :data:`KEYS_KEPT` written is not written twice. A
+malformed header (length, JSON, fields, record size) is a one-line error naming the file.
 """
 from __future__ import annotations
 
+from collections import deque
 import json
 import os
 from pathlib import Path
@@ -81,11 +83,20 @@ def _encode_header(header: dict[str, Any]) -> bytes:
     return MAGIC + struct.pack('<Q', len(text)) + text
 
 
+MAX_HEADER = 1 << 26  # 64 MiB: a header (JSON of the parameters) is a few kB
+
+
 def _read_header(f, path: Path) -> tuple[dict[str, Any], int]:
+    """The header of an open experience file and where its records start; anything malformed
+    (magic, length, JSON, fields) is a one-line :class:`UserError` naming the file."""
     head = f.read(16)
     if len(head) < 16 or head[:8] != MAGIC:
         raise UserError(f'{str(path)!r} is not a uav-wet experience file (bad magic)')
     (n,) = struct.unpack('<Q', head[8:])
+    size = os.fstat(f.fileno()).st_size
+    if n > min(MAX_HEADER, size - 16):
+        raise UserError(f'{str(path)!r}: header length {n} exceeds the file ({size} bytes) '
+                        f'or {MAX_HEADER} bytes')
     raw = f.read(n)
     if len(raw) != n:
         raise UserError(f'{str(path)!r}: truncated header')
@@ -93,7 +104,30 @@ def _read_header(f, path: Path) -> tuple[dict[str, Any], int]:
         header = json.loads(raw)
     except ValueError:
         raise UserError(f'{str(path)!r}: unreadable header') from None
+    problem = _header_problem(header)
+    if problem:
+        raise UserError(f'{str(path)!r}: bad header ({problem})')
     return header, 16 + n
+
+
+def _header_problem(header: Any) -> str | None:
+    """What is wrong with a decoded header, or None."""
+    if not isinstance(header, dict) or header.get('format') != FORMAT:
+        return f'format {FORMAT!r} expected'
+    fields, values = header.get('fields'), header.get('record_values')
+    try:
+        sizes = [int(np.prod([int(d) for d in shape])) for name, shape in fields
+                 if isinstance(name, str)]
+        if len(sizes) != len(fields) or any(d < 0 for _, shape in fields for d in shape):
+            raise ValueError
+    except (TypeError, ValueError):
+        return 'fields must be [name, shape] pairs'
+    if not isinstance(values, int) or values <= 0 or values != sum(sizes):
+        return f'record_values {values!r} is not the positive sum of the field sizes'
+    names = [name for name, _ in fields]
+    if names[:3] != ['run', 'episode', 'slot']:
+        return 'the first fields must be run, episode, slot'
+    return None
 
 
 def read_experience(path: str | Path) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
@@ -116,8 +150,15 @@ def read_experience(path: str | Path) -> tuple[dict[str, Any], dict[str, np.ndar
     return header, out
 
 
+KEYS_KEPT = 1 << 16  # the latest slots a writer remembers to refuse a duplicate
+
+
 class ExperienceWriter:
-    """Appends records to an experience file (created with its header when new)."""
+    """Appends records to an experience file (created with its header when new). A slot
+    (run, episode, slot) already among the latest :data:`KEYS_KEPT` is not written again:
+    duplicates come from re-deliveries of recent slots (the worlds' latched backlog, a restarted
+    controller), and remembering every slot ever written grew the controller by ~160 B per
+    record."""
 
     def __init__(self, path: str | Path, params: Params):
         self.path = Path(path)
@@ -127,6 +168,8 @@ class ExperienceWriter:
         self.fields = [(n, tuple(sh)) for n, sh in self.header['fields']]
         self.width = 8 * self.header['record_values']
         self.keys: set[tuple[int, int, int]] = set()
+        self.order: deque[tuple[int, int, int]] = deque()  # self.keys, oldest first
+        self.existing = 0  # records in the file when it was opened
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
             if self.path.exists() and self.path.stat().st_size > 0:
@@ -153,13 +196,24 @@ class ExperienceWriter:
         whole = start + (size - start) // self.width * self.width
         if whole != size:  # a record torn by a crash: cut it off so the next ones stay aligned
             os.truncate(self.path, whole)
-        _, recs = read_experience(self.path)
-        self.keys = {(int(r), int(e), int(s)) for r, e, s in
-                     zip(recs['run'], recs['episode'], recs['slot'])}
+        self.existing = (whole - start) // self.width
+        kept = min(self.existing, KEYS_KEPT)
+        with open(self.path, 'rb') as f:  # the keys of the latest records only
+            f.seek(whole - kept * self.width)
+            values = self.width // 8
+            tail = np.fromfile(f, '<f8', kept * values).reshape(kept, values)[:, :3]
+        for r, e, s in tail:
+            self._remember((int(r), int(e), int(s)))
+
+    def _remember(self, key: tuple[int, int, int]) -> None:
+        self.keys.add(key)
+        self.order.append(key)
+        if len(self.order) > KEYS_KEPT:
+            self.keys.discard(self.order.popleft())
 
     def append(self, rec: dict[str, Any]) -> bool:
-        """Write one record (a dict of the fields); ``False`` if that slot is already in the
-        file."""
+        """Write one record (a dict of the fields); ``False`` if that slot is among the
+        latest written."""
         key = (int(rec['run']), int(rec['episode']), int(rec['slot']))
         if key in self.keys:
             return False
@@ -170,7 +224,7 @@ class ExperienceWriter:
                 raise ValueError(f'experience field {name} has shape {a.shape}, expected {shape}')
             parts.append(a.ravel())
         os.write(self.fd, np.concatenate(parts).tobytes())  # one write: a whole record or none
-        self.keys.add(key)
+        self._remember(key)
         self.count += 1
         return True
 

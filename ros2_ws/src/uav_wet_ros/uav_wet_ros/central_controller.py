@@ -278,7 +278,7 @@ class CentralController(Node):
                 f'{"resumed" if st["resumed"] else "new"} run in {out} ({st["transitions"]} '
                 f'transitions, {st["updates"]} updates, weight version {st["version"]})')
         self.get_logger().info(f'recording experience to {path} '
-                               f'({len(self.writer.keys)} records already there)')
+                               f'({self.writer.existing} records already there)')
 
     # -- live parameters ------------------------------------------------------------------------
     def _train_only(self) -> str | None:
