@@ -23,9 +23,9 @@ parameter digest on ``world/params_digest``, and experience from a world with an
 refused (counted, logged). Every joined slot is checked against the model before it is written
 or learnt from (``verify_records``, default true: the world's model is deterministic, so that
 o' and r must be what ``Model.step`` gives from o and the applied a, bit for bit): a forged,
-corrupted or non-finite record is dropped and counted (``invalid`` in the stats), ~0.3-0.5 ms
-of CPU per slot. With ``exit_when_done`` the node exits 0 once the run's episodes or
-``train.max_minutes`` are reached.
+corrupted or non-finite record is dropped and counted (``invalid`` in the stats); slots are
+checked 64 at a time or every 50 ms, ~10-30 us of CPU each. With ``exit_when_done`` the node
+exits 0 once the run's episodes or ``train.max_minutes`` are reached.
 """
 from __future__ import annotations
 
@@ -58,6 +58,9 @@ Tag = tuple[int, int, int]
 MODES = ('record', 'train')
 
 
+CHECK_BATCH, FLUSH_PERIOD = 64, 0.05  # slots checked together; s between two flushes
+
+
 class SlotJoiner:
     """The slot records of one simulator: o, a, r and o' joined by tag, with the device map."""
 
@@ -75,6 +78,7 @@ class SlotJoiner:
         self.digest: str | None = None
         self.refused = 0
         self.invalid = 0  # slots that are no transition of the model (forged, corrupted)
+        self.pending: list[dict] = []  # joined slots not yet checked and emitted
         # The worlds' model: under training the scenario with the training reward.
         self.model = Model(node.world_params, np.float64) if node.verify_records else None
         qos = itf.qos_latched(256)  # as the world's: a late start still gets recent slots
@@ -148,32 +152,48 @@ class SlotJoiner:
             return
         o, o2 = self.obs[tag], self.obs[nxt]
         act, rew = self.act.pop(tag), self.rew.pop(tag)
-        why = None if self.model is None else self.model.check_transition(
-            o, act[:, :3], o2, rew, self.devices[(run, episode)], t)
-        if why is not None:
-            self.invalid += 1
-            self.node.get_logger().warning(
-                f'{self.sim or "/"} slot {tag} dropped: {why} ({self.invalid} so far)',
-                throttle_duration_sec=5.0)
-            self._prune(run, episode, t)
-            return
-        z, z2 = self.z[tag], self.z[nxt]
         last = t + 1 >= self.n_slots
-        self.emit({'run': run, 'episode': episode, 'slot': t, 'obs': o, 'action': act[:, :3],
-                   'reward': rew, 'next_obs': o2, 'z': z, 'next_z': z2, 'terminated': 0.0,
-                   'truncated': float(last), 'substituted': act[:, 3],
-                   'device_xy': self.devices[(run, episode)]})
-        key = (run, episode)
-        self.returns[key] = self.returns.get(key, 0.0) + float(rew.mean())
+        self.pending.append({
+            'run': run, 'episode': episode, 'slot': t, 'obs': o, 'action': act[:, :3],
+            'reward': rew, 'next_obs': o2, 'z': self.z[tag], 'next_z': self.z[nxt],
+            'terminated': 0.0, 'truncated': float(last), 'substituted': act[:, 3],
+            'device_xy': self.devices[(run, episode)]})
         del self.obs[tag], self.z[tag]  # o[t+1] stays: it is the o of slot t + 1
         if last:
             self.obs.pop(nxt, None)
             self.z.pop(nxt, None)
-            self.node.get_logger().info(
-                f'{self.sim + " " if self.sim else ""}episode {episode} of run {run} recorded: '
-                f'team return {self.returns.pop(key):.4f}, {self.node.writer.count} records '
-                'written so far')
         self._prune(run, episode, t)
+        if self.model is None or len(self.pending) >= CHECK_BATCH:
+            self.flush()
+
+    def flush(self) -> None:
+        """Check the joined slots against the model (all at once: ~10 us per slot, ~330 one
+        by one) and emit the true ones, in order; the controller calls it every
+        ``FLUSH_PERIOD`` s and before it closes."""
+        if not self.pending:
+            return
+        recs, self.pending = self.pending, []
+        whys = [None] * len(recs) if self.model is None else self.model.check_transitions(
+            *(np.stack([r[k] for r in recs]) for k in
+              ('obs', 'action', 'next_obs', 'reward', 'device_xy', 'slot')))
+        for rec, why in zip(recs, whys):
+            tag = (rec['run'], rec['episode'], rec['slot'])
+            if why is not None:
+                self.invalid += 1
+                self.node.get_logger().warning(
+                    f'{self.sim or "/"} slot {tag} dropped: {why} ({self.invalid} so far)',
+                    throttle_duration_sec=5.0)
+                continue
+            self.emit(rec)
+            key = tag[:2]
+            self.returns[key] = self.returns.get(key, 0.0) + float(rec['reward'].mean())
+            if rec['truncated']:
+                self.node.get_logger().info(
+                    f'{self.sim + " " if self.sim else ""}episode {key[1]} of run {key[0]} '
+                    f'recorded: team return {self.returns.pop(key):.4f}, '
+                    f'{self.node.writer.count} records written so far')
+        while len(self.returns) > 16:  # episodes whose last slot never came
+            del self.returns[next(iter(self.returns))]
 
     def _prune(self, run: int, episode: int, t: int) -> None:
         """Forget parts of slots that can no longer complete (older episodes, lost messages)."""
@@ -269,6 +289,8 @@ class CentralController(Node):
             # steady: stats every wall second, also when use_sim_time is true
             self.create_timer(1.0, self._write_stats,
                               clock=RosClock(clock_type=ClockType.STEADY_TIME))
+        self.create_timer(FLUSH_PERIOD, self._flush, clock=RosClock(
+            clock_type=ClockType.STEADY_TIME))
         if self.trainer is not None:
             self.thread = threading.Thread(target=self._learn, name='learner', daemon=True)
             self.thread.start()
@@ -347,7 +369,12 @@ class CentralController(Node):
             st['samples'] = list(self.samples)
         write_json(self.stats_path, st, indent=None)
 
+    def _flush(self) -> None:
+        for joiner in self.joiners:
+            joiner.flush()
+
     def close(self) -> None:
+        self._flush()  # the slots joined since the last flush
         if self.trainer is not None:
             self.stop_event.set()
             self.thread.join(timeout=60.0)

@@ -227,26 +227,46 @@ class Model:
 
     def check_transition(self, obs: np.ndarray, action: np.ndarray, next_obs: np.ndarray,
                          reward: np.ndarray, device_xy: np.ndarray, t: int) -> str | None:
-        """Whether one recorded slot of one environment (``obs`` (U, M), ``action`` (U, 3) as
-        applied, ``next_obs``, ``reward`` (U,), ``device_xy`` (I, 2), slot ``t``) is what this
-        model does: None if :meth:`step` from ``obs`` gives ``next_obs`` and ``reward`` bit for
-        bit, else what is wrong. The model is deterministic, so that a record from a world of
-        these parameters always passes, and a forged or corrupted one only if it is a true
-        transition (what a learner may take from its experience)."""
+        """:meth:`check_transitions` of one slot (arrays without the leading axis)."""
+        return self.check_transitions(*(np.asarray(v)[None] for v in (
+            obs, action, next_obs, reward, device_xy)), np.array([t]))[0]
+
+    def check_transitions(self, obs: np.ndarray, action: np.ndarray, next_obs: np.ndarray,
+                          reward: np.ndarray, device_xy: np.ndarray, t: np.ndarray
+                          ) -> list[str | None]:
+        """Whether recorded slots (``obs`` (n, U, M), ``action`` (n, U, 3) as applied,
+        ``next_obs``, ``reward`` (n, U), ``device_xy`` (n, I, 2), slot indices ``t`` (n,)) are
+        what this model does: None for a slot whose ``next_obs`` and ``reward`` :meth:`step`
+        gives from its ``obs`` bit for bit, else what is wrong. The model is deterministic, so
+        that a record from a world of these parameters always passes, and a forged or corrupted
+        one only if it is a true transition (what a learner may take from its experience).
+        Checked together (one vectorised step): ~10 us per slot for 64 slots."""
+        dt = self.dtype
         arrays = {'obs': obs, 'action': action, 'next_obs': next_obs, 'reward': reward,
                   'device_xy': device_xy}
-        bad = [k for k, v in arrays.items() if not np.isfinite(np.asarray(v, float)).all()]
-        if bad:
-            return f'non-finite values in {", ".join(bad)}'
-        obs = np.asarray(obs, self.dtype)
-        if not (obs[:, self.layout.device_battery] == obs[0, self.layout.device_battery]).all() \
-                or not (obs[:, self.layout.hoe] == obs[0, self.layout.hoe]).all():
-            return "the UAVs' states disagree on the devices"
-        state = self.layout.state(obs[None], np.asarray(device_xy, self.dtype)[None],
-                                  np.array([t]))
-        nxt, res = self.step(state, np.asarray(action, self.dtype)[None])
-        if not np.array_equal(self.observation(nxt)[0], next_obs):
-            return 'the next state is not what the model gives'
-        if not np.array_equal(res.reward[0], reward):
-            return 'the reward is not what the model gives'
-        return None
+        arrays = {k: np.asarray(v, dt) for k, v in arrays.items()}
+        n = arrays['obs'].shape[0]
+        why: list[str | None] = [None] * n
+        finite = {k: np.isfinite(v.reshape(n, -1)).all(axis=1) for k, v in arrays.items()}
+        o, dev = arrays['obs'], arrays['device_xy']
+        lay = self.layout
+        agree = (o[:, :, lay.device_battery] == o[:, :1, lay.device_battery]).all(axis=(1, 2)) \
+            & (o[:, :, lay.hoe] == o[:, :1, lay.hoe]).all(axis=(1, 2))
+        ok = np.logical_and.reduce(list(finite.values())) & agree
+        for j in range(n):
+            bad = [k for k, f in finite.items() if not f[j]]
+            if bad:
+                why[j] = f'non-finite values in {", ".join(bad)}'
+            elif not agree[j]:
+                why[j] = "the UAVs' states disagree on the devices"
+        safe = lambda v: np.where(ok.reshape((n,) + (1,) * (v.ndim - 1)), v, 0.0)  # noqa: E731
+        state = lay.state(safe(o), safe(dev), np.asarray(t).reshape(n))
+        nxt, res = self.step(state, safe(arrays['action']))
+        same_state = (self.observation(nxt) == arrays['next_obs']).all(axis=(1, 2))
+        same_reward = (res.reward == arrays['reward']).all(axis=1)
+        for j in np.flatnonzero(ok):
+            if not same_state[j]:
+                why[j] = 'the next state is not what the model gives'
+            elif not same_reward[j]:
+                why[j] = 'the reward is not what the model gives'
+        return why
