@@ -80,6 +80,65 @@ def test_up_train_two_sims(domain, tmp_path):
         assert (out / name / 'actor.safetensors').exists()
 
 
+def test_controller_down_10_s_loses_no_slot(domain, tmp_path):
+    """#12: the controller SIGKILLed for 10 s while the world trains on, then restarted: every
+    slot the world produced (its complete episodes) is in the experience file exactly once (the
+    world keeps itf.OUTAGE_SLOTS slots of global/* latched; the restarted controller takes the
+    backlog and drops what it already had)."""
+    from uav_wet_ros import interface as itf
+
+    out, stats = tmp_path / 'run', tmp_path / 'stats'
+    cfg = Config(params_file=TEST, policy='', experience='', train=True, sims=1, out=str(out),
+                 stats_dir=str(stats), train_params=[*SMALL, 'episodes:=100000'],
+                 controller_params=['checkpoint_every_s:=2.0'])
+    cmds = commands(cfg)
+    env = ros_env(domain)
+    system = System(cmds, env, tmp_path / 'logs')
+    world_stats = stats / 'world0.json'
+    try:
+        wait_for(lambda: read_json(world_stats).get('episodes_done', 0) >= 3
+                 and (out / 'checkpoint.pt').exists(), 150, 'three episodes and a checkpoint')
+        ctrl = system.procs['controller']
+        os.killpg(ctrl.pid, signal.SIGKILL)
+        ctrl.wait(10)
+        before = read_json(world_stats).get('episodes_done', 0)
+        time.sleep(10.0)
+        produced = (read_json(world_stats).get('episodes_done', 0) - before) * 100
+        log = open(tmp_path / 'logs' / 'controller2.log', 'w')
+        system.procs['controller'] = subprocess.Popen(
+            cmds['controller'], env=env, stdout=log, stderr=subprocess.STDOUT,
+            start_new_session=True)
+        wait_for(lambda: read_json(stats / 'controller.json').get('resumed'), 90,
+                 'the restarted controller')
+        down = (read_json(world_stats)['episodes_done'] - before + 1) * 100
+        # the guarantee holds for what the world keeps: the slots of the whole downtime
+        assert down < itf.OUTAGE_SLOTS, f'{down} slots while the controller was down'
+        target = read_json(world_stats)['episodes_done'] + 3
+        wait_for(lambda: read_json(world_stats).get('episodes_done', 0) >= target, 120,
+                 'three more episodes')
+        stop_process(system.procs['world0'], 'world0')
+        run, done = read_json(world_stats)['run'], read_json(world_stats)['episodes_done']
+        seen = [-1]
+
+        def settled() -> bool:  # the backlog taken: no new record for 3 s
+            n = read_json(stats / 'controller.json').get('records', 0)
+            if n != seen[0]:
+                seen[0], seen[1:] = n, [time.monotonic()]
+                return False
+            return time.monotonic() - seen[1] > 3.0
+        wait_for(settled, 90, 'the controller to take the backlog', poll=0.5)
+    finally:
+        system.stop()
+    _, x = read_experience(out / 'experience.uwx')
+    mine = x['run'] == run
+    keys = list(zip(x['episode'][mine].astype(int), x['slot'][mine].astype(int)))
+    assert len(keys) == len(set(keys))  # exactly once
+    want = {(e, t) for e in range(done) for t in range(100)}
+    missing = sorted(want - set(keys))
+    assert not missing, f'{len(missing)} slots missing, from {missing[:3]}'
+    assert produced >= 300, produced  # the world did train on while the controller was down
+
+
 def test_controller_killed_and_restarted_resumes(domain, tmp_path):
     out, stats = tmp_path / 'run', tmp_path / 'stats'
     cfg = Config(params_file=TEST, policy='', experience='', train=True, sims=1, out=str(out),

@@ -105,6 +105,14 @@ def sim_topic(sim: str, name: str) -> str:
     return f'{sim.rstrip("/")}/{name}' if sim else name
 
 
+# What a world keeps of its experience topics (global/*, transient-local) and of its device maps
+# (iot/positions), so that a controller that was down gets the slots produced meanwhile when it
+# comes back (de-duplicated by run, episode, slot): 16384 slots, ~55 s at the ~300 slots/s of
+# the test scenario under `up --train` (a 10 s SIGKILL and the restart took 4300-5300), ~15 MB
+# per world of the training scenario once full.
+OUTAGE_SLOTS, OUTAGE_MAPS = 16384, 512
+
+
 def qos_latched(depth: int = 1):
     """Reliable, transient-local, keep-last ``depth``: late joiners get the last samples."""
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy

@@ -118,7 +118,7 @@ class WorldSim(Node):
         self.pub_dev_battery = self.create_publisher(Float64MultiArray, itf.DEVICE_BATTERY,
                                                      stream())
         self.pub_positions = self.create_publisher(Float64MultiArray, itf.DEVICE_POSITIONS,
-                                                   latched())
+                                                   latched(itf.OUTAGE_MAPS))
         self.pub_obs, self.pub_pose, self.pub_battery, self.pub_uav_devices = [], [], [], []
         self.pub_team = []
         for k in range(self.n_uavs):
@@ -138,13 +138,10 @@ class WorldSim(Node):
             for qos in (latched(4), stream()):
                 self.create_subscription(Float64MultiArray, itf.uav_topic(k, itf.COMMAND),
                                          partial(self._on_command, k), qos)
-        # Latched with some depth so that a controller joining a little late loses nothing.
-        self.pub_global_obs = self.create_publisher(Float64MultiArray, itf.GLOBAL_OBSERVATION,
-                                                    latched(256))
-        self.pub_global_action = self.create_publisher(Float64MultiArray, itf.GLOBAL_ACTION,
-                                                       latched(256))
-        self.pub_global_reward = self.create_publisher(Float64MultiArray, itf.GLOBAL_REWARD,
-                                                       latched(256))
+        # Latched deep: a controller joining late or coming back from a crash loses nothing.
+        self.pub_global_obs, self.pub_global_action, self.pub_global_reward = (
+            self.create_publisher(Float64MultiArray, name, latched(itf.OUTAGE_SLOTS))
+            for name in (itf.GLOBAL_OBSERVATION, itf.GLOBAL_ACTION, itf.GLOBAL_REWARD))
         self.pub_digest = self.create_publisher(String, itf.WORLD_DIGEST, latched())
         self.pub_digest.publish(String(data=self.params.digest()))
         self.pub_params = self.create_publisher(String, itf.WORLD_PARAMS, latched())
@@ -365,8 +362,8 @@ class WorldSim(Node):
         self._begin_episode()
 
     def _flush(self, timeout_s: float = 5.0) -> None:
-        """Before exiting, let reliable readers acknowledge the last slots (the controller
-        needs o[T]; a bag, the last slot of every topic); else the data goes with the process."""
+        """Before exiting, let reliable readers acknowledge the last slots (the controller's, a
+        bag's); else the data goes with the process."""
         from rclpy.duration import Duration
         for pub in own_publishers(self) if self.wait_for_recorder else [
                 self.pub_global_obs, self.pub_global_action, self.pub_global_reward]:
@@ -385,6 +382,8 @@ class WorldSim(Node):
         write_json(self.stats_path, self.stats())
 
     def close(self) -> None:
+        if not self.finished.done():  # stopped by a signal: the last slots still to the readers
+            self._flush(2.0)
         totals = {f: c for f, c in self.faults.items() if any(c)}
         if totals:
             self.get_logger().info(f'fault totals per UAV over {self.episodes_done} episodes: '

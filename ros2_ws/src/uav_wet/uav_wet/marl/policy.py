@@ -31,14 +31,13 @@ from safetensors.numpy import save_file
 
 from uav_wet.errors import UserError
 from uav_wet.fileio import atomic_write
+from uav_wet.marl.checksum import CHECKSUM, tensors_digest
 from uav_wet.marl.inference import (
-    CHECKSUM,
     CONFIG,
     FORMAT,
     NumpyActor,
     ObsConfig,
     read_policy,
-    tensors_digest,
     VERSION,
     WEIGHTS,
 )
