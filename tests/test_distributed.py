@@ -142,6 +142,41 @@ def test_stream_trainer_update_ratio_rows_and_broadcasts(tmp_path):
     assert (tmp_path / 'run' / 'best' / 'policy.json').exists()
 
 
+def test_a_diverged_learner_is_put_back_and_not_broadcast(tmp_path):
+    """#12: NaN in the learner's weights (a diverging update) is found before the next
+    broadcast or checkpoint: the state of the last broadcast comes back, nothing is sent, the
+    roll-back is counted; the next broadcast is finite and the learner goes on."""
+    from safetensors.numpy import load
+    import torch
+
+    args = small_args(tmp_path / 'run')
+    got = []
+    logs = []
+    tr = StreamTrainer(args, tmp_path / 'run' / 'x.uwx', lambda d, v: got.append((v, d)),
+                       publish_every=5, log=logs.append)
+    for rec in stream(P, 2):
+        tr.add_records(batch(rec))
+        tr.work(10)
+    assert tr.updates > 0 and tr.good is not None
+    good = dict(load(got[-1][1]))
+    with torch.no_grad():
+        next(tr.lr.agent.actor.parameters()).view(-1)[0] = float('nan')
+    n = len(got)
+    tr.publish()
+    assert len(got) == n and tr.rolled_back == 1 and tr.stats()['rolled_back'] == 1
+    assert 'diverged' in logs[-1]
+    assert tr.healthy()  # the last broadcast's state is back
+    tr.publish()
+    now = dict(load(got[-1][1]))
+    assert got[-1][0] == got[n - 1][0] + 1  # versions still consecutive
+    for k in good:
+        np.testing.assert_array_equal(now[k], good[k])
+    with torch.no_grad():
+        next(tr.lr.agent.actor.parameters()).view(-1)[0] = float('inf')
+    tr.checkpoint()  # a checkpoint never holds a diverged state either
+    assert tr.rolled_back == 2 and tr.healthy()
+
+
 def test_restart_replays_committed_experience_and_versions_grow(tmp_path):
     out = tmp_path / 'run'
     args = small_args(out)

@@ -102,6 +102,8 @@ class StreamTrainer:
         self.records = 0  # experience-file records this learner holds
         self.episodes: dict[tuple[int, int], _Episode] = {}
         self.replayed = 0
+        self.rolled_back = 0  # diverged states (non-finite weights) put back to the last good
+        self.good: dict[str, Any] | None = None  # the learner's state at the last broadcast
         dagger = Dagger(self.lr) if args.dagger_iterations > 0 else None
 
         def collector_state() -> dict[str, Any]:
@@ -164,7 +166,9 @@ class StreamTrainer:
 
     # -- persistence ------------------------------------------------------------------------------
     def checkpoint(self) -> None:
-        """Write ``checkpoint.pt`` atomically (the state as of the last record taken in)."""
+        """Write ``checkpoint.pt`` atomically (the state as of the last record taken in); a
+        diverged learner is first put back (:meth:`healthy`)."""
+        self.healthy()
         self.run.checkpoint()
         self.last_ckpt = time.perf_counter()
 
@@ -270,10 +274,34 @@ class StreamTrainer:
                 self.publish()
         return self.run.learn(max_updates, after)
 
+    def healthy(self) -> bool:
+        """Whether every weight and optimiser value of the learner is finite; if not (an update
+        diverged), put back its state of the last broadcast, count it and say so."""
+        import copy
+
+        import torch
+
+        if all(bool(torch.isfinite(t).all()) for t in _tensors(self.lr.agent.checkpoint_state())
+               if t.is_floating_point()):
+            return True
+        self.rolled_back += 1
+        if self.good is not None:
+            self.lr.agent.load_checkpoint_state(copy.deepcopy(self.good))
+        back = f'put back to version {self.version}' if self.good else 'no good state yet'
+        self.log(f'learner diverged (non-finite weights) after {self.updates} updates: {back} '
+                 f'({self.rolled_back} so far); nothing broadcast')
+        return False
+
     def publish(self) -> None:
-        """Broadcast the current actor as the next version (and record the version)."""
+        """Broadcast the current actor as the next version (and record the version), unless
+        the learner diverged since the last one (:meth:`healthy`)."""
+        import copy
+
         from uav_wet.marl.weights import encode_weights
 
+        if not self.healthy():
+            return
+        self.good = copy.deepcopy(self.lr.agent.checkpoint_state())
         self.version += 1
         config, arrays = self.lr.actor_message_parts(self.updates)
         data = encode_weights(config, arrays, self.version, self.run_id, self.explore)
@@ -288,6 +316,7 @@ class StreamTrainer:
                 'run': self.run_id, 'iteration': self.iteration, 'buffer': len(self.lr.buffer),
                 'resumed': self.resumed, 'replayed_records': self.replayed,
                 'explore': self.explore, 'finished': self.finished,
+                'rolled_back': self.rolled_back,
                 'train_s': round(self.train_s, 2)}
 
     def close(self) -> None:
@@ -295,6 +324,19 @@ class StreamTrainer:
         self.run.write_policy(self.out / 'policy')
         self.checkpoint()
         self.run.close()
+
+
+def _tensors(obj: Any):
+    """Every tensor in a nested state (dicts, lists)."""
+    import torch
+    if isinstance(obj, torch.Tensor):
+        yield obj
+    elif isinstance(obj, dict):
+        for v in obj.values():
+            yield from _tensors(v)
+    elif isinstance(obj, (list, tuple)):
+        for v in obj:
+            yield from _tensors(v)
 
 
 __all__ = ['CHECKPOINT', 'PROGRESS', 'SET_BY_CONTROLLER', 'StreamTrainer', 'VERSION_FILE']
