@@ -177,6 +177,38 @@ def test_a_diverged_learner_is_put_back_and_not_broadcast(tmp_path):
     assert tr.rolled_back == 2 and tr.healthy()
 
 
+def test_a_damaged_checkpoint_is_a_one_line_error(tmp_path):
+    """#12: a checkpoint with a zeroed 4 KB block is refused by the SHA-256 recorded beside it
+    (it used to resume and train); one cut short with no record is refused as unreadable; both
+    name the file; an intact one resumes."""
+    from uav_wet.marl.checksum import digest_path
+
+    args = small_args(tmp_path / 'run')
+    tr = StreamTrainer(args, tmp_path / 'run' / 'x.uwx', None, log=lambda m: None)
+    w = ExperienceWriter(tmp_path / 'run' / 'x.uwx', P)
+    for rec in stream(P, 1):
+        w.append(rec)  # committed first, as the controller does
+        tr.add_records(batch(rec))
+    w.close()
+    tr.checkpoint()
+    tr.close()
+    ckpt = tmp_path / 'run' / 'checkpoint.pt'
+    assert digest_path(ckpt).exists()
+    good = ckpt.read_bytes()
+    StreamTrainer(args, tmp_path / 'run' / 'x.uwx', None, log=lambda m: None).run.close()
+    data = bytearray(good)
+    mid = len(data) // 2
+    data[mid:mid + 4096] = bytes(4096)
+    ckpt.write_bytes(bytes(data))
+    with pytest.raises(UserError, match=r"checkpoint\.pt' does not match its recorded SHA"):
+        StreamTrainer(args, tmp_path / 'run' / 'x.uwx', None, log=lambda m: None)
+    digest_path(ckpt).unlink()
+    ckpt.write_bytes(good[:len(good) // 3])
+    with pytest.raises(UserError, match=r"checkpoint .*checkpoint\.pt' is unreadable") as exc:
+        StreamTrainer(args, tmp_path / 'run' / 'x.uwx', None, log=lambda m: None)
+    assert '\n' not in str(exc.value)
+
+
 def test_restart_replays_committed_experience_and_versions_grow(tmp_path):
     out = tmp_path / 'run'
     args = small_args(out)

@@ -1,7 +1,13 @@
-"""The checks of a policy's weights at load: finite floats, and the SHA-256 of its tensors
-that ``policy.json`` records (``tensors_sha256``, written by every policy writer)."""
+"""The checks of what training writes, at load: a policy's weights (finite floats, and the
+SHA-256 of its tensors that ``policy.json`` records as ``tensors_sha256``) and a checkpoint's
+bytes (the SHA-256 in ``checkpoint.pt.sha256`` beside it)."""
 from __future__ import annotations
 
+from collections.abc import Callable
+import json
+import os
+from pathlib import Path
+import tempfile
 from typing import Any
 
 import numpy as np
@@ -35,3 +41,53 @@ def check_tensors(config: dict[str, Any], arrays: dict[str, np.ndarray], where: 
     if want is not None and tensors_digest(arrays) != want:
         raise UserError(f'policy weights {where!r} do not match their {CHECKSUM} (corrupted, '
                         'or not the weights of this policy.json)')
+
+
+# -- whole files (checkpoint.pt) ------------------------------------------------------------------
+def file_digest(path: str | Path) -> str:
+    """SHA-256 of a file's bytes."""
+    import hashlib
+    with open(path, 'rb') as f:
+        return hashlib.file_digest(f, 'sha256').hexdigest()
+
+
+def digest_path(path: str | Path) -> Path:
+    """The file beside ``path`` that holds its digests (``checkpoint.pt.sha256``)."""
+    return Path(f'{path}.sha256')
+
+
+def write_with_digest(path: str | Path, write: Callable[[str], None]) -> None:
+    """Write ``path`` atomically (``write(tmp)``, then a rename) and record its digest beside
+    it. The record is written first and holds the new digest and the one before, so that a
+    crash between the two renames leaves a pair that still checks."""
+    from uav_wet.fileio import atomic_write
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f'.{path.name}.', suffix='.tmp')
+    os.close(fd)
+    try:
+        write(tmp)
+        new = file_digest(tmp)
+        old = file_digest(path) if path.exists() else None
+        atomic_write(digest_path(path), lambda p: Path(p).write_text(
+            json.dumps({'sha256': [d for d in (new, old) if d]}) + '\n'))
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def check_file_digest(path: str | Path) -> None:
+    """Refuse (one-line ``UserError`` naming the file) a file whose bytes match none of the
+    digests recorded beside it; a file with no record (written before them) passes."""
+    record = digest_path(path)
+    if not record.exists():
+        return
+    try:
+        known = json.loads(record.read_text())['sha256']
+    except (OSError, ValueError, KeyError, TypeError):
+        raise UserError(f'{str(record)!r} is unreadable; delete it to load {str(path)!r} '
+                        'unchecked') from None
+    if file_digest(path) not in known:
+        raise UserError(f'{str(path)!r} does not match its recorded SHA-256 ({record.name}): '
+                        'the file is corrupted')

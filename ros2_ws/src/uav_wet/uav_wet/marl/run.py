@@ -33,7 +33,7 @@ from typing import Any
 import numpy as np
 
 from uav_wet.errors import UserError
-from uav_wet.fileio import atomic_write
+from uav_wet.marl.checksum import check_file_digest, write_with_digest
 from uav_wet.marl.config import Args, RESUMABLE
 from uav_wet.marl.learner import build_learner, EVAL_KEYS
 
@@ -119,7 +119,15 @@ class TrainingRun:
         self.resumed = ckpt.exists()
         self.out.mkdir(parents=True, exist_ok=True)
         if self.resumed:
-            self._load(torch.load(ckpt, weights_only=True, map_location=self.lr.agent.device))
+            check_file_digest(ckpt)
+            try:
+                ck = torch.load(ckpt, weights_only=True, map_location=self.lr.agent.device)
+                self._load(ck)
+            except UserError:
+                raise
+            except Exception as exc:  # noqa: BLE001 (any damage: one line, not a traceback)
+                raise UserError(f'checkpoint {str(ckpt)!r} is unreadable or incomplete '
+                                f'({type(exc).__name__}: {str(exc)[:200]})') from None
             _rewrite_csv(self.out / PROGRESS, CSV_COLUMNS, 'iteration', self.iteration)
             _rewrite_csv(self.out / IMITATION, IMITATION_COLUMNS, 'round',
                          int(self.extra.get('imitation_rounds', 0)))
@@ -323,7 +331,7 @@ class TrainingRun:
                          'pending': self.pending},
             'collector': self.collector_state(),
         }
-        atomic_write(self.out / CHECKPOINT, lambda tmp: torch.save(state, tmp))
+        write_with_digest(self.out / CHECKPOINT, lambda tmp: torch.save(state, tmp))
 
     def close(self) -> None:
         if self.writer is not None:
