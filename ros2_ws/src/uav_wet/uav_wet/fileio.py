@@ -9,10 +9,12 @@ from pathlib import Path
 import tempfile
 
 
-def atomic_write(path: str | Path, write: Callable[[str], None], mode: int | None = None) -> Path:
+def atomic_write(path: str | Path, write: Callable[[str], None], mode: int | None = None,
+                 before_replace: Callable[[str], None] | None = None) -> Path:
     """Write ``path`` by calling ``write(tmp)`` on a temporary file in the same folder and then
     renaming it over ``path``, so that a reader never sees a partial file and a crash leaves the
-    old one. ``mode`` sets the permissions (the temporary file's are 0600). Creates the folder."""
+    old one. ``mode`` sets the permissions (the temporary file's are 0600); ``before_replace``
+    (tmp) runs between the write and the rename. Creates the folder."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f'.{path.name}.', suffix='.tmp')
@@ -21,6 +23,8 @@ def atomic_write(path: str | Path, write: Callable[[str], None], mode: int | Non
         write(tmp)
         if mode is not None:
             os.chmod(tmp, mode)
+        if before_replace is not None:
+            before_replace(tmp)
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)

@@ -5,9 +5,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 import json
-import os
 from pathlib import Path
-import tempfile
 from typing import Any
 
 import numpy as np
@@ -62,19 +60,13 @@ def write_with_digest(path: str | Path, write: Callable[[str], None]) -> None:
     crash between the two renames leaves a pair that still checks."""
     from uav_wet.fileio import atomic_write
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f'.{path.name}.', suffix='.tmp')
-    os.close(fd)
-    try:
-        write(tmp)
+
+    def record(tmp: str) -> None:
         new = file_digest(tmp)
         old = file_digest(path) if path.exists() else None
         atomic_write(digest_path(path), lambda p: Path(p).write_text(
             json.dumps({'sha256': [d for d in (new, old) if d]}) + '\n'))
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    atomic_write(path, write, before_replace=record)
 
 
 def check_file_digest(path: str | Path) -> None:
