@@ -83,6 +83,26 @@ def ros2msg_schema(msgtype: str) -> foxglove.Schema:
     return foxglove.Schema(name=msgtype, encoding='ros2msg', data=text.encode())
 
 
+def _wait_until_free(host: str, port: int, timeout_s: float = 3.0) -> bool:
+    """Whether ``port`` can be bound again (as a server binds it, SO_REUSEADDR) within
+    ``timeout_s``: the WebSocket server closes its listening socket after ``stop`` returns, so
+    that a view restarted at once on the same port found it still in use (seen 1 in ~5 runs)."""
+    import socket
+    import time
+
+    end = time.monotonic() + timeout_s
+    while True:
+        with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as probe:
+            probe.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+            try:
+                probe.bind((host, port))
+                return True
+            except OSError:
+                if time.monotonic() > end:
+                    return False
+        time.sleep(0.02)
+
+
 class LiveView:
     """The live view of one world: ``start``, then ``devices`` per episode, ``slot`` per slot and
     ``raw`` per forwarded ROS message (all from one thread), ``stop`` at the end. ``port`` and
@@ -142,6 +162,8 @@ class LiveView:
         if self._server is not None:
             self._server.stop()
             self._server = None
+            _wait_until_free(self.host, self.port)  # the server lets its socket go in the back
+
 
     def __enter__(self) -> LiveView:
         self.start()
