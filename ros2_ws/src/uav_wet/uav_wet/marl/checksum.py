@@ -27,11 +27,16 @@ def tensors_digest(arrays: dict[str, np.ndarray]) -> str:
     return h.hexdigest()
 
 
+def non_finite(arrays: dict[str, np.ndarray]) -> list[str]:
+    """The names of the arrays that are not floats or hold a non-finite value, sorted."""
+    return sorted(k for k, v in arrays.items()
+                  if not np.issubdtype(v.dtype, np.floating) or not np.isfinite(v).all())
+
+
 def check_tensors(config: dict[str, Any], arrays: dict[str, np.ndarray], where: str) -> None:
     """Refuse (``UserError`` naming ``where``) weights that are not finite floats, or that do
     not match the config's ``tensors_sha256`` (policies written before it have none)."""
-    bad = sorted(k for k, v in arrays.items()
-                 if not np.issubdtype(v.dtype, np.floating) or not np.isfinite(v).all())
+    bad = non_finite(arrays)
     if bad:
         raise UserError(f'policy weights {where!r}: non-finite or non-float values in '
                         f'{", ".join(bad[:3])}{" ..." if len(bad) > 3 else ""}')

@@ -28,6 +28,7 @@ from safetensors import SafetensorError
 from safetensors.numpy import load, save
 
 from uav_wet.errors import UserError
+from uav_wet.marl.checksum import non_finite
 
 EXPLORE = ('uniform', 'actor')
 MAX_BYTES = 64 * 2**20  # the shipped actors are < 1 MB; a broadcast over this is refused
@@ -72,8 +73,7 @@ def decode_weights(data: bytes) -> ActorWeights:
     if explore not in EXPLORE or version < 0 or not isinstance(config, dict):
         raise UserError(f'actor-weights message with bad metadata (version {version}, explore '
                         f'{explore!r})')
-    bad = sorted(k for k, v in arrays.items()
-                 if not np.issubdtype(v.dtype, np.floating) or not np.isfinite(v).all())
+    bad = non_finite(arrays)
     if bad:
         raise UserError(f'actor-weights message v{version} refused: non-finite or non-float '
                         f'weights in {", ".join(bad[:3])}')
