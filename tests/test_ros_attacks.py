@@ -1,10 +1,12 @@
 """Attacks from a process on the same DDS domain (issue 12, the parts built so far), against
 real nodes on loopback: forged actor broadcasts to an agent, forged and non-finite episodes on
-``/global/*`` to the controller. Each attack must leave the node running and take nothing
-forged in."""
+``/global/*`` to the controller, forged commands and observations during a lockstep episode,
+true-looking records and weights from a second publisher. Each attack must leave the node
+running and take nothing forged in."""
 from __future__ import annotations
 
 import json
+from pathlib import Path
 import time
 
 import numpy as np
@@ -18,8 +20,10 @@ from test_ros_units import _broadcast, _forged  # noqa: E402
 from uav_wet.experience import read_experience  # noqa: E402
 from uav_wet.params import load_params  # noqa: E402
 from uav_wet.sim import VecEnv  # noqa: E402
+from uav_wet_ros.origin import AVAILABLE, NOT_AVAILABLE  # noqa: E402
 
 pytestmark = pytest.mark.ros
+by_origin = pytest.mark.skipif(not AVAILABLE, reason=NOT_AVAILABLE)
 
 
 def _spin_for(ex, seconds: float) -> None:
@@ -144,3 +148,196 @@ def test_forged_and_non_finite_episodes_never_reach_the_file(procs, probe, tmp_p
         set(range(s.n_slots)) - {4, 5, 7})
     assert np.isfinite(rec['obs']).all() and np.abs(rec['reward']).max() < 100
     assert 'Traceback' not in procs.log(controller)
+
+
+class Forger:
+    """A process of its own on the domain (own context, node and thread): answers each
+    observation of UAV 1 at once with a command for the slot and the next one (full speed),
+    and sends UAV 0 an observation of the next slot, one of an episode 10^6 ahead and its
+    device map. It starts at slot 2, once the nodes have heard from the real publishers."""
+
+    def __init__(self, domain_id: int, params):
+        import threading
+
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+        from std_msgs.msg import Float64MultiArray
+
+        from uav_wet_ros import interface as itf
+        self.params, self.sent, self.itf, self.stop = params, [], itf, threading.Event()
+        self.ctx = rclpy.Context()
+        rclpy.init(context=self.ctx, domain_id=domain_id)
+        self.node = rclpy.create_node('forger', context=self.ctx)
+        qos = itf.qos_latched(10)
+        self.cmd1 = self.node.create_publisher(Float64MultiArray, '/uav1/command', qos)
+        self.obs0 = self.node.create_publisher(Float64MultiArray, '/uav0/observation', qos)
+        self.dev0 = self.node.create_publisher(Float64MultiArray, '/uav0/device_positions', qos)
+        self.node.create_subscription(Float64MultiArray, '/uav1/observation', self._on, qos)
+        self.ex = SingleThreadedExecutor(context=self.ctx)
+        self.ex.add_node(self.node)
+        self.thread = threading.Thread(target=self._spin, daemon=True)
+        self.thread.start()
+
+    def _spin(self) -> None:
+        while not self.stop.is_set():
+            self.ex.spin_once(timeout_sec=0.02)
+
+    def _on(self, msg) -> None:
+        itf, s = self.itf, self.params.scenario
+        (run, ep, t), obs = itf.untag(msg, self.params.obs_dim)
+        if t < 2:
+            return
+        for slot in (t, t + 1):
+            self.cmd1.publish(itf.tagged_array((run, ep, slot), np.array([s.max_speed, 0.5, 1.0]),
+                                               ('action',)))
+        self.obs0.publish(itf.tagged_array((run, ep, t + 1), obs + 100.0, ('state',)))
+        self.dev0.publish(itf.tagged_array((run, ep + 10**6, 0), np.zeros(2 * s.n_devices),
+                                           ('device', 'xy')))
+        self.obs0.publish(itf.tagged_array((run, ep + 10**6, 0), obs, ('state',)))
+        self.sent.append(t)
+
+    def close(self) -> None:
+        import rclpy
+        self.stop.set()
+        self.thread.join(5)
+        self.ex.shutdown()
+        self.node.destroy_node()
+        rclpy.shutdown(context=self.ctx)
+
+
+@by_origin
+def test_forged_commands_and_observations_steer_nothing(domain, procs, probe,  # noqa: F811
+                                                        tmp_path):
+    """UAV 1 is played by a pinned publisher that answers 20 ms after each observation
+    (hovering); a forger answers at once and feeds UAV 0's agent (an actor: its command depends
+    on its observation) forged observations ahead of the world's. The episode, applied actions
+    included, is the one without the forger bit for bit, and every forgery is counted."""
+    from test_ros_system import make_actor, Puppet
+
+    node, ex = probe
+    params = load_params(TEST)
+    actor = make_actor(params, tmp_path / 'actor')
+
+    def slow_hover(tag, obs):
+        time.sleep(0.02)  # the forger's commands come first
+        return [itf_tagged(tag, [0.0, 0.0, 1.0])]
+    Puppet(node, 1, slow_hover)
+
+    def run(name: str, forger: Forger | None) -> dict:
+        out = tmp_path / name
+        world = procs.start('world_sim', '--params-file', TEST, '-p', 'seed:=4',
+                            '-p', 'exit_after_episode:=true', '-p', 'markers:=false',
+                            '-p', f'record_path:={out}.npz', '-p', f'stats_path:={out}.json',
+                            log=f'world-{name}')
+        agent = procs.start('uav_agent', '-r', '__ns:=/uav0', '--params-file', TEST,
+                            '-p', f'policy:={actor}', '-p', f'stats_path:={out}-uav0.json',
+                            log=f'uav0-{name}')
+        spin_until(ex, lambda: world.poll() is not None, 90, f'the episode ({name})')
+        assert world.returncode == 0 and procs.stop(agent) == 0, procs.log(world)
+        with np.load(f'{out}.npz') as f, np.load(f'{out}.inputs.npz') as g:
+            got = {k: f[k] for k in f.files} | {'action': g['action'], 'missing': g['missing']}
+        got['world'] = json.loads(Path(f'{out}.json').read_text())
+        got['uav0'] = json.loads(Path(f'{out}-uav0.json').read_text())
+        return got
+
+    clean = run('clean', None)
+    forger = Forger(domain, params)
+    try:
+        attacked = run('attacked', forger)
+    finally:
+        forger.close()
+    n = params.scenario.n_slots
+    assert len(forger.sent) > n // 2, len(forger.sent)
+    assert clean['missing'].sum() == attacked['missing'].sum() == 0
+    for key in ('action', 'uav_xy', 'uav_battery', 'device_battery', 'wet', 'reward'):
+        np.testing.assert_array_equal(attacked[key], clean[key], err_msg=key)
+    np.testing.assert_array_equal(attacked['action'][:, 1], np.tile([0.0, 0.0, 1.0], (n, 1)))
+    assert (attacked['action'][:, 0] != attacked['action'][0, 0]).any()  # UAV 0 did decide
+    foreign = attacked['world']['faults']['foreign']
+    assert foreign[0] == 0 and foreign[1] >= len(forger.sent), foreign
+    seen = attacked['uav0']['foreign']
+    assert seen.get('/uav0/observation', 0) >= len(forger.sent), seen
+    assert seen.get('/uav0/device_positions', 0) >= 1, seen
+    assert clean['world']['faults']['foreign'] == [0, 0] and clean['uav0']['foreign'] == {}
+
+
+def itf_tagged(tag, action):
+    from uav_wet_ros import interface as itf
+    return itf.tagged_array(tag, np.asarray(action, dtype=float), ('action',))
+
+
+@by_origin
+def test_true_looking_records_and_weights_from_a_second_publisher(procs, probe,  # noqa: F811
+                                                                  tmp_path):
+    """A second publisher beside the one a node took a topic from first: its episode, true to
+    the model but of another run, never reaches the experience file; its actor broadcast, valid
+    and of a new run, is not taken; the first publisher's next ones are."""
+    from std_msgs.msg import Float64MultiArray, Int64, UInt8MultiArray
+
+    from uav_wet_ros import interface as itf
+
+    node, ex = probe
+    params = load_params(TEST)
+    s = params.scenario
+    xp, stats = tmp_path / 'x.uwx', tmp_path / 'controller.json'
+    agent_stats = tmp_path / 'agent.json'
+    controller = procs.start('central_controller', '--params-file', TEST,
+                             '-p', f'experience_path:={xp}', '-p', f'stats_path:={stats}')
+    agent = procs.start('uav_agent', '-r', '__ns:=/uav0', '--params-file', TEST,
+                        '-p', 'policy:=controller', '-p', 'mode:=train',
+                        '-p', f'stats_path:={agent_stats}', log='uav0')
+    qos = itf.qos_latched(256)
+    names = (itf.GLOBAL_OBSERVATION, itf.GLOBAL_ACTION, itf.GLOBAL_REWARD, itf.DEVICE_POSITIONS)
+    real = {n: node.create_publisher(Float64MultiArray, n, qos) for n in names}
+    weights = node.create_publisher(UInt8MultiArray, itf.TRAINING_ACTOR, itf.qos_latched())
+    versions: list[int] = []
+    node.create_subscription(Int64, f'/uav0/{itf.POLICY_VERSION}',
+                             lambda m: versions.append(m.data), itf.qos_latched())
+    spin_until(ex, lambda: all(p.get_subscription_count() > 0 for p in real.values())
+               and weights.get_subscription_count() > 0 and 'ready' in procs.log(agent),
+               60, 'the controller and the agent')
+
+    def episode(pubs, run: int, seed: int) -> None:
+        env = VecEnv(params, 1, seed=seed, dtype=np.float64, auto_reset=False)
+        obs = env.reset()[0]
+        pubs[itf.DEVICE_POSITIONS].publish(itf.tagged_array((run, 0, 0), env.device_xy[0],
+                                                            ('device', 'xy')))
+        action = np.tile([0.0, 0.0, 1.0], (s.n_uavs, 1))
+        for t in range(s.n_slots):
+            nxt, rew = env.step(action[None])[:2]
+            for name, value in ((itf.GLOBAL_OBSERVATION, obs), (itf.GLOBAL_ACTION, np.column_stack(
+                    [action, np.zeros(s.n_uavs)])), (itf.GLOBAL_REWARD, rew[0])):
+                pubs[name].publish(itf.tagged_array((run, 0, t), value, ('x',)))
+            obs = nxt[0]
+            ex.spin_once(timeout_sec=0.0)
+        pubs[itf.GLOBAL_OBSERVATION].publish(itf.tagged_array((run, 0, s.n_slots), obs, ('x',)))
+        _spin_for(ex, 1.0)
+
+    episode(real, 21, 1)  # the first publisher heard from: taken
+    weights.publish(UInt8MultiArray(data=_broadcast(params, 1)))
+    spin_until(ex, lambda: versions and versions[-1] == 1, 30, 'version 1 taken')
+    spin_until(ex, lambda: stats.exists() and json.loads(stats.read_text())['records']
+               >= s.n_slots, 30, 'the first episode recorded')
+
+    forger = {n: node.create_publisher(Float64MultiArray, n, qos) for n in names}
+    forged_weights = node.create_publisher(UInt8MultiArray, itf.TRAINING_ACTOR,
+                                           itf.qos_latched())
+    spin_until(ex, lambda: forged_weights.get_subscription_count() > 0
+               and all(p.get_subscription_count() > 0 for p in forger.values()), 30, 'matching')
+    episode(forger, 22, 2)
+    forged_weights.publish(UInt8MultiArray(data=_broadcast(params, 5, run=99)))
+    _spin_for(ex, 1.0)
+    episode(real, 23, 3)
+    weights.publish(UInt8MultiArray(data=_broadcast(params, 2, seed=1)))
+    spin_until(ex, lambda: versions[-1] == 2, 30, 'version 2 taken')
+    spin_until(ex, lambda: json.loads(stats.read_text())['records'] >= 2 * s.n_slots, 30,
+               'the second true episode recorded')
+    assert controller.poll() is None and agent.poll() is None
+    assert 5 not in versions
+    st = json.loads(stats.read_text())
+    assert st['records'] == 2 * s.n_slots and st['foreign'][''] >= 3 * s.n_slots + 2, st
+    procs.stop(controller)
+    assert procs.stop(agent) == 0
+    _, rec = read_experience(xp)
+    assert sorted(set(rec['run'].astype(int))) == [21, 23]
+    assert json.loads(agent_stats.read_text())['foreign'] == {itf.TRAINING_ACTOR: 1}

@@ -338,6 +338,7 @@ class Puppet:
         from uav_wet_ros import interface as itf
         self.respond = respond
         self.slots: list[int] = []
+        self.tags: list[tuple[int, int, int]] = []
         # Depth 10: a burst of several commands must not overwrite unacknowledged ones.
         self.pub = node.create_publisher(Float64MultiArray, f'/uav{k}/command',
                                          itf.qos_latched(10))
@@ -348,8 +349,9 @@ class Puppet:
     def _on(self, msg) -> None:
         from uav_wet_ros import interface as itf
         tag, obs = itf.untag(msg, self.dim)
-        if self.slots and tag[2] <= self.slots[-1]:
-            return
+        if self.tags and tag[0] == self.tags[-1][0] and tag[1:] <= self.tags[-1][1:]:
+            return  # answered (a new run, another world, starts again at slot 0)
+        self.tags.append(tag)
         self.slots.append(tag[2])
         for out in self.respond(tag, obs):
             self.pub.publish(out)

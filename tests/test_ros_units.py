@@ -561,3 +561,73 @@ def test_executor_choice(monkeypatch):
         assert isinstance(_executor(Asks(), SingleThreadedExecutor), SingleThreadedExecutor)
     finally:
         rclpy.shutdown()
+
+
+def test_origin_pins_the_first_publisher_heard_until_it_leaves():
+    """Trust by origin (#12, part 2) without DDS: the first sender is pinned; another
+    publisher's samples are refused and counted, with one graph look for a new one and at most
+    one per LOOK_PERIOD for one already refused; once the pinned one has left the graph, the
+    next sender is pinned. No gid (rclpy 7): every sample is taken."""
+    from types import SimpleNamespace
+
+    from uav_wet_ros.origin import LOOK_PERIOD, Origin, publisher_gid
+
+    graph = [b'agent']
+    looks = []
+    now = [0.0]
+
+    def info(gid):
+        return {'publisher_gid': {'data': gid, 'implementation_identifier': 'x'}}
+
+    def publishers(topic):
+        looks.append(topic)
+        return [SimpleNamespace(endpoint_gid=list(g)) for g in graph]
+    node = SimpleNamespace(get_publishers_info_by_topic=publishers,
+                           resolve_topic_name=lambda t: '/' + t)
+    o = Origin(node, 'uav1/command', clock=lambda: now[0])
+    assert o.topic == '/uav1/command'
+    assert publisher_gid({'source_timestamp': 1}) is None and o.allows(None)
+    assert o.allows(publisher_gid(info(b'agent'))) and looks == []  # first heard: pinned
+    graph.append(b'forger')
+    assert not o.allows(b'forger') and len(looks) == 1
+    for _ in range(100):  # a flood: no graph look per sample
+        assert not o.allows(b'forger')
+    assert len(looks) == 1 and o.foreign == 101
+    assert o.allows(b'agent')
+    now[0] += LOOK_PERIOD
+    assert not o.allows(b'forger') and len(looks) == 2  # still there: still refused
+    graph[:] = [b'forger', b'restarted']  # the agent crashed; a new one and the forger
+    now[0] += LOOK_PERIOD
+    assert o.allows(b'restarted') and o.pinned == b'restarted'  # the next one heard from
+    assert not o.allows(b'forger') and o.foreign == 103
+
+
+def test_inbox_counts_commands_from_another_publisher_as_foreign():
+    from std_msgs.msg import Float64MultiArray  # noqa: F401 (the inbox takes its messages)
+
+    from uav_wet_ros import interface as itf
+    from uav_wet_ros.inbox import CommandInbox
+
+    class Only:
+        def __init__(self, gid):
+            self.gid = gid
+
+        def allows(self, gid):
+            return gid is None or gid == self.gid
+
+    box = CommandInbox(2, 20.0, run=7, warn=lambda text: None,
+                       origins=[Only(b'a0'), Only(b'a1')])
+    box.open_slot(0, 0)
+
+    def cmd(v):
+        return itf.tagged_array((7, 0, 0), np.array([v, 0.0, 1.0]), ('action',))
+
+    def info(gid, seq):
+        return {'publisher_gid': {'data': gid}, 'source_timestamp': seq,
+                'publication_sequence_number': seq}
+    assert not box.receive(1, cmd(20.0), info(b'forger', 1))  # first, but not UAV 1's agent
+    assert box.receive(1, cmd(3.0), info(b'a1', 2))
+    assert box.receive(0, cmd(4.0), info(b'a0', 3))
+    action, missing = box.close_slot(0.01)
+    assert action[:, 0].tolist() == [4.0, 3.0] and missing.tolist() == [0, 0]
+    assert box.faults['foreign'] == [0, 1]

@@ -210,7 +210,8 @@ class CentralController(Node):
         now = time.time()
         st: dict[str, Any] = {'mode': self.mode, 'wall': now, 'records': self.writer.count,
                               'refused': {j.sim: j.refused for j in self.joiners},
-                              'invalid': {j.sim: j.invalid for j in self.joiners}}
+                              'invalid': {j.sim: j.invalid for j in self.joiners},
+                              'foreign': {j.sim: j.foreign for j in self.joiners}}
         if self.trainer is not None:
             with self.lock:
                 st.update(self.trainer.stats())

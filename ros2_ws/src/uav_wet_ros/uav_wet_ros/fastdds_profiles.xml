@@ -8,6 +8,10 @@
   mid-episode, or started after the others) waited 0 to 3 s for discovery: measured 0.6 s or
   3.4-3.6 s from process start to first command, at random. Announcing every 0.25 s: 0.6-0.8 s
   in 5 of 5 tries (0.5 s: 0.5-1.6 s), for a few hundred small loopback datagrams per second.
+
+  A participant that stops announcing (a process killed with SIGKILL) leaves the graph after the
+  lease duration: 3 s here (Fast DDS default 20 s), so that a node restarted after a crash is
+  the publisher its readers take a topic from (uav_wet_ros.origin) within 3 s.
 -->
 <dds xmlns="http://www.eprosima.com">
   <profiles>
@@ -15,6 +19,9 @@
       <rtps>
         <builtin>
           <discovery_config>
+            <leaseDuration>
+              <sec>3</sec>
+            </leaseDuration>
             <leaseAnnouncement>
               <sec>0</sec>
               <nanosec>250000000</nanosec>

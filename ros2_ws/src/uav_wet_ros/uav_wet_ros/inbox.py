@@ -7,10 +7,11 @@ A command is ``[run, episode, slot, speed, heading, wet_raw]`` (a tagged array, 
 kept; finite values outside the action box are *clamped* (speed to [0, V_max], heading wrapped
 into [-pi, pi], wet_raw to [-1, 1]); non-finite ones are *refused* and replaced by the safe
 action (hover, WET off). A command of an earlier slot is *late*, a second one for the slot a
-*duplicate*, one without a valid tag or for a slot not open yet *malformed*; a UAV without a
-command when the slot closes is *missing* and flies the safe action. Every fault is counted per
-UAV and logged through ``warn``, the first time and then once per ``log_every_s`` per (fault,
-UAV), with how many were held back. A sample delivered by two readers counts once.
+*duplicate*, one without a valid tag or for a slot not open yet *malformed*; one from a
+publisher other than the UAV's agent (:class:`uav_wet_ros.origin.Origin`) *foreign*; a UAV
+without a command when the slot closes is *missing* and flies the safe action. Every fault is
+counted per UAV and logged through ``warn``, the first time and then once per ``log_every_s``
+per (fault, UAV), with how many were held back. A sample delivered by two readers counts once.
 """
 from __future__ import annotations
 
@@ -21,8 +22,9 @@ import time
 import numpy as np
 
 from uav_wet_ros.interface import Deliveries, SAFE_ACTION, Throttle, untag
+from uav_wet_ros.origin import publisher_gid
 
-FAULTS = ('missing', 'refused', 'clamped', 'late', 'duplicate', 'malformed')
+FAULTS = ('missing', 'refused', 'clamped', 'late', 'duplicate', 'malformed', 'foreign')
 
 
 def enforce_bounds(action: np.ndarray, max_speed: float) -> tuple[np.ndarray, bool]:
@@ -42,8 +44,9 @@ class CommandInbox:
 
     def __init__(self, n_uavs: int, max_speed: float, run: int,
                  warn: Callable[[str], None], log_every_s: float = 5.0,
-                 clock: Callable[[], float] = time.monotonic):
+                 origins: list | None = None, clock: Callable[[], float] = time.monotonic):
         self.n_uavs, self.max_speed, self.run = n_uavs, max_speed, run
+        self.origins = origins  # per UAV: .allows(publisher gid) (None: every publisher)
         self.warn, self.clock = warn, clock
         self.faults = {f: [0] * n_uavs for f in FAULTS}
         self.throttle = Throttle(log_every_s)
@@ -72,6 +75,10 @@ class CommandInbox:
         """Take UAV ``k``'s message (a Float64MultiArray); true when it is the slot's command."""
         if not self.delivered[k].first(info):
             return False  # the same sample through the other reader
+        if self.origins is not None and not self.origins[k].allows(publisher_gid(info)):
+            self.count('foreign', k, 'a command from a publisher other than the agent this '
+                       'UAV takes commands from; ignored')
+            return False
         parsed = untag(msg, 3)
         if parsed is None:
             self.count('malformed', k, 'a command that is not [run, episode, slot, speed, '

@@ -111,6 +111,11 @@ def sim_topic(sim: str, name: str) -> str:
 # the test scenario under `up --train` (a 10 s SIGKILL and the restart took 4300-5300), ~15 MB
 # per world of the training scenario once full.
 OUTAGE_SLOTS, OUTAGE_MAPS = 16384, 512
+# Depth of the readers of per-slot topics that another process could also publish on (a UAV's
+# command, observation, team state, device map): a keep-last history is shared by all writers,
+# so with depth 1 a forged sample arriving just after the real one pushed it out before it was
+# taken (measured: UAV 0 missed 6 of 60 slots under a forger sending 2 per slot).
+READER_DEPTH = 16
 
 
 def qos_latched(depth: int = 1):

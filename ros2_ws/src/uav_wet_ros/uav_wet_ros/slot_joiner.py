@@ -17,6 +17,7 @@ from std_msgs.msg import Float64MultiArray, String
 from uav_wet.sim import physics as ph
 from uav_wet.sim.model import Model
 from uav_wet_ros import interface as itf
+from uav_wet_ros.origin import subscribe_trusted
 
 Tag = tuple[int, int, int]
 CHECK_BATCH, FLUSH_PERIOD = 64, 0.05  # slots checked together; s between two flushes
@@ -47,15 +48,23 @@ class SlotJoiner:
         qos = itf.qos_latched(itf.OUTAGE_SLOTS)
         u, m = self.n_uavs, node.params.obs_dim
         t = partial(itf.sim_topic, sim)
-        node.create_subscription(Float64MultiArray, t(itf.GLOBAL_OBSERVATION),
-                                 partial(self._on, self.obs, (u, m)), qos)
-        node.create_subscription(Float64MultiArray, t(itf.GLOBAL_ACTION),
-                                 partial(self._on, self.act, (u, 4)), qos)
-        node.create_subscription(Float64MultiArray, t(itf.GLOBAL_REWARD),
-                                 partial(self._on, self.rew, (u,)), qos)
-        node.create_subscription(Float64MultiArray, t(itf.DEVICE_POSITIONS), self._on_devices,
-                                 itf.qos_latched(itf.OUTAGE_MAPS))
-        node.create_subscription(String, t(itf.WORLD_DIGEST), self._on_digest, itf.qos_latched())
+        # Each topic only from the world that publishes it (origin.py): not from a forger.
+        self.foreign = 0
+        for kind, topic, cb, q in (
+                (Float64MultiArray, itf.GLOBAL_OBSERVATION, partial(self._on, self.obs, (u, m)),
+                 qos),
+                (Float64MultiArray, itf.GLOBAL_ACTION, partial(self._on, self.act, (u, 4)), qos),
+                (Float64MultiArray, itf.GLOBAL_REWARD, partial(self._on, self.rew, (u,)), qos),
+                (Float64MultiArray, itf.DEVICE_POSITIONS, self._on_devices,
+                 itf.qos_latched(itf.OUTAGE_MAPS)),
+                (String, itf.WORLD_DIGEST, self._on_digest, itf.qos_latched())):
+            subscribe_trusted(node, kind, t(topic), cb, q, self._on_foreign)
+
+    def _on_foreign(self, topic: str) -> None:
+        self.foreign += 1
+        self.node.get_logger().warning(
+            f'{topic}: a message from a publisher other than the world this controller takes '
+            f'it from refused ({self.foreign} so far)', throttle_duration_sec=5.0)
 
     def _on_digest(self, msg: String) -> None:
         known = self.digest is not None

@@ -41,6 +41,8 @@ from uav_wet.params import Params
 from uav_wet.sim.model import ObsLayout
 from uav_wet_ros import interface as itf
 from uav_wet_ros import parameters as prm
+from uav_wet_ros.origin import AVAILABLE as ORIGIN_AVAILABLE
+from uav_wet_ros.origin import NOT_AVAILABLE, subscribe_trusted
 
 AGENT_BASELINES = ('hover', 'random', 'greedy', 'planner', 'random_options')  # all of evaluate's
 TEAM_BASELINES = ('greedy', 'planner')  # these read the team's positions and batteries
@@ -229,12 +231,15 @@ class UavAgent(Node):
 
         self.pub_command = self.create_publisher(Float64MultiArray, itf.COMMAND,
                                                  itf.qos_latched())
-        self.create_subscription(Float64MultiArray, itf.DEVICE_POSITIONS_UAV,
-                                 self._on_devices, itf.qos_latched())
-        self.create_subscription(Float64MultiArray, itf.TEAM_STATE, self._on_team,
-                                 itf.qos_latched())
-        self.create_subscription(Float64MultiArray, itf.OBSERVATION, self._on_observation,
-                                 itf.qos_latched())
+        # The world's topics, and the controller's weights, only from them (origin.py).
+        self.foreign: dict[str, int] = {}
+        self.origins = [subscribe_trusted(self, Float64MultiArray, topic, cb,
+                                          itf.qos_latched(itf.READER_DEPTH), self._on_foreign)
+                        for topic, cb in (
+            (itf.DEVICE_POSITIONS_UAV, self._on_devices), (itf.TEAM_STATE, self._on_team),
+            (itf.OBSERVATION, self._on_observation))]
+        if not ORIGIN_AVAILABLE:
+            self.get_logger().warning(NOT_AVAILABLE)
         self.pub_version = self.create_publisher(Int64, itf.POLICY_VERSION, itf.qos_latched())
         self.weights_refused = 0
         # Loaded after the endpoints exist, so that DDS discovery runs while the policy loads.
@@ -246,8 +251,9 @@ class UavAgent(Node):
                                        max_step=int(max_step))
             self.pub_version.publish(Int64(data=0))
         if self.mode == 'train' or policy == CONTROLLER:
-            self.create_subscription(UInt8MultiArray, weights_topic, self._on_weights,
-                                     itf.qos_latched())
+            self.origins.append(subscribe_trusted(self, UInt8MultiArray, weights_topic,
+                                                  self._on_weights, itf.qos_latched(),
+                                                  self._on_foreign))
         self.get_logger().info(f'UAV {self.k} ready, policy {policy}, mode {self.mode}')
 
     def _on_weights(self, msg: UInt8MultiArray) -> None:
@@ -270,6 +276,12 @@ class UavAgent(Node):
             self.get_logger().debug(f'acting with actor version {version}')
             self.write_stats()
         self._act_pending()
+
+    def _on_foreign(self, topic: str) -> None:
+        self.foreign[topic] = self.foreign.get(topic, 0) + 1
+        self.get_logger().warning(
+            f'{topic}: a message from a publisher other than the one this agent takes it from '
+            f'refused ({sum(self.foreign.values())} so far)', throttle_duration_sec=5.0)
 
     def _on_devices(self, msg: Float64MultiArray) -> None:
         parsed = itf.untag(msg, 2 * self.n_devices)
@@ -340,7 +352,7 @@ class UavAgent(Node):
     def stats(self) -> dict:
         return {'uav': self.k, 'decisions': self.decisions, 'mode': self.mode,
                 'policy_version': getattr(self.decide, 'version', 0),
-                'weights_refused': self.weights_refused,
+                'weights_refused': self.weights_refused, 'foreign': dict(self.foreign),
                 'decision_time': itf.percentiles_ms(self.decision_s),
                 'process_start_wall': self.started_wall,
                 'first_command_wall': self.first_command_wall,

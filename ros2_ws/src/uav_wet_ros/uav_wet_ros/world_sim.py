@@ -13,9 +13,9 @@ A UAV without a valid command gets the safe action (hover, WET off): logged and 
 *missing* (none in time) or *refused* (non-finite values). Finite values outside the action box
 are *clamped* (speed to [0, V_max], heading wrapped into [-pi, pi], wet_raw to [-1, 1]) and
 counted; the model then keeps the UAV inside the area (``rules.boundary``). Commands for an
-earlier slot are *late* and dropped, a second command for a slot is a *duplicate*, a message
-without a valid tag is *malformed*: all counted, none stops the world (the rules:
-:class:`uav_wet_ros.inbox.CommandInbox`, which the node feeds and which is tested without DDS).
+earlier slot are *late*, a second one for a slot a *duplicate*, one without a valid tag
+*malformed*, one from another publisher than the UAV's agent *foreign*: all counted, none stops
+the world (the rules: :class:`uav_wet_ros.inbox.CommandInbox`, tested without DDS).
 
 The world publishes its parameters' digest (:meth:`uav_wet.params.Params.digest`) on
 ``world/params_digest`` (latched), so that a training controller can refuse experience made
@@ -55,13 +55,13 @@ from uav_wet_ros import parameters as prm
 from uav_wet_ros.display import Display
 from uav_wet_ros.graph import OBSERVERS, RECORDER_READER
 from uav_wet_ros.inbox import CommandInbox
+from uav_wet_ros.origin import Origin
 from uav_wet_ros.recorder import own_publishers, reads_every_topic
 from uav_wet_ros.slot_gate import MODES, SlotGate
 
 
 def sim_time(seconds: float) -> Time:
-    ns = int(round(seconds * 1e9))
-    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+    return Time(sec=(ns := int(round(seconds * 1e9))) // 10**9, nanosec=ns % 10**9)
 
 
 class WorldSim(Node):
@@ -135,7 +135,7 @@ class WorldSim(Node):
             # Two readers of the command topic: a latched one (the agents' commands, also those
             # sent before this world matched them) and a volatile one, which a default-QoS
             # publisher (`ros2 topic pub`) matches; what both deliver counts once.
-            for qos in (latched(4), stream()):
+            for qos in (latched(itf.READER_DEPTH), stream(itf.READER_DEPTH)):
                 self.create_subscription(Float64MultiArray, itf.uav_topic(k, itf.COMMAND),
                                          partial(self._on_command, k), qos)
         # Latched deep: a controller joining late or coming back from a crash loses nothing.
@@ -152,8 +152,9 @@ class WorldSim(Node):
                                self.publish_markers)
 
         self.inbox = CommandInbox(self.n_uavs, s.max_speed, self.run,
-                                  lambda text: self.get_logger().warning(text),
-                                  self.log_every_s)
+                                  lambda text: self.get_logger().warning(text), self.log_every_s,
+                                  [Origin(self, itf.uav_topic(k, itf.COMMAND)) for k in range(
+                                      self.n_uavs)])
         self.faults = self.inbox.faults
         self.gate = SlotGate(self.mode, startup_timeout, slot_timeout, self.wait_for_controller)
         self.episodes_done = 0
