@@ -20,7 +20,10 @@ x-node: &node
     args:
       ROS_DISTRO: ${UAV_WET_ROS_DISTRO:-kilted}  # or jazzy: UAV_WET_ROS_DISTRO=jazzy docker compose ...
   environment:
-    ROS_DOMAIN_ID: "0"
+    # Not domain 0 (where any ROS 2 process on the network looks first); ROS_DOMAIN_ID=N
+    # docker compose ... chooses another.
+    ROS_DOMAIN_ID: "${ROS_DOMAIN_ID:-73}"
+  networks: [uav-wet]
   volumes:
     - ../runs:/uav-wet/runs
   init: true
@@ -74,3 +77,7 @@ services:
     command: >-
       ros2 run uav_wet_ros uav_agent --ros-args -r __ns:=/sim1/uav1 --params-file /uav-wet/params/paper_test.yaml
       -p mode:=train -p policy:=controller -p seed:=1
+
+networks:
+  uav-wet:  # the nodes' own network: DDS discovery reaches these containers only
+    internal: true  # and no route out of it

@@ -17,7 +17,10 @@ x-node: &node
     args:
       ROS_DISTRO: ${UAV_WET_ROS_DISTRO:-kilted}  # or jazzy: UAV_WET_ROS_DISTRO=jazzy docker compose ...
   environment:
-    ROS_DOMAIN_ID: "0"
+    # Not domain 0 (where any ROS 2 process on the network looks first); ROS_DOMAIN_ID=N
+    # docker compose ... chooses another.
+    ROS_DOMAIN_ID: "${ROS_DOMAIN_ID:-73}"
+  networks: [uav-wet]
   volumes:
     - ../runs:/uav-wet/runs
   init: true  # forwards SIGINT/SIGTERM to the node, which then exits cleanly
@@ -51,3 +54,7 @@ services:
       ros2 run uav_wet_ros uav_agent --ros-args -r __ns:=/uav1
       --params-file ${PARAMS:-/uav-wet/params/paper_test.yaml}
       -p policy:=${POLICY:-/uav-wet/policies/paper_test} -p seed:=${SEED:-0}
+
+networks:
+  uav-wet:  # the nodes' own network: DDS discovery reaches these containers only
+    internal: true  # and no route out of it

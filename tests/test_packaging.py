@@ -66,6 +66,10 @@ def test_docker_image_builds_for_either_distribution():
     assert re.search(r'^ARG ROS_DISTRO=kilted\nFROM ros:\$\{ROS_DISTRO\}-ros-base$', text, re.M)
     assert 'rosdep install --from-paths' in text
     for name in ('compose.yaml', 'compose.train.yaml'):
-        node = yaml.safe_load((REPO / 'docker' / name).read_text())['x-node']
+        compose = yaml.safe_load((REPO / 'docker' / name).read_text())
+        node = compose['x-node']
         assert node['build']['args']['ROS_DISTRO'] == '${UAV_WET_ROS_DISTRO:-kilted}'
         assert node['image'] == 'uav-wet:${UAV_WET_ROS_DISTRO:-kilted}'
+        # Exposure (#12, part 6): their own internal network, a domain other than 0.
+        assert node['networks'] == ['uav-wet'] and compose['networks']['uav-wet']['internal']
+        assert node['environment']['ROS_DOMAIN_ID'] == '${ROS_DOMAIN_ID:-73}'

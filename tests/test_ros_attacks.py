@@ -341,3 +341,141 @@ def test_true_looking_records_and_weights_from_a_second_publisher(procs, probe, 
     _, rec = read_experience(xp)
     assert sorted(set(rec['run'].astype(int))) == [21, 23]
     assert json.loads(agent_stats.read_text())['foreign'] == {itf.TRAINING_ACTOR: 1}
+
+
+def _bound_addresses(pids) -> list[tuple[str, str, int, int]]:
+    """(protocol, local address, port, pid) of every socket of ``pids``, from /proc (what
+    ``ss -tulpn`` lists)."""
+    import ipaddress
+    import os
+    inodes = {}
+    for pid in pids:
+        try:
+            fds = list(Path(f'/proc/{pid}/fd').iterdir())
+        except OSError:
+            continue
+        for fd in fds:
+            try:
+                link = os.readlink(fd)
+            except OSError:
+                continue
+            if link.startswith('socket:['):
+                inodes[link[8:-1]] = pid
+    out = []
+    for proto in ('udp', 'udp6', 'tcp', 'tcp6'):
+        for line in Path(f'/proc/net/{proto}').read_text().splitlines()[1:]:
+            f = line.split()
+            if f[9] in inodes:
+                addr, port = f[1].split(':')
+                raw = bytes.fromhex(addr)  # 32-bit words in host (little-endian) order
+                raw = b''.join(raw[i:i + 4][::-1] for i in range(0, len(raw), 4))
+                out.append((proto, str(ipaddress.ip_address(raw)), int(port, 16), inodes[f[9]]))
+    return out
+
+
+def _descendants(pid: int) -> list[int]:
+    out, todo = [], [pid]
+    while todo:
+        p = todo.pop()
+        out.append(p)
+        for task in Path(f'/proc/{p}/task').glob('*/children'):
+            todo += [int(c) for c in task.read_text().split()]
+    return out
+
+
+def test_up_binds_loopback_only_and_is_found_from_localhost(domain, probe, tmp_path):  # noqa: F811
+    """``uav-wet up`` with the default discovery (this host): every socket of every process of
+    the system is bound to 127.0.0.1 (#12, part 6; rmw_fastrtps's own LOCALHOST mode left UDP
+    sockets on 0.0.0.0 and the machine's address), and a node in LOCALHOST mode (this test's
+    rclpy) still finds it and reads its topics."""
+    import ipaddress
+    import signal
+    import subprocess
+    import sys
+
+    from std_msgs.msg import Float64MultiArray
+
+    from uav_wet_ros import interface as itf
+    from uav_wet_ros.supervisor import ros_env
+
+    node, ex = probe
+    hoe = []
+    node.create_subscription(Float64MultiArray, '/' + itf.HOE, hoe.append, itf.qos_stream())
+    up = subprocess.Popen([sys.executable, '-m', 'uav_wet.cli', 'up', '--params-file', TEST,
+                           '--policy', 'hover', '--experience', str(tmp_path / 'x.uwx'),
+                           '--log-dir', str(tmp_path)], env=ros_env(domain),
+                          stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                          start_new_session=True)
+    try:
+        spin_until(ex, lambda: len(hoe) > 50, 60, 'iot/hoe from the system')
+        pids = _descendants(up.pid)
+        assert len(pids) >= 5, pids  # up, world, 2 agents, controller
+        rows = _bound_addresses(pids)
+        assert len(rows) >= 4 * 3, rows  # a few DDS sockets in each node
+        outside = [r for r in rows if not ipaddress.ip_address(r[1]).is_loopback]
+        assert outside == [], outside
+    finally:
+        up.send_signal(signal.SIGINT)
+        _, err = up.communicate(timeout=30)
+    assert up.returncode == 0, err.decode()
+
+
+def test_sros2_policy_allows_what_each_node_does(domain, probe, tmp_path):  # noqa: F811
+    """The SROS2 policy of the graph (``uav-wet up --sros2-policy``) against the running graph,
+    started with one enclave per node (``--enclave-root``; security is off here: the PyPI Fast
+    DDS has no security plugins): every topic each node publishes or subscribes, and every
+    service it serves, is allowed in its enclave's profile; an agent may publish no other UAV's
+    command and only the world the observations."""
+    import xml.etree.ElementTree as ET
+
+    from std_msgs.msg import Float64MultiArray
+
+    from uav_wet_ros import interface as itf
+    from uav_wet_ros.sros2 import policy_xml
+    from uav_wet_ros.supervisor import command, ros_env, System
+    from uav_wet_ros.up import Config, nodes
+
+    node, ex = probe
+    cfg = Config(params_file=TEST, policy='random', experience=str(tmp_path / 'x.uwx'),
+                 bag=str(tmp_path / 'bag'))
+    specs = nodes(cfg)
+    policy = ET.fromstring(policy_xml(specs, load_params(TEST).scenario.n_uavs, '/uav_wet'))
+    allowed = {}
+    for enc in policy.iter('enclave'):
+        for prof in enc.iter('profile'):
+            ns, name = prof.get('ns'), prof.get('node')
+            full = f'{ns.rstrip("/")}/{name}'
+            allowed[(ns, name)] = {
+                'enclave': enc.get('path'),
+                'publish': {t.text for t in prof.findall('topics[@publish="ALLOW"]/topic')},
+                'subscribe': {t.text for t in prof.findall('topics[@subscribe="ALLOW"]/topic')},
+                'reply': {s.text.replace('~', full) for s in prof.findall('services/service')}}
+    assert allowed[('/uav1', 'uav_agent')]['publish'] & {'/uav0/command', '/uav1/observation'} \
+        == set()
+    assert allowed[('/uav1', 'uav_agent')]['enclave'] == '/uav_wet/uav1'
+    hoe = []
+    node.create_subscription(Float64MultiArray, '/' + itf.HOE, hoe.append, itf.qos_stream())
+    cmds = {s.key: command(s, cfg.install, '/uav_wet') for s in specs}
+    assert cmds['world'][cmds['world'].index('--enclave') + 1] == '/uav_wet/world'
+    system = System(cmds, ros_env(domain), tmp_path / 'logs')
+    try:
+        spin_until(ex, lambda: len(hoe) > 20, 60, 'the system running')
+        spin_until(ex, lambda: set(allowed) <= set(
+            (ns, name) for name, ns in node.get_node_names_and_namespaces()), 30, 'every node')
+        _spin_for(ex, 1.0)  # their endpoints too
+        seen = {}
+        for name, ns in node.get_node_names_and_namespaces():
+            if name == node.get_name():
+                continue
+            seen[(ns, name)] = (
+                {t for t, _ in node.get_publisher_names_and_types_by_node(name, ns)},
+                {t for t, _ in node.get_subscriber_names_and_types_by_node(name, ns)},
+                {t for t, _ in node.get_service_names_and_types_by_node(name, ns)})
+    finally:
+        system.stop()
+    assert set(seen) == set(allowed), (set(seen), set(allowed))
+    for key, (pub, sub, srv) in seen.items():
+        assert pub <= allowed[key]['publish'], (key, pub - allowed[key]['publish'])
+        assert sub <= allowed[key]['subscribe'], (key, sub - allowed[key]['subscribe'])
+        assert srv <= allowed[key]['reply'], (key, srv - allowed[key]['reply'])
+    assert '/uav0/command' in seen[('/', 'recorder_reader')][1]  # the recorder reads it all

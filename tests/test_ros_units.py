@@ -209,32 +209,61 @@ def test_up_commands_start_the_graph(tmp_path):
                                 experience=''))) == ['world', 'uav0', 'uav1']
 
 
-def test_fastdds_profile_announces_often_and_is_the_nodes_default(monkeypatch):
-    """The nodes' Fast DDS profile (a joining node is discovered in < 1 s, not up to 3 s), set
-    by ``run_node`` unless the user named a profile file of their own."""
+def _ros_distro() -> str:
+    from importlib import metadata
+    return 'kilted' if int(metadata.version('ros-rclpy').split('.')[0]) >= 9 else 'jazzy'
+
+
+def test_fastdds_profiles_announce_often_and_are_the_nodes_defaults(monkeypatch):
+    """The nodes' Fast DDS profiles (a joining node is discovered in < 1 s, not up to 3 s; a
+    killed one leaves the graph in 3 s), set by ``run_node`` unless the user named a profile
+    file of their own: with discovery on this host (LOCALHOST, the default) the loopback-only
+    one, with range SYSTEM_DEFAULT so that the rmw keeps its transports (#12, part 6)."""
     import xml.etree.ElementTree as ET
 
-    from uav_wet_ros import interface as itf
+    from uav_wet_ros import dds as itf
+    from uav_wet_ros import interface
     ns = {'d': 'http://www.eprosima.com'}
-    root = ET.parse(itf.FASTDDS_PROFILES).getroot()
-    part = root.find('d:profiles/d:participant', ns)
-    assert part is not None and part.get('is_default_profile') == 'true'
-    period = part.find('d:rtps/d:builtin/d:discovery_config/d:leaseAnnouncement', ns)
-    assert (int(period.find('d:sec', ns).text), int(period.find('d:nanosec', ns).text)) == (
-        0, 250_000_000)
+    for path in (itf.FASTDDS_PROFILES, itf.FASTDDS_LOOPBACK):
+        part = ET.parse(path).getroot().find('d:profiles/d:participant', ns)
+        assert part is not None and part.get('is_default_profile') == 'true'
+        disc = part.find('d:rtps/d:builtin/d:discovery_config', ns)
+        period = disc.find('d:leaseAnnouncement', ns)
+        assert (int(period.find('d:sec', ns).text), int(period.find('d:nanosec', ns).text)) == (
+            0, 250_000_000)
+        assert int(disc.find('d:leaseDuration/d:sec', ns).text) == 3
+    loop = ET.parse(itf.FASTDDS_LOOPBACK).getroot()
+    assert [a.text for a in loop.iter('{http://www.eprosima.com}address')] == ['127.0.0.1'] * 3
+    assert loop.find('.//d:useBuiltinTransports', ns).text == 'false'
+
+    R, F = itf.RANGE_ENV, itf.profile_var({})
+    assert F == itf.PROFILE_VARS[0 if _ros_distro() == 'kilted' else 1]  # Fast DDS 3 or 2
+    assert itf.profile_var({'ROS_DISTRO': 'jazzy'}) == itf.PROFILE_VARS[1]
+    here = {R: 'SYSTEM_DEFAULT', F: str(itf.FASTDDS_LOOPBACK)}
+    assert itf.dds_environment({}) == here
+    assert itf.dds_environment({R: 'LOCALHOST'}) == here
+    assert itf.dds_environment({R: 'SUBNET'}) == {F: str(itf.FASTDDS_PROFILES)}
+    assert itf.dds_environment({R: 'LOCALHOST', F: '/mine.xml'}) == {}
+    for var in itf.PROFILE_VARS:  # a profile of the user's, under either name, is theirs
+        assert itf.dds_environment({var: '/mine.xml'}) == {}
+    assert itf.dds_environment({'RMW_IMPLEMENTATION': 'rmw_cyclonedds_cpp'}) == {
+        F: str(itf.FASTDDS_PROFILES)}
 
     def no_init(*args, **kwargs):
         raise RuntimeError('stop before rclpy.init')
 
     import rclpy
     monkeypatch.setattr(rclpy, 'init', no_init)
-    for given, want in ((None, str(itf.FASTDDS_PROFILES)), ('/mine.xml', '/mine.xml')):
-        if given is None:
-            monkeypatch.delenv(itf.FASTDDS_PROFILES_ENV, raising=False)
-        else:
-            monkeypatch.setenv(itf.FASTDDS_PROFILES_ENV, given)
-        assert itf.run_node('test', lambda: None, ['x']) == 2  # the RuntimeError
-        assert os.environ[itf.FASTDDS_PROFILES_ENV] == want
+    for rng, given, want in (('SUBNET', None, str(itf.FASTDDS_PROFILES)),
+                             ('LOCALHOST', None, str(itf.FASTDDS_LOOPBACK)),
+                             ('LOCALHOST', '/mine.xml', '/mine.xml')):
+        monkeypatch.setenv(R, rng)
+        for var in itf.PROFILE_VARS:
+            monkeypatch.delenv(var, raising=False)
+        if given is not None:
+            monkeypatch.setenv(F, given)
+        assert interface.run_node('test', lambda: None, ['x']) == 2  # the RuntimeError
+        assert os.environ[F] == want
 
 
 def _broadcast(params, version: int, run: int = 1, explore: str = 'actor', seed: int = 0):
@@ -631,3 +660,50 @@ def test_inbox_counts_commands_from_another_publisher_as_foreign():
     action, missing = box.close_slot(0.01)
     assert action[:, 0].tolist() == [4.0, 3.0] and missing.tolist() == [0, 0]
     assert box.faults['foreign'] == [0, 1]
+
+
+def test_up_picks_a_free_domain_unless_given():
+    """``uav-wet up`` without ROS_DOMAIN_ID or --domain-id takes a random domain of 1..101 that
+    no participant of this host holds (#12, part 6); a given one is checked."""
+    import socket
+
+    from uav_wet.errors import UserError
+    from uav_wet_ros.supervisor import domain_in_use, pick_domain
+
+    assert pick_domain('7') == (7, False) and pick_domain('0') == (0, False)
+    for bad in ('x', '233', '-1', '1.5'):
+        with pytest.raises(UserError, match='0..232'):
+            pick_domain(bad)
+    held = []
+    for d in range(1, 102):  # every domain but one held, as a participant 0 would hold it
+        s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            s.bind(('127.0.0.1', 7410 + 250 * d))
+        except OSError:
+            s.close()
+            continue
+        held.append((d, s))
+    try:
+        assert held and all(domain_in_use(d) for d, _ in held)
+        with pytest.raises(UserError, match='every domain id 1..101 is in use'):
+            pick_domain(None)
+        d, sock = held.pop()  # the only free one now: picked
+        sock.close()
+        assert not domain_in_use(d) and pick_domain(None) == (d, True)
+        assert pick_domain('') == (d, True)
+    finally:
+        for _, s in held:
+            s.close()
+
+
+@pytest.mark.parametrize('name, args', [
+    ('policy_test.xml', ['--policy', 'hover']),
+    ('policy_train_2sims.xml', ['--train', '--sims', '2'])])
+def test_shipped_sros2_policies_are_the_generated_ones(tmp_path, name, args):
+    """docs/sros2/*.xml are what ``uav-wet up ... --sros2-policy`` writes for their graphs (the
+    test scenario's evaluation graph; training with two simulators), so they stay current."""
+    from uav_wet.cli import main
+
+    out = tmp_path / name
+    assert main(['up', *args, '--sros2-policy', str(out)]) == 0
+    assert out.read_text() == (REPO / 'docs' / 'sros2' / name).read_text()

@@ -7,7 +7,7 @@ setup(
     name=package_name,
     version='0.1.0',
     packages=find_packages(exclude=['test']),
-    package_data={package_name: ['fastdds_profiles.xml', 'web/view.html',
+    package_data={package_name: ['fastdds_profiles.xml', 'fastdds_loopback.xml', 'web/view.html',
                                  'web/foxglove_layout.json']},
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),

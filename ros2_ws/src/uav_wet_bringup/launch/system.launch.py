@@ -26,7 +26,8 @@ def nodes(context):
         exit_after_episode=graph.launch_bool(arg('exit_after_episode'), 'exit_after_episode'),
         episodes=graph.launch_int(arg('episodes'), 'episodes'),
         experience_path=arg('experience_path'), stats_dir=arg('stats_dir'),
-        **graph.observer_launch_values(arg)))
+        **graph.observer_launch_values(arg)),
+        arg('enclave_root'))
 
 
 def generate_launch_description():

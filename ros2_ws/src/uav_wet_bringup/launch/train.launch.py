@@ -31,7 +31,8 @@ def nodes(context):
         n_uavs=graph.launch_int(arg('n_uavs'), 'n_uavs'),
         seed=graph.launch_int(arg('seed'), 'seed'), out=arg('out'),
         stats_dir=arg('stats_dir'), world_files=files('world_params_file'),
-        train_files=files('train_params_file'), **graph.observer_launch_values(arg)))
+        train_files=files('train_params_file'), **graph.observer_launch_values(arg)),
+        arg('enclave_root'))
 
 
 def generate_launch_description():

@@ -21,6 +21,7 @@ RECORDER, VIEW = 'recorder', 'viz'  # the observers: a rosbag2 recorder, the liv
 RECORDER_READER = RECORDER + '_reader'  # the recorder's second node: its topics' readers
 OBSERVERS = (RECORDER, RECORDER_READER, VIEW)  # nodes that only watch: no controller
 VIEW_PORT, PAGE_PORT = 8765, 8766  # the live view's Foxglove WebSocket and its browser page
+DEFAULT_ENCLAVE_ROOT = '/uav_wet'  # SROS2 (uav_wet_ros.sros2)
 
 
 @dataclass(frozen=True)
@@ -223,15 +224,22 @@ def launch_bool(text: str, name: str) -> bool:
     return value == 'true'
 
 
-def launch_nodes(specs: list[NodeSpec]) -> list:
+def enclave(spec: NodeSpec, root: str = DEFAULT_ENCLAVE_ROOT) -> str:
+    """The SROS2 enclave of ``spec``'s process: ``<root>/<key>``."""
+    return f'{root.rstrip("/")}/{spec.key}'
+
+
+def launch_nodes(specs: list[NodeSpec], enclave_root: str = '') -> list:
     """``launch_ros`` ``Node`` actions for ``specs`` (screen output; the system shuts down when a
-    node with ``ends_system`` exits). Imports the ROS 2 launch tools, only here."""
+    node with ``ends_system`` exits; each in its SROS2 enclave under ``enclave_root`` if given).
+    Imports the ROS 2 launch tools, only here."""
     from launch.actions import Shutdown
     from launch_ros.actions import Node
 
     return [Node(package=PACKAGE, executable=s.executable, name=s.name,
                  namespace=s.namespace or None, output='screen',
                  parameters=[*s.params_files, *([s.parameters] if s.parameters else [])],
+                 ros_arguments=['--enclave', enclave(s, enclave_root)] if enclave_root else None,
                  on_exit=Shutdown(reason=f'{s.key} exited') if s.ends_system else None)
             for s in specs]
 
@@ -249,6 +257,9 @@ def observer_launch_arguments() -> list:
                               description='the Foxglove WebSocket port on 127.0.0.1'),
         DeclareLaunchArgument('page_port', default_value=str(PAGE_PORT),
                               description='the browser page port on 127.0.0.1'),
+        DeclareLaunchArgument('enclave_root', default_value='',
+                              description='SROS2: start each node in enclave '
+                              "<enclave_root>/<node key> (docs/interfaces.md); '': none"),
     ]
 
 

@@ -64,10 +64,6 @@ import numpy as np
 from uav_wet.errors import UserError
 
 TAG = 3  # [run, episode, slot] in front of every tagged array
-# Participant announcements every 0.25 s instead of Fast DDS's 3 s: a node joining a running
-# system is discovered in well under a second (the file says why).
-FASTDDS_PROFILES = Path(__file__).with_name('fastdds_profiles.xml')
-FASTDDS_PROFILES_ENV = 'FASTDDS_DEFAULT_PROFILES_FILE'
 SAFE_ACTION = (0.0, 0.0, -1.0)  # hover, WET off (docs/model.md: C_u = 1 iff wet_raw >= 0)
 
 # Relative topic names (docs/interfaces.md, ROS 2 graph); the world adds uav<k>/ in front of
@@ -244,8 +240,10 @@ def run_node(prog: str, make_node: Callable[[], Any], args: list[str] | None = N
     file."""
     import signal
 
-    # Before rclpy creates the DDS participant: faster discovery of nodes that join late.
-    os.environ.setdefault(FASTDDS_PROFILES_ENV, str(FASTDDS_PROFILES))
+    # Before rclpy creates the DDS participant: loopback-only sockets where discovery is to stay
+    # on this host, and faster discovery of nodes that join late.
+    from uav_wet_ros.dds import dds_environment
+    os.environ.update(dds_environment(dict(os.environ)))
     import rclpy
     from rclpy.exceptions import InvalidParameterTypeException, ParameterException
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor

@@ -17,7 +17,7 @@ import time
 from typing import IO
 
 from uav_wet.errors import UserError
-from uav_wet_ros.graph import NodeSpec, PACKAGE, ros_literal
+from uav_wet_ros.graph import enclave, NodeSpec, PACKAGE, ros_literal
 
 # ros2_ws/install when this package is used from its source tree (pip -e, colcon --symlink-install)
 SOURCE_INSTALL = Path(__file__).resolve().parents[3] / 'install'
@@ -47,10 +47,13 @@ def executable(name: str, install: Path | None = None) -> Path:
                     '--symlink-install)')
 
 
-def command(spec: NodeSpec, install: Path | None = None) -> list[str]:
+def command(spec: NodeSpec, install: Path | None = None, enclave_root: str = '') -> list[str]:
     """The command line that starts ``spec`` as ``ros2 launch`` would: the node name, the
-    namespace, the parameter files, then each parameter as ``-p name:=value``."""
+    namespace, the SROS2 enclave under ``enclave_root`` (if given), the parameter files, then
+    each parameter as ``-p name:=value``."""
     cmd = [str(executable(spec.executable, install)), '--ros-args', '-r', f'__node:={spec.name}']
+    if enclave_root:
+        cmd += ['--enclave', enclave(spec, enclave_root)]
     if spec.namespace:
         cmd += ['-r', f'__ns:=/{spec.namespace}']
     for f in spec.params_files:
@@ -58,6 +61,44 @@ def command(spec: NodeSpec, install: Path | None = None) -> list[str]:
     for name, value in spec.parameters.items():
         cmd += ['-p', f'{name}:={ros_literal(value)}']
     return cmd
+
+
+DOMAIN_IDS = range(0, 233)  # Fast DDS's port formula leaves 0..232 (ROS 2 advises 0..101)
+RANDOM_DOMAINS = range(1, 102)
+
+
+def domain_in_use(domain_id: int) -> bool:
+    """Whether a DDS participant of this host holds domain ``domain_id``: the unicast discovery
+    port of its first participant (7400 + 250 d + 10, RTPS 9.6.1.1) cannot be bound."""
+    import socket
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
+        try:
+            sock.bind(('127.0.0.1', 7410 + 250 * domain_id))
+        except OSError:
+            return True
+    return False
+
+
+def pick_domain(given: str | None) -> tuple[int, bool]:
+    """``(domain id, chosen here)``: ``given`` (ROS_DOMAIN_ID or --domain-id) when set and
+    valid, else a random one of 1..101 that no participant of this host uses (not a draw of any
+    result: the system's own random source)."""
+    import random
+    if given not in (None, ''):
+        try:
+            d = int(given)
+        except ValueError:
+            d = -1
+        if d not in DOMAIN_IDS:
+            raise UserError(f'domain id {given!r}: allowed are the integers 0..232 (ROS 2 '
+                            'advises 0..101)')
+        return d, False
+    choices = list(RANDOM_DOMAINS)
+    random.SystemRandom().shuffle(choices)
+    for d in choices:
+        if not domain_in_use(d):
+            return d, True
+    raise UserError('every domain id 1..101 is in use on this host; pass --domain-id')
 
 
 def ros_env(domain_id: int | None = None) -> dict[str, str]:

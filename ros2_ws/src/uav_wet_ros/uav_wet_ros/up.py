@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 from dataclasses import dataclass, field
+import os
 from pathlib import Path
 import signal
 import sys
@@ -19,7 +20,7 @@ from uav_wet.errors import UserError
 from uav_wet.paths import REPO
 from uav_wet_ros import graph
 from uav_wet_ros.graph import NodeSpec, parse_assignment
-from uav_wet_ros.supervisor import command, ros_env, System
+from uav_wet_ros.supervisor import command, pick_domain, ros_env, System
 
 HELP = 'Start the ROS 2 system: world_sim, one uav_agent per UAV, central_controller.'
 
@@ -194,6 +195,15 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="central_controller's experience file ('' starts no controller)")
     p.add_argument('--stats-dir', default='', help='write per-node statistics (JSON) here')
     p.add_argument('--log-dir', default='', help='write per-node logs here instead of stdout')
+    p.add_argument('--domain-id', default=None, metavar='N',
+                   help='ROS_DOMAIN_ID of the system (default: $ROS_DOMAIN_ID if set, else a '
+                   'free one of 1..101 at random, printed)')
+    p.add_argument('--enclave-root', default='', metavar='ROOT',
+                   help='SROS2: start each node in enclave ROOT/<node key>, e.g. /uav_wet '
+                   '(needs a ROS 2 with the DDS security plugins; docs/interfaces.md)')
+    p.add_argument('--sros2-policy', default='', metavar='FILE',
+                   help="write this graph's SROS2 policy (one enclave per node under "
+                   '--enclave-root, default /uav_wet) to FILE and exit')
     p.add_argument('--world-param', action='append', default=[], metavar='NAME:=VALUE',
                    help='another world_sim parameter, e.g. slot_timeout:=0.5 (repeatable)')
     o = p.add_argument_group('recording and live view')
@@ -242,16 +252,29 @@ def run(args: argparse.Namespace) -> int:
         if not 1 <= port <= 65535:
             raise UserError(f'{flag} {port}: a TCP port is 1..65535')
     specs = nodes(cfg)
+    if args.sros2_policy:
+        from uav_wet.fileio import atomic_write
+        from uav_wet_ros.sros2 import DEFAULT_ROOT, policy_xml
+        text = policy_xml(specs, graph.scenario_uavs(cfg.params_file),
+                          args.enclave_root or DEFAULT_ROOT)
+        atomic_write(args.sros2_policy, lambda tmp: Path(tmp).write_text(text), mode=0o644)
+        print(f'SROS2 policy of {len(specs)} enclaves written to {args.sros2_policy}')
+        return 0
+    given = args.domain_id if args.domain_id is not None else os.environ.get('ROS_DOMAIN_ID')
+    domain, chosen = pick_domain(given)
+    if chosen:
+        print(f'uav-wet up: ROS_DOMAIN_ID={domain} (a free one, at random; to reach this '
+              f'system with the ros2 CLI: export ROS_DOMAIN_ID={domain})', file=sys.stderr)
     if cfg.view:
         print(f'uav-wet up: live view: open http://127.0.0.1:{cfg.page_port}/ in a browser, or '
               f'connect Foxglove to ws://127.0.0.1:{cfg.view_port}', file=sys.stderr)
-    cmds = {s.key: command(s, cfg.install) for s in specs}
+    cmds = {s.key: command(s, cfg.install, args.enclave_root) for s in specs}
     main = next(s.key for s in specs if s.ends_system)
     # Ctrl-C and SIGTERM (docker, systemd) both stop the system cleanly, also when started in
     # the background of a script, where SIGINT arrives ignored.
     signal.signal(signal.SIGINT, signal.default_int_handler)
     signal.signal(signal.SIGTERM, _interrupt)
-    system = System(cmds, ros_env(), args.log_dir or None)
+    system = System(cmds, ros_env(domain), args.log_dir or None)
     try:
         code = system.wait(main=main)
     except KeyboardInterrupt:
