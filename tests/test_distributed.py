@@ -10,7 +10,7 @@ import pytest
 import torch
 
 from uav_wet.errors import UserError
-from uav_wet.experience import ExperienceWriter
+from uav_wet.experience import ExperienceWriter, read_experience
 from uav_wet.marl.config import Args
 from uav_wet.marl.distributed import StreamTrainer
 from uav_wet.marl.inference import env_action, normalised_action, NumpyActor
@@ -241,6 +241,42 @@ def test_restart_replays_committed_experience_and_versions_grow(tmp_path):
     # A run folder with other settings is refused, naming them.
     with pytest.raises(UserError, match='width'):
         StreamTrainer(small_args(out, width=32), path, None, log=lambda m: None)
+
+
+def test_restart_reads_rotated_experience_and_names_what_retention_deleted(tmp_path):
+    """#12, part 5: the experience file rotated into segments; a resume takes in the records
+    after the checkpoint's from the segments and PATH, and where retention deleted some of them
+    first it says how many were lost instead of failing."""
+    out = tmp_path / 'run'
+    args = small_args(out)
+    path = out / 'experience.uwx'
+    tr = StreamTrainer(args, path, None, publish_every=5, log=lambda m: None)
+    probe = ExperienceWriter(tmp_path / 'probe.uwx', P)
+    segment = probe.size + 50 * probe.width  # 50 records a file
+    probe.close()
+    w = ExperienceWriter(path, P, segment_bytes=segment)
+    recs = list(stream(P, 3))
+    for rec in recs[:120]:
+        w.append(rec)
+        tr.add_records(batch(rec))
+    tr.checkpoint()
+    for rec in recs[120:]:
+        w.append(rec)
+    w.close()
+    del tr
+    tr2 = StreamTrainer(args, path, None, publish_every=5, log=lambda m: None)
+    assert tr2.replayed == 180 and tr2.records == 300  # across 2 segments and PATH
+
+    w = ExperienceWriter(path, P, segment_bytes=segment, keep_segments=1)
+    for rec in stream(P, 2, seed=9, run=6):  # 200 more: rotations keep the newest segment
+        w.append(rec)
+    w.close()
+    header, got = read_experience(path)
+    assert header['first_record'] > 300
+    logs = []
+    tr3 = StreamTrainer(args, path, None, publish_every=5, log=logs.append)  # checkpoint: 120
+    assert tr3.records == 500 and tr3.replayed == len(got['slot'])
+    assert any(f'records 120..{header["first_record"] - 1}' in m and 'lost' in m for m in logs)
 
 
 def test_stream_trainer_equals_the_update_of_train(tmp_path):

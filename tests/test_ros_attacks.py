@@ -319,6 +319,8 @@ def test_true_looking_records_and_weights_from_a_second_publisher(procs, probe, 
     spin_until(ex, lambda: stats.exists() and json.loads(stats.read_text())['records']
                >= s.n_slots, 30, 'the first episode recorded')
 
+    # From the first publisher, but larger than a reward record can be: refused undecoded.
+    real[itf.GLOBAL_REWARD].publish(itf.tagged_array((21, 1, 0), np.zeros(100_000), ('x',)))
     forger = {n: node.create_publisher(Float64MultiArray, n, qos) for n in names}
     forged_weights = node.create_publisher(UInt8MultiArray, itf.TRAINING_ACTOR,
                                            itf.qos_latched())
@@ -336,6 +338,7 @@ def test_true_looking_records_and_weights_from_a_second_publisher(procs, probe, 
     assert 5 not in versions
     st = json.loads(stats.read_text())
     assert st['records'] == 2 * s.n_slots and st['foreign'][''] >= 3 * s.n_slots + 2, st
+    assert st['oversized'] == {'': 1}, st
     procs.stop(controller)
     assert procs.stop(agent) == 0
     _, rec = read_experience(xp)

@@ -39,7 +39,7 @@ def test_experience_round_trip_and_torn_tail(tmp_path):
         assert w.append(r)
     w.close()
     header, got = read_experience(path)
-    assert header == make_header(P)
+    assert header == dict(make_header(P), first_record=0)
     assert got['obs'].shape == (5, 2, 9) and got['z'].shape == (5, 2, 2)
     for name in ('obs', 'action', 'reward', 'next_obs', 'z', 'next_z', 'substituted',
                  'device_xy'):
@@ -54,6 +54,46 @@ def test_experience_round_trip_and_torn_tail(tmp_path):
     assert w.append(record(P, 5))
     w.close()
     np.testing.assert_array_equal(read_experience(path)[1]['slot'], np.arange(6))
+
+
+def test_experience_rotates_with_retention_and_reads_as_one(tmp_path):
+    """#12, part 5: past ``segment_bytes`` the file becomes PATH.000001, ... and a new one
+    begins; only the newest ``keep_segments`` stay, so the storage is bounded; readers read the
+    segments and PATH as one sequence, with the global index of its first record; a reopened
+    writer continues the numbering and still refuses a recent slot of a segment."""
+    from uav_wet.experience import segments
+
+    probe = ExperienceWriter(tmp_path / 'probe.uwx', P)
+    empty, width = probe.size, probe.width
+    probe.close()
+    path = tmp_path / 'x.uwx'
+    w = ExperienceWriter(path, P, segment_bytes=empty + 4 * width, keep_segments=2)
+    for t in range(22):
+        assert w.append(record(P, t))
+    w.close()
+    assert w.rotations == 5  # 4 records a file: 5 full ones, 2 records in PATH
+    assert [p.name for p in segments(path)] == ['x.uwx.000004', 'x.uwx.000005']
+    total = sum(p.stat().st_size for p in [*segments(path), path])
+    assert total <= 3 * (empty + 4 * width)
+    header, got = read_experience(path)
+    assert header['first_record'] == 12
+    np.testing.assert_array_equal(got['slot'], np.arange(12, 22))
+    np.testing.assert_array_equal(got['obs'][0], record(P, 12)['obs'])
+
+    w = ExperienceWriter(path, P, segment_bytes=empty + 4 * width, keep_segments=2)
+    assert not w.append(record(P, 21)) and not w.append(record(P, 13))  # PATH's, a segment's
+    for t in range(22, 25):
+        assert w.append(record(P, t))
+    w.close()
+    assert [p.name for p in segments(path)] == ['x.uwx.000005', 'x.uwx.000006']
+    header, got = read_experience(path)
+    np.testing.assert_array_equal(got['slot'], np.arange(16, 25))
+    assert header['first_record'] == 16
+    (tmp_path / 'x.uwx.000006').unlink()  # a hole in the sequence is named
+    with pytest.raises(UserError, match='a segment missing'):
+        read_experience(path)
+    with pytest.raises(UserError, match='must be >= 0'):
+        ExperienceWriter(path, P, segment_bytes=-1)
 
 
 def test_experience_refuses_another_scenario(tmp_path):
@@ -629,6 +669,27 @@ def test_origin_pins_the_first_publisher_heard_until_it_leaves():
     now[0] += LOOK_PERIOD
     assert o.allows(b'restarted') and o.pinned == b'restarted'  # the next one heard from
     assert not o.allows(b'forger') and o.foreign == 103
+
+
+def test_inbox_bounds_serialized_commands_before_decoding():
+    """#12, part 1: the world takes commands as bytes; more than MAX_COMMAND_BYTES, or bytes
+    that do not deserialize, are malformed (counted), never raised; true ones are taken."""
+    from rclpy.serialization import serialize_message
+
+    from uav_wet_ros import interface as itf
+    from uav_wet_ros.inbox import CommandInbox, MAX_COMMAND_BYTES
+
+    box = CommandInbox(1, 20.0, run=7, warn=lambda text: None)
+    box.open_slot(0, 0)
+    big = itf.tagged_array((7, 0, 0), np.zeros(10_000), ('action',))
+    assert len(serialize_message(big)) > MAX_COMMAND_BYTES
+    assert not box.receive(0, serialize_message(big))
+    assert not box.receive(0, b'\x00\x01\x02')
+    assert box.faults['malformed'] == [2]
+    good = itf.tagged_array((7, 0, 0), np.array([3.0, 0.5, 1.0]), ('action',))
+    assert len(serialize_message(good)) <= MAX_COMMAND_BYTES
+    assert box.receive(0, serialize_message(good))
+    assert box.close_slot(0.01)[0].tolist() == [[3.0, 0.5, 1.0]]
 
 
 def test_inbox_counts_commands_from_another_publisher_as_foreign():

@@ -27,6 +27,7 @@ TARGETS = {
     'distributed': 'uav_wet_ros.ros_bench:bench_distributed',
     'record': 'uav_wet_ros.record_bench:bench_record',
     'view': 'uav_wet_ros.record_bench:bench_view',
+    'soak': 'uav_wet_ros.soak_bench:bench_soak',
     'sweep': 'uav_wet.sweep_bench:bench_sweep',
 }
 
@@ -124,6 +125,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help='environments stepped one at a time in the loop baseline')
     p.add_argument('--episodes', type=int, default=96,
                    help='sweep: training episodes of each of the 4 trials')
+    p.add_argument('--minutes', type=float, default=30.0,
+                   help='soak: how long uav-wet up runs (default 30)')
     p.add_argument('--policy', default=None,
                    help='ros: the agents policy (a policy folder or baseline name; default an '
                         'untrained mlp actor of the paper size)')

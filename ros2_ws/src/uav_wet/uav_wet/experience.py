@@ -38,6 +38,13 @@ crash can leave at most one partial record at the end; readers ignore it and the
 off before appending again. A reopened file must have the same header (scenario and fields);
 a slot (run, episode, slot) among the latest :data:`KEYS_KEPT` written is not written twice. A
 malformed header (length, JSON, fields, record size) is a one-line error naming the file.
+
+Rotation (``segment_bytes``, ``keep_segments`` of :class:`ExperienceWriter`): once the file
+``PATH`` holds ``segment_bytes`` it is renamed ``PATH.000001`` (then ``.000002``, ...) and a new
+``PATH`` begins; only the newest ``keep_segments`` renamed ones are kept (0: all). Each file's
+header says the global index of its first record (``first_record``; 0 when absent), so readers
+(:func:`read_experience`) read the segments and ``PATH`` as one sequence and know where it
+starts once old segments are gone.
 """
 from __future__ import annotations
 
@@ -130,18 +137,49 @@ def _header_problem(header: Any) -> str | None:
     return None
 
 
-def read_experience(path: str | Path) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
-    """The header and every complete record as arrays ``name -> (N, *shape)`` float64."""
+def segments(path: str | Path) -> list[Path]:
+    """The rotated segments of experience file ``path`` (``PATH.000001``, ...), oldest first."""
     path = Path(path)
-    try:
-        with open(path, 'rb') as f:
-            header, start = _read_header(f, path)
-            body = f.read()
-    except FileNotFoundError:
-        raise UserError(f'experience file {str(path)!r} does not exist') from None
-    width = 8 * header['record_values']
-    n = len(body) // width
-    data = np.frombuffer(body[:n * width], dtype='<f8').reshape(n, header['record_values'])
+    found = [(int(p.name[len(path.name) + 1:]), p) for p in path.parent.glob(path.name + '.*')
+             if p.name[len(path.name) + 1:].isdigit()]
+    return [p for _, p in sorted(found)]
+
+
+def _read_one(path: Path) -> tuple[dict[str, Any], np.ndarray]:
+    with open(path, 'rb') as f:
+        header, start = _read_header(f, path)
+        body = f.read()
+    values = header['record_values']
+    n = len(body) // (8 * values)
+    return header, np.frombuffer(body[:n * 8 * values], dtype='<f8').reshape(n, values)
+
+
+def read_experience(path: str | Path) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+    """The header and every complete record as arrays ``name -> (N, *shape)`` float64, of the
+    rotated segments of ``path`` and ``path`` itself in order; ``header['first_record']`` is the
+    global index of the first record returned (segments deleted by retention before it)."""
+    path = Path(path)
+    files = [*segments(path), *([path] if path.exists() else [])]  # PATH: absent mid-rotation
+    if not files:
+        raise UserError(f'experience file {str(path)!r} does not exist')
+    parts, header, first = [], None, None
+    for p in files:
+        h, data = _read_one(p)
+        if header is not None and (h['fields'], h['record_values']) != (
+                header['fields'], header['record_values']):
+            raise UserError(f'{str(p)!r}: other fields than the segments before it')
+        header = h
+        start = int(h.get('first_record', 0))
+        if first is None:
+            first = start
+        elif start != first + sum(len(d) for d in parts):
+            raise UserError(f'{str(p)!r}: its first record is {start}, but the segments before '
+                            f'it end at {first + sum(len(d) for d in parts)} (a segment missing '
+                            'in between)')
+        parts.append(data)
+    header = dict(header, first_record=first)
+    data = np.concatenate(parts) if len(parts) > 1 else parts[0]
+    n = len(data)
     out, col = {}, 0
     for name, shape in header['fields']:
         size = int(np.prod(shape))
@@ -160,11 +198,19 @@ class ExperienceWriter:
     controller), and remembering every slot ever written grew the controller by ~160 B per
     record."""
 
-    def __init__(self, path: str | Path, params: Params):
+    def __init__(self, path: str | Path, params: Params, segment_bytes: int = 0,
+                 keep_segments: int = 0):
+        if segment_bytes < 0 or keep_segments < 0:
+            raise UserError(f'experience rotation: segment_bytes {segment_bytes} and '
+                            f'keep_segments {keep_segments} must be >= 0 (0: no rotation, keep '
+                            'all)')
         self.path = Path(path)
+        self.segment_bytes, self.keep_segments = segment_bytes, keep_segments
         self.fd = -1
         self.count = 0
+        self.rotations = 0
         self.header = make_header(params)
+        self.first = 0  # global index of the first record of the file PATH
         self.fields = [(n, tuple(sh)) for n, sh in self.header['fields']]
         self.width = 8 * self.header['record_values']
         self.keys: set[tuple[int, int, int]] = set()
@@ -175,18 +221,54 @@ class ExperienceWriter:
             if self.path.exists() and self.path.stat().st_size > 0:
                 self._reopen()
             else:
-                with open(self.path, 'wb') as f:
-                    f.write(_encode_header(self.header))
+                self._start(self._next_first())
             self.fd = os.open(self.path, os.O_WRONLY | os.O_APPEND)
         except OSError as exc:
             raise UserError(f'cannot write experience file {str(self.path)!r}: '
                             f'{exc.strerror}') from None
+        self.size = self.path.stat().st_size
+
+    def _next_first(self) -> int:
+        """The global index after the newest rotated segment (0 without one)."""
+        old = segments(self.path)
+        if not old:
+            return 0
+        with open(old[-1], 'rb') as f:
+            header, start = _read_header(f, old[-1])
+            n = (os.fstat(f.fileno()).st_size - start) // self.width
+        return int(header.get('first_record', 0)) + n
+
+    def _start(self, first: int) -> None:
+        self.first = first
+        with open(self.path, 'wb') as f:
+            f.write(_encode_header(dict(self.header, first_record=first)))
+
+    def _rotate(self) -> None:
+        """PATH becomes the next segment, a new PATH begins; old segments beyond the
+        retention are deleted."""
+        os.fsync(self.fd)
+        os.close(self.fd)
+        self.fd = -1
+        old = segments(self.path)
+        number = int(old[-1].name.rsplit('.', 1)[1]) + 1 if old else 1
+        with open(self.path, 'rb') as f:
+            _, start = _read_header(f, self.path)
+        n = (self.path.stat().st_size - start) // self.width
+        os.replace(self.path, self.path.with_name(f'{self.path.name}.{number:06d}'))
+        self._start(self.first + n)
+        self.fd = os.open(self.path, os.O_WRONLY | os.O_APPEND)
+        self.size = self.path.stat().st_size
+        self.rotations += 1
+        if self.keep_segments:
+            for gone in segments(self.path)[:-self.keep_segments]:
+                gone.unlink()
 
     def _reopen(self) -> None:
         with open(self.path, 'rb') as f:
             old, start = _read_header(f, self.path)
         mine = {k: v for k, v in self.header.items() if k != 'params'}
         theirs = {k: old.get(k) for k in mine}
+        self.first = int(old.get('first_record', 0))
         if theirs != mine:
             raise UserError(f'experience file {str(self.path)!r} was written for another '
                             f'scenario or format (params digest {old.get("params_digest")}, '
@@ -197,12 +279,19 @@ class ExperienceWriter:
         if whole != size:  # a record torn by a crash: cut it off so the next ones stay aligned
             os.truncate(self.path, whole)
         self.existing = (whole - start) // self.width
-        kept = min(self.existing, KEYS_KEPT)
-        with open(self.path, 'rb') as f:  # the keys of the latest records only
-            f.seek(whole - kept * self.width)
-            values = self.width // 8
-            tail = np.fromfile(f, '<f8', kept * values).reshape(kept, values)[:, :3]
-        for r, e, s in tail:
+        tails, want = [], KEYS_KEPT  # the keys of the latest records only, newest file first
+        for p in [self.path, *reversed(segments(self.path))]:
+            with open(p, 'rb') as f:
+                _, first = _read_header(f, p)
+                n = (os.fstat(f.fileno()).st_size - first) // self.width
+                kept = min(n, want)
+                f.seek(first + (n - kept) * self.width)
+                values = self.width // 8
+                tails.append(np.fromfile(f, '<f8', kept * values).reshape(kept, values)[:, :3])
+            want -= kept
+            if not want:
+                break
+        for r, e, s in np.concatenate(tails[::-1]):
             self._remember((int(r), int(e), int(s)))
 
     def _remember(self, key: tuple[int, int, int]) -> None:
@@ -223,7 +312,10 @@ class ExperienceWriter:
             if a.shape != shape:
                 raise ValueError(f'experience field {name} has shape {a.shape}, expected {shape}')
             parts.append(a.ravel())
+        if self.segment_bytes and self.size >= self.segment_bytes:
+            self._rotate()
         os.write(self.fd, np.concatenate(parts).tobytes())  # one write: a whole record or none
+        self.size += self.width
         self._remember(key)
         self.count += 1
         return True

@@ -87,6 +87,11 @@ class CentralController(Node):
         out = d('out', 'runs/distributed', 'train: run folder (checkpoint, logs, policies)')
         path = d('experience_path', '', 'append-only experience file (uav_wet.experience); '
                  "'' = experience.uwx, in train mode out/experience.uwx")
+        segment_mb = d('experience_segment_mb', 256,
+                       'rotate the experience file into PATH.000001, ... at this size (MiB); '
+                       '0: never', bounds=(0, prm.INT_MAX))
+        keep = d('experience_keep', 0, 'rotated experience segments kept, the newest (0: all)',
+                 bounds=(0, prm.INT_MAX))
         self.stats_path = d('stats_path', '', 'write counters and rates (JSON) every second')
         self.exit_when_done = d('exit_when_done', True,
                                 'train: exit 0 when the run has its episodes')
@@ -132,7 +137,7 @@ class CentralController(Node):
             self.expected_digest = self.world_params.digest()
             self.queue: queue.SimpleQueue = queue.SimpleQueue()
         # After the trainer took in what the file holds: the writer appends from here on.
-        self.writer = ExperienceWriter(path, self.params)
+        self.writer = ExperienceWriter(path, self.params, segment_mb << 20, keep)
         self.joiners = [SlotJoiner(self, s, self._on_record) for s in sims]
         if self.stats_path:
             # steady: stats every wall second, also when use_sim_time is true
@@ -209,9 +214,11 @@ class CentralController(Node):
     def _write_stats(self) -> None:
         now = time.time()
         st: dict[str, Any] = {'mode': self.mode, 'wall': now, 'records': self.writer.count,
+                              'rotations': self.writer.rotations,
                               'refused': {j.sim: j.refused for j in self.joiners},
                               'invalid': {j.sim: j.invalid for j in self.joiners},
-                              'foreign': {j.sim: j.foreign for j in self.joiners}}
+                              'foreign': {j.sim: j.foreign for j in self.joiners},
+                              'oversized': {j.sim: j.oversized for j in self.joiners}}
         if self.trainer is not None:
             with self.lock:
                 st.update(self.trainer.stats())

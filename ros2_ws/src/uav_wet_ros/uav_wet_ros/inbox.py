@@ -25,6 +25,7 @@ from uav_wet_ros.interface import Deliveries, SAFE_ACTION, Throttle, untag
 from uav_wet_ros.origin import publisher_gid
 
 FAULTS = ('missing', 'refused', 'clamped', 'late', 'duplicate', 'malformed', 'foreign')
+MAX_COMMAND_BYTES = 8 * 6 + 1024  # [run, episode, slot, speed, heading, wet_raw] and a layout
 
 
 def enforce_bounds(action: np.ndarray, max_speed: float) -> tuple[np.ndarray, bool]:
@@ -72,13 +73,19 @@ class CommandInbox:
         return [k for k in range(self.n_uavs) if k not in self.cmds]
 
     def receive(self, k: int, msg, info: dict | None = None) -> bool:
-        """Take UAV ``k``'s message (a Float64MultiArray); true when it is the slot's command."""
+        """Take UAV ``k``'s message (a Float64MultiArray, or its serialized bytes: at most
+        ``MAX_COMMAND_BYTES``, checked before they are deserialized); true when it is the
+        slot's command."""
         if not self.delivered[k].first(info):
             return False  # the same sample through the other reader
         if self.origins is not None and not self.origins[k].allows(publisher_gid(info)):
             self.count('foreign', k, 'a command from a publisher other than the agent this '
                        'UAV takes commands from; ignored')
             return False
+        if isinstance(msg, bytes):
+            msg = self._decode(k, msg)
+            if msg is None:
+                return False
         parsed = untag(msg, 3)
         if parsed is None:
             self.count('malformed', k, 'a command that is not [run, episode, slot, speed, '
@@ -111,6 +118,19 @@ class CommandInbox:
                 self.flags['clamped'][k] = 1
             self.cmds[k] = clean
         return True
+
+    def _decode(self, k: int, data: bytes):
+        from rclpy.serialization import deserialize_message
+        from std_msgs.msg import Float64MultiArray
+        if len(data) > MAX_COMMAND_BYTES:
+            self.count('malformed', k, f'a command message of {len(data)} bytes (at most '
+                       f'{MAX_COMMAND_BYTES}); ignored')
+            return None
+        try:
+            return deserialize_message(data, Float64MultiArray)
+        except Exception:  # noqa: BLE001 (bytes a forger made: never raise)
+            self.count('malformed', k, 'a command message that does not deserialize; ignored')
+            return None
 
     def close_slot(self, wait_s: float) -> tuple[np.ndarray, np.ndarray]:
         """``(action (U, 3), missing (U,) 0/1)`` of the open slot: each UAV's command, or the

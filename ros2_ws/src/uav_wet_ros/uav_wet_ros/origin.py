@@ -80,17 +80,18 @@ class Origin:
 
 
 class InfoSubscription(Waitable):
-    """A subscription whose callback gets ``(msg, info)`` under any rclpy executor (the events
-    executor included): a ``Waitable`` that holds an rcl subscription and takes its samples."""
+    """A subscription whose callback gets ``(msg, info)`` (``msg`` the serialized bytes with
+    ``raw``) under any rclpy executor (the events executor included): a ``Waitable`` that holds
+    an rcl subscription and takes its samples."""
 
     def __init__(self, node: Any, msg_type: Any, topic: str,
-                 callback: Callable[[Any, dict], None], qos: Any):
+                 callback: Callable[[Any, dict], None], qos: Any, raw: bool = False):
         super().__init__(node.default_callback_group)
         check_is_valid_msg_type(msg_type)  # loads the type support
         with node.handle:
             self.handle = _rclpy.Subscription(node.handle, msg_type, topic,
                                               qos.get_c_qos_profile(), None)
-        self.msg_type, self.callback = msg_type, callback
+        self.msg_type, self.callback, self.raw = msg_type, callback, raw
         self.topic_name = self.handle.get_topic_name()
         self.index: int | None = None
         node.add_waitable(self)
@@ -113,29 +114,58 @@ class InfoSubscription(Waitable):
     def take_data(self) -> None:
         """Every sample waiting, each handed to the callback here (``execute`` has nothing
         left to do: the events executor makes a task of it)."""
-        while (taken := self.handle.take_message(self.msg_type, False)) is not None:
+        while (taken := self.handle.take_message(self.msg_type, self.raw)) is not None:
             self.callback(*taken)
 
     async def execute(self, taken_data: None) -> None:
         return None
 
 
+def tagged_bound(values: int) -> int:
+    """A size bound (bytes, serialized) of a tagged Float64MultiArray of ``values`` numbers:
+    the numbers and the tag, plus 1 KiB for the layout (a few short labelled dimensions)."""
+    return 8 * (values + 3) + 1024
+
+
 def subscribe_trusted(node: Any, msg_type: Any, topic: str, callback: Callable[[Any], None],
-                      qos: Any, on_foreign: Callable[[str], None]) -> Origin | None:
+                      qos: Any, on_refused: Callable[[str, str], None],
+                      max_bytes: int) -> Origin | None:
     """Subscribe ``callback(msg)`` to ``topic``, taking samples only from the topic's
-    :class:`Origin`; ``on_foreign(topic)`` is told of each sample refused. Returns the Origin,
-    or None where rclpy gives no publisher gid (a plain subscription then)."""
+    :class:`Origin` and only of at most ``max_bytes`` serialized (checked before they are
+    deserialized); ``on_refused(topic, why)`` is told of each sample refused, ``why`` one of
+    ``foreign``, ``oversized``, ``undecodable``. Returns the Origin, or None where rclpy gives
+    no publisher gid (then every publisher is taken, within the size bound)."""
+    from rclpy.serialization import deserialize_message
+    name = topic
+
+    def decoded(data: bytes) -> Any:
+        if len(data) > max_bytes:
+            on_refused(name, 'oversized')
+            return None
+        try:
+            return deserialize_message(data, msg_type)
+        except Exception:  # noqa: BLE001 (bytes a forger made: never raise)
+            on_refused(name, 'undecodable')
+            return None
+
+    def plain(data: bytes) -> None:
+        msg = decoded(data)
+        if msg is not None:
+            callback(msg)
+
     if not AVAILABLE:
-        node.create_subscription(msg_type, topic, callback, qos)
+        name = node.resolve_topic_name(topic)
+        node.create_subscription(msg_type, topic, plain, qos, raw=True)
         return None
     origin: Origin | None = None
 
-    def take(msg: Any, info: dict) -> None:
-        if origin.allows(publisher_gid(info)):
-            callback(msg)
-        else:
-            on_foreign(origin.topic)
+    def take(data: bytes, info: dict) -> None:
+        if not origin.allows(publisher_gid(info)):
+            on_refused(name, 'foreign')
+            return
+        plain(data)
 
-    sub = InfoSubscription(node, msg_type, topic, take, qos)
+    sub = InfoSubscription(node, msg_type, topic, take, qos, raw=True)
     origin = Origin(node, sub.topic_name)
+    name = origin.topic
     return origin

@@ -17,7 +17,7 @@ from std_msgs.msg import Float64MultiArray, String
 from uav_wet.sim import physics as ph
 from uav_wet.sim.model import Model
 from uav_wet_ros import interface as itf
-from uav_wet_ros.origin import subscribe_trusted
+from uav_wet_ros.origin import subscribe_trusted, tagged_bound
 
 Tag = tuple[int, int, int]
 CHECK_BATCH, FLUSH_PERIOD = 64, 0.05  # slots checked together; s between two flushes
@@ -48,23 +48,30 @@ class SlotJoiner:
         qos = itf.qos_latched(itf.OUTAGE_SLOTS)
         u, m = self.n_uavs, node.params.obs_dim
         t = partial(itf.sim_topic, sim)
-        # Each topic only from the world that publishes it (origin.py): not from a forger.
-        self.foreign = 0
-        for kind, topic, cb, q in (
+        # Each topic only from the world that publishes it (origin.py): not from a forger; and
+        # of a bounded size, checked before it is deserialized.
+        self.foreign = self.oversized = 0
+        for kind, topic, cb, q, size in (
                 (Float64MultiArray, itf.GLOBAL_OBSERVATION, partial(self._on, self.obs, (u, m)),
-                 qos),
-                (Float64MultiArray, itf.GLOBAL_ACTION, partial(self._on, self.act, (u, 4)), qos),
-                (Float64MultiArray, itf.GLOBAL_REWARD, partial(self._on, self.rew, (u,)), qos),
+                 qos, tagged_bound(u * m)),
+                (Float64MultiArray, itf.GLOBAL_ACTION, partial(self._on, self.act, (u, 4)), qos,
+                 tagged_bound(u * 4)),
+                (Float64MultiArray, itf.GLOBAL_REWARD, partial(self._on, self.rew, (u,)), qos,
+                 tagged_bound(u)),
                 (Float64MultiArray, itf.DEVICE_POSITIONS, self._on_devices,
-                 itf.qos_latched(itf.OUTAGE_MAPS)),
-                (String, itf.WORLD_DIGEST, self._on_digest, itf.qos_latched())):
-            subscribe_trusted(node, kind, t(topic), cb, q, self._on_foreign)
+                 itf.qos_latched(itf.OUTAGE_MAPS), tagged_bound(2 * self.n_devices)),
+                (String, itf.WORLD_DIGEST, self._on_digest, itf.qos_latched(), 1024)):
+            subscribe_trusted(node, kind, t(topic), cb, q, self._on_refused, size)
 
-    def _on_foreign(self, topic: str) -> None:
-        self.foreign += 1
+    def _on_refused(self, topic: str, why: str) -> None:
+        if why == 'foreign':
+            self.foreign += 1
+        else:  # oversized, undecodable
+            self.oversized += 1
         self.node.get_logger().warning(
-            f'{topic}: a message from a publisher other than the world this controller takes '
-            f'it from refused ({self.foreign} so far)', throttle_duration_sec=5.0)
+            f'{topic}: a message refused ({why}: only the world this controller takes it from, '
+            f'and of the size its records have; {self.foreign + self.oversized} so far)',
+            throttle_duration_sec=5.0)
 
     def _on_digest(self, msg: String) -> None:
         known = self.digest is not None

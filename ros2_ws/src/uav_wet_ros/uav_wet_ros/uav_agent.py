@@ -42,7 +42,7 @@ from uav_wet.sim.model import ObsLayout
 from uav_wet_ros import interface as itf
 from uav_wet_ros import parameters as prm
 from uav_wet_ros.origin import AVAILABLE as ORIGIN_AVAILABLE
-from uav_wet_ros.origin import NOT_AVAILABLE, subscribe_trusted
+from uav_wet_ros.origin import NOT_AVAILABLE, subscribe_trusted, tagged_bound
 
 AGENT_BASELINES = ('hover', 'random', 'greedy', 'planner', 'random_options')  # all of evaluate's
 TEAM_BASELINES = ('greedy', 'planner')  # these read the team's positions and batteries
@@ -231,13 +231,16 @@ class UavAgent(Node):
 
         self.pub_command = self.create_publisher(Float64MultiArray, itf.COMMAND,
                                                  itf.qos_latched())
-        # The world's topics, and the controller's weights, only from them (origin.py).
-        self.foreign: dict[str, int] = {}
+        # The world's topics, and the controller's weights, only from them and of a bounded
+        # size (origin.py); what is refused is counted per reason and topic.
+        self.refused: dict[str, dict[str, int]] = {
+            why: {} for why in ('foreign', 'oversized', 'undecodable')}
         self.origins = [subscribe_trusted(self, Float64MultiArray, topic, cb,
-                                          itf.qos_latched(itf.READER_DEPTH), self._on_foreign)
-                        for topic, cb in (
-            (itf.DEVICE_POSITIONS_UAV, self._on_devices), (itf.TEAM_STATE, self._on_team),
-            (itf.OBSERVATION, self._on_observation))]
+                                          itf.qos_latched(itf.READER_DEPTH), self._on_refused,
+                                          tagged_bound(n)) for topic, cb, n in (
+            (itf.DEVICE_POSITIONS_UAV, self._on_devices, 2 * self.n_devices),
+            (itf.TEAM_STATE, self._on_team, 3 * self.n_uavs),
+            (itf.OBSERVATION, self._on_observation, self.obs_dim))]
         if not ORIGIN_AVAILABLE:
             self.get_logger().warning(NOT_AVAILABLE)
         self.pub_version = self.create_publisher(Int64, itf.POLICY_VERSION, itf.qos_latched())
@@ -253,7 +256,7 @@ class UavAgent(Node):
         if self.mode == 'train' or policy == CONTROLLER:
             self.origins.append(subscribe_trusted(self, UInt8MultiArray, weights_topic,
                                                   self._on_weights, itf.qos_latched(),
-                                                  self._on_foreign))
+                                                  self._on_refused, MAX_BYTES + 4096))
         self.get_logger().info(f'UAV {self.k} ready, policy {policy}, mode {self.mode}')
 
     def _on_weights(self, msg: UInt8MultiArray) -> None:
@@ -277,11 +280,14 @@ class UavAgent(Node):
             self.write_stats()
         self._act_pending()
 
-    def _on_foreign(self, topic: str) -> None:
-        self.foreign[topic] = self.foreign.get(topic, 0) + 1
-        self.get_logger().warning(
-            f'{topic}: a message from a publisher other than the one this agent takes it from '
-            f'refused ({sum(self.foreign.values())} so far)', throttle_duration_sec=5.0)
+    def _on_refused(self, topic: str, why: str) -> None:
+        counts = self.refused[why]
+        counts[topic] = counts.get(topic, 0) + 1
+        text = {'foreign': 'from a publisher other than the one this agent takes it from',
+                'oversized': 'larger than such a message can be',
+                'undecodable': 'that does not deserialize'}[why]
+        self.get_logger().warning(f'{topic}: a message {text} refused ({why} '
+                                  f'#{sum(counts.values())})', throttle_duration_sec=5.0)
 
     def _on_devices(self, msg: Float64MultiArray) -> None:
         parsed = itf.untag(msg, 2 * self.n_devices)
@@ -352,7 +358,8 @@ class UavAgent(Node):
     def stats(self) -> dict:
         return {'uav': self.k, 'decisions': self.decisions, 'mode': self.mode,
                 'policy_version': getattr(self.decide, 'version', 0),
-                'weights_refused': self.weights_refused, 'foreign': dict(self.foreign),
+                'weights_refused': self.weights_refused,
+                **{why: dict(counts) for why, counts in self.refused.items()},
                 'decision_time': itf.percentiles_ms(self.decision_s),
                 'process_start_wall': self.started_wall,
                 'first_command_wall': self.first_command_wall,

@@ -139,6 +139,10 @@ def nodes(cfg: Config) -> list[NodeSpec]:
         print(f'uav-wet up: {u - n} of the {u} UAVs get no agent; the world waits for them '
               'startup_timeout s at the start, then flies them with the safe action (hover, WET '
               'off)', file=sys.stderr)
+    for s in specs:
+        if s.executable == graph.CONTROLLER:
+            s.parameters.update(parse_assignment(x, '--controller-param')
+                                for x in cfg.controller_params)
     return specs
 
 
@@ -231,7 +235,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help='a setting of uav-wet train, e.g. width:=64 or method:=magrl-g '
                    '(repeatable)')
     t.add_argument('--controller-param', action='append', default=[], metavar='NAME:=VALUE',
-                   help='another central_controller parameter, e.g. publish_every:=20')
+                   help='another central_controller parameter, e.g. publish_every:=20 or '
+                   'experience_keep:=4 (also without --train)')
 
 
 def run(args: argparse.Namespace) -> int:

@@ -137,7 +137,7 @@ class WorldSim(Node):
             # publisher (`ros2 topic pub`) matches; what both deliver counts once.
             for qos in (latched(itf.READER_DEPTH), stream(itf.READER_DEPTH)):
                 self.create_subscription(Float64MultiArray, itf.uav_topic(k, itf.COMMAND),
-                                         partial(self._on_command, k), qos)
+                                         partial(self._on_command, k), qos, raw=True)
         # Latched deep: a controller joining late or coming back from a crash loses nothing.
         self.pub_global_obs, self.pub_global_action, self.pub_global_reward = (
             self.create_publisher(Float64MultiArray, name, latched(itf.OUTAGE_SLOTS))
@@ -276,7 +276,7 @@ class WorldSim(Node):
                              st.device_xy[0], st.device_battery[0], st.hoe[0], self.last_wet)
 
     # -- commands -------------------------------------------------------------------------------
-    def _on_command(self, k: int, msg: Float64MultiArray, info: dict) -> None:
+    def _on_command(self, k: int, msg: bytes, info: dict) -> None:
         if self.inbox.receive(k, msg, info) and self.mode == 'lockstep':
             self._maybe_advance()
 

@@ -99,7 +99,7 @@ class StreamTrainer:
         self.experience_path = Path(experience_path)
         self.version = 0
         self.run_id = int.from_bytes(os.urandom(4), 'little') & 0x7FFFFFFF or 1
-        self.records = 0  # experience-file records this learner holds
+        self.records = 0  # experience-file records this learner has read (a file position)
         self.episodes: dict[tuple[int, int], _Episode] = {}
         self.replayed = 0
         self.rolled_back = 0  # diverged states (non-finite weights) put back to the last good
@@ -188,17 +188,23 @@ class StreamTrainer:
                 raise UserError(f'{self.out / CHECKPOINT} holds {self.records} records of '
                                 f'{self.experience_path}, which is missing')
             return
-        _, recs = read_experience(self.experience_path)
-        n = len(recs['slot'])
+        header, recs = read_experience(self.experience_path)
+        first = int(header.get('first_record', 0))  # before it: segments gone (retention)
+        n = first + len(recs['slot'])
         if n < self.records:
             raise UserError(f'{self.experience_path} has {n} records but the checkpoint holds '
                             f"{self.records} of it: not the run's experience file")
         if 'device_xy' not in recs:
             raise UserError(f'{self.experience_path} is a version-1 experience file (no device '
                             'positions); training needs version 2')
-        todo = {k: v[self.records:] for k, v in recs.items()}
-        self.replayed = n - self.records
+        if first > self.records:
+            self.log(f'records {self.records}..{first - 1} of {self.experience_path} were '
+                     'deleted by its retention (experience_keep) before this resume took them '
+                     'in: lost')
+        todo = {k: v[max(self.records - first, 0):] for k, v in recs.items()}
+        self.replayed = len(todo['slot'])
         self.add_records(todo)
+        self.records = n  # the position in the file (with the records retention deleted)
         if self.replayed:
             self.log(f'took in {self.replayed} records of {self.experience_path} written after '
                      'the checkpoint')
