@@ -228,14 +228,18 @@ class ExperienceWriter:
                             f'{exc.strerror}') from None
         self.size = self.path.stat().st_size
 
+    def _records(self, path: Path) -> tuple[dict[str, Any], int, int]:
+        """``(header, where the records start, whole records)`` of one file."""
+        with open(path, 'rb') as f:
+            header, start = _read_header(f, path)
+            return header, start, (os.fstat(f.fileno()).st_size - start) // self.width
+
     def _next_first(self) -> int:
         """The global index after the newest rotated segment (0 without one)."""
         old = segments(self.path)
         if not old:
             return 0
-        with open(old[-1], 'rb') as f:
-            header, start = _read_header(f, old[-1])
-            n = (os.fstat(f.fileno()).st_size - start) // self.width
+        header, _, n = self._records(old[-1])
         return int(header.get('first_record', 0)) + n
 
     def _start(self, first: int) -> None:
@@ -251,9 +255,7 @@ class ExperienceWriter:
         self.fd = -1
         old = segments(self.path)
         number = int(old[-1].name.rsplit('.', 1)[1]) + 1 if old else 1
-        with open(self.path, 'rb') as f:
-            _, start = _read_header(f, self.path)
-        n = (self.path.stat().st_size - start) // self.width
+        n = self._records(self.path)[2]
         os.replace(self.path, self.path.with_name(f'{self.path.name}.{number:06d}'))
         self._start(self.first + n)
         self.fd = os.open(self.path, os.O_WRONLY | os.O_APPEND)
@@ -281,10 +283,9 @@ class ExperienceWriter:
         self.existing = (whole - start) // self.width
         tails, want = [], KEYS_KEPT  # the keys of the latest records only, newest file first
         for p in [self.path, *reversed(segments(self.path))]:
+            _, first, n = self._records(p)
+            kept = min(n, want)
             with open(p, 'rb') as f:
-                _, first = _read_header(f, p)
-                n = (os.fstat(f.fileno()).st_size - first) // self.width
-                kept = min(n, want)
                 f.seek(first + (n - kept) * self.width)
                 values = self.width // 8
                 tails.append(np.fromfile(f, '<f8', kept * values).reshape(kept, values)[:, :3])

@@ -22,7 +22,7 @@ import time
 import numpy as np
 
 from uav_wet_ros.interface import Deliveries, SAFE_ACTION, Throttle, untag
-from uav_wet_ros.origin import publisher_gid
+from uav_wet_ros.origin import decode_bounded, publisher_gid
 
 FAULTS = ('missing', 'refused', 'clamped', 'late', 'duplicate', 'malformed', 'foreign')
 MAX_COMMAND_BYTES = 8 * 6 + 1024  # [run, episode, slot, speed, heading, wet_raw] and a layout
@@ -120,17 +120,14 @@ class CommandInbox:
         return True
 
     def _decode(self, k: int, data: bytes):
-        from rclpy.serialization import deserialize_message
         from std_msgs.msg import Float64MultiArray
-        if len(data) > MAX_COMMAND_BYTES:
+        msg, why = decode_bounded(data, Float64MultiArray, MAX_COMMAND_BYTES)
+        if why == 'oversized':
             self.count('malformed', k, f'a command message of {len(data)} bytes (at most '
                        f'{MAX_COMMAND_BYTES}); ignored')
-            return None
-        try:
-            return deserialize_message(data, Float64MultiArray)
-        except Exception:  # noqa: BLE001 (bytes a forger made: never raise)
+        elif why is not None:
             self.count('malformed', k, 'a command message that does not deserialize; ignored')
-            return None
+        return msg
 
     def close_slot(self, wait_s: float) -> tuple[np.ndarray, np.ndarray]:
         """``(action (U, 3), missing (U,) 0/1)`` of the open slot: each UAV's command, or the

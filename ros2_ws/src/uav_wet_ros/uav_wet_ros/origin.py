@@ -127,6 +127,18 @@ def tagged_bound(values: int) -> int:
     return 8 * (values + 3) + 1024
 
 
+def decode_bounded(data: bytes, msg_type: Any, max_bytes: int) -> tuple[Any, str | None]:
+    """``(message, None)`` from serialized ``data`` of at most ``max_bytes`` (checked before it
+    is deserialized), else ``(None, 'oversized' | 'undecodable')``; never raises."""
+    from rclpy.serialization import deserialize_message
+    if len(data) > max_bytes:
+        return None, 'oversized'
+    try:
+        return deserialize_message(data, msg_type), None
+    except Exception:  # noqa: BLE001 (bytes a forger made: never raise)
+        return None, 'undecodable'
+
+
 def subscribe_trusted(node: Any, msg_type: Any, topic: str, callback: Callable[[Any], None],
                       qos: Any, on_refused: Callable[[str, str], None],
                       max_bytes: int) -> Origin | None:
@@ -135,23 +147,14 @@ def subscribe_trusted(node: Any, msg_type: Any, topic: str, callback: Callable[[
     deserialized); ``on_refused(topic, why)`` is told of each sample refused, ``why`` one of
     ``foreign``, ``oversized``, ``undecodable``. Returns the Origin, or None where rclpy gives
     no publisher gid (then every publisher is taken, within the size bound)."""
-    from rclpy.serialization import deserialize_message
     name = topic
 
-    def decoded(data: bytes) -> Any:
-        if len(data) > max_bytes:
-            on_refused(name, 'oversized')
-            return None
-        try:
-            return deserialize_message(data, msg_type)
-        except Exception:  # noqa: BLE001 (bytes a forger made: never raise)
-            on_refused(name, 'undecodable')
-            return None
-
     def plain(data: bytes) -> None:
-        msg = decoded(data)
-        if msg is not None:
+        msg, why = decode_bounded(data, msg_type, max_bytes)
+        if why is None:
             callback(msg)
+        else:
+            on_refused(name, why)
 
     if not AVAILABLE:
         name = node.resolve_topic_name(topic)
