@@ -232,6 +232,8 @@ def test_a_recorded_lockstep_episode_is_evaluate_bit_for_bit(tmp_path):
     qos = {t['topic_metadata']['name']: t['topic_metadata']['offered_qos_profiles']
            for t in meta['topics_with_message_count']}
     assert qos['/global/observation'][0]['durability'] == 'transient_local'
+    from uav_wet_ros.interface import OUTAGE_S  # the world's outage cover (#12): a DDS lifespan
+    assert qos['/global/observation'][0]['lifespan'] == {'sec': int(OUTAGE_S), 'nsec': 0}
     assert qos['/iot/hoe'][0]['durability'] == 'volatile'
     # the recorded episode plots like an evaluated one
     assert cli(['plot', 'episode', '--bag', str(bag), '--episode', '1', '--out',
@@ -312,6 +314,50 @@ def test_recorder_bad_parameters_are_one_line_errors(tmp_path, args, message):
     lines = res.stderr.strip().splitlines()
     assert len(lines) == 1 and message in lines[0] and 'Traceback' not in res.stderr
     assert not (tmp_path / 'new.bag').exists()
+
+
+@pytest.mark.ros
+def test_recorder_counts_and_skips_an_oversized_message(tmp_path):
+    """#12, part 1: a message over the recorder's max_message_bytes (a forger's) is counted and
+    logged, not written; the topic's other messages are."""
+    import rclpy
+    from rclpy.serialization import deserialize_message
+    from std_msgs.msg import UInt8MultiArray
+
+    from uav_wet_ros.interface import qos_latched
+    from uav_wet_ros.supervisor import executable
+    env, bag = ros_domain(), tmp_path / 'bag'
+    msgs = [UInt8MultiArray(data=bytes(n)) for n in (10, 100_000, 20)]
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, domain_id=int(env['ROS_DOMAIN_ID']))
+    node = rclpy.create_node('forger', context=ctx)
+    log = open(tmp_path / 'recorder.log', 'w')
+    proc = subprocess.Popen([str(executable('recorder')), '--ros-args', '-p',
+                             f'bag_path:={bag}', '-p', 'max_message_bytes:=2000'], env=env,
+                            stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+    try:
+        pub = node.create_publisher(UInt8MultiArray, '/forge', qos_latched(8))
+        for m in msgs:
+            pub.publish(m)
+        end = time.monotonic() + 30
+        while 'not recorded' not in (tmp_path / 'recorder.log').read_text():
+            assert time.monotonic() < end and proc.poll() is None, 'no oversized message seen'
+            time.sleep(0.1)
+        time.sleep(0.3)
+        os.kill(proc.pid, signal.SIGINT)
+        proc.wait(30)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+        node.destroy_node()
+        rclpy.shutdown(context=ctx)
+    text = (tmp_path / 'recorder.log').read_text()
+    assert proc.returncode == 0 and 'Traceback' not in text, text
+    assert "not recorded for their size: {'/forge': 1}" in text
+    from rosbags.rosbag2 import Reader
+    with Reader(bag) as reader:
+        got = [raw for conn, _, raw in reader.messages() if conn.topic == '/forge']
+    assert [len(deserialize_message(raw, UInt8MultiArray).data) for raw in got] == [10, 20]
 
 
 def test_up_refuses_an_existing_bag_and_bad_ports(tmp_path, capsys):

@@ -117,13 +117,38 @@ def test_experience_writer_memory_is_bounded(tmp_path, monkeypatch):
     w = ExperienceWriter(path, P)
     for t in range(10):
         assert w.append(record(P, t))
-    assert len(w.keys) == len(w.order) == 4 and not w.append(record(P, 8))
+    assert len(w.recent) == 4 and not w.append(record(P, 8))
     w.close()
     w = ExperienceWriter(path, P)
-    assert w.existing == 10 and w.keys == {(7, 0, t) for t in range(6, 10)}
+    assert w.existing == 10 and w.recent.keys() == {(7, 0, t) for t in range(6, 10)}
     assert not w.append(record(P, 9)) and w.append(record(P, 10))
     w.close()
     assert read_experience(path)[1]['slot'].size == 11
+
+
+def test_recent_keys_equal_a_set_of_the_latest_keys():
+    """#12: the writer's fixed-size key memory answers exactly as a set of the latest
+    ``capacity`` keys, through collisions, wrap-around and deletions (random keys, seed 0),
+    and allocates nothing after construction."""
+    from collections import deque
+
+    from uav_wet.experience import RecentKeys
+
+    rng = np.random.default_rng(0)
+    for capacity in (1, 3, 8, 50):
+        recent, order = RecentKeys(capacity), deque()
+        tables = recent.table.__array_interface__['data'][0], recent.ring.nbytes
+        for _ in range(3000):
+            key = tuple(int(v) for v in rng.integers(0, [3, 4, 3 * capacity]))
+            assert (key in recent) == (key in order)
+            assert recent.add(key) == (key not in order)
+            if key not in order:
+                order.append(key)
+                if len(order) > capacity:
+                    order.popleft()
+            assert len(recent) == len(order)
+        assert recent.keys() == set(order)
+        assert (recent.table.__array_interface__['data'][0], recent.ring.nbytes) == tables
 
 
 @pytest.mark.parametrize('case', ['huge header length', 'zero record size', 'not an object',

@@ -28,13 +28,17 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
+def live_domain() -> int:
+    return os.getpid() % 90 + 5
+
+
 @pytest.fixture
 def live_system(tmp_path):
     """`uav-wet up --view` of a realtime world (10 slots/s, greedy): yields (ws port, page
     port, log dir); stopped with SIGINT at the end."""
     ws, page = free_port(), free_port()
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
-               ROS_DOMAIN_ID=str(os.getpid() % 90 + 5))
+               ROS_DOMAIN_ID=str(live_domain()))
     logs = tmp_path / 'logs'
     proc = subprocess.Popen(
         [sys.executable, '-m', 'uav_wet.cli', 'up', '--params-file', TEST, '--policy', 'greedy',
@@ -81,6 +85,45 @@ def test_a_websocket_client_gets_the_scene_state_and_raw_topics(live_system):
     assert len(states[-1]['uavs']) == 2 and len(states[-1]['devices']) == 3
     run = int(re.search(r'run (\d+)', (logs / 'world.log').read_text()).group(1))
     assert states[-1]['run'] == run
+
+
+def test_oversized_and_malformed_maps_are_neither_shown_nor_forwarded(live_system):
+    """#12, part 1: a device map of 2 MB and one of the wrong layout, from another process,
+    are refused (the large one before it is deserialized) and not forwarded (counted in the viz
+    node's log, throttled); the world's own map still reaches the client."""
+    import rclpy
+    from std_msgs.msg import Float64MultiArray
+
+    from uav_wet_ros.interface import qos_latched, tagged_array
+    ws_port, _, logs = live_system
+    client = Client(ws_port)
+    client.wait_for('/iot/positions', timeout=10.0)
+    client.subscribe((1, '/iot/positions'))
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, domain_id=live_domain())
+    node = rclpy.create_node('forger', context=ctx)
+    try:
+        pub = node.create_publisher(Float64MultiArray, '/iot/positions', qos_latched())
+        end = time.monotonic() + 10
+        while not pub.get_subscription_count() and time.monotonic() < end:
+            time.sleep(0.05)
+        pub.publish(tagged_array((1, 0, 0), np.zeros((125_000, 2)), ('device', 'xy')))  # 2 MB
+        viz_log, end = logs / 'viz.log', time.monotonic() + 10  # taken before the next one
+        while 'oversized' not in viz_log.read_text() and time.monotonic() < end:
+            time.sleep(0.05)
+        pub.publish(tagged_array((1, 0, 0), np.zeros((2, 2)), ('device', 'xy')))  # not 3 x 2
+        got: list[bytes] = []
+        start = time.monotonic()  # the world's next map comes with its next episode (10 s)
+        while time.monotonic() < start + 15.0 and not (got and time.monotonic() > start + 1.0):
+            if (m := client.poll(0.1)) is not None:
+                got.append(m[2])
+    finally:
+        node.destroy_node()
+        rclpy.shutdown(context=ctx)
+    from rclpy.serialization import deserialize_message
+    assert got and max(len(b) for b in got) < 1500, [len(b) for b in got]
+    assert all(len(deserialize_message(b, Float64MultiArray).data) == 3 + 2 * 3 for b in got)
+    assert 'oversized iot/positions ignored (1 so far)' in (logs / 'viz.log').read_text()
 
 
 @pytest.mark.skipif(not CHROMIUM.exists(), reason=f'no browser at {CHROMIUM}')

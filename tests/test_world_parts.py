@@ -60,6 +60,25 @@ def test_lockstep_gate_waits_for_answerable_uavs_and_times_slots():
         SlotGate('fast', 1.0, 1.0)
 
 
+def test_durations_ring_keeps_the_latest_in_fixed_memory():
+    """#12: slot and decision times are kept in a ring allocated once (the soak's flat RSS);
+    the statistics are those of the latest ``keep`` durations."""
+    from uav_wet_ros.interface import Durations, percentiles_ms
+
+    d = Durations(5)
+    assert len(d) == 0 and percentiles_ms(d)['p50_ms'] is None
+    ring = d._ring
+    for t in range(1, 4):
+        d.append(t / 1e3)
+    assert d.values().tolist() == [1e-3, 2e-3, 3e-3]
+    for t in range(4, 13):
+        d.append(t / 1e3)
+    assert len(d) == 5 and d.values().tolist() == [t / 1e3 for t in range(8, 13)]
+    assert percentiles_ms(d) == pytest.approx(
+        {'p50_ms': 10.0, 'p99_ms': 11.96, 'mean_ms': 10.0, 'max_ms': 12.0})
+    assert d._ring is ring and ring.size == 5  # never reallocated
+
+
 def test_realtime_gate_holds_only_the_start_up_slot():
     gate = SlotGate('realtime', startup_timeout=10.0, slot_timeout=1.0)
     gate.open(0.0)

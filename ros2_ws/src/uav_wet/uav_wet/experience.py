@@ -48,7 +48,6 @@ starts once old segments are gone.
 """
 from __future__ import annotations
 
-from collections import deque
 import json
 import os
 from pathlib import Path
@@ -191,12 +190,87 @@ def read_experience(path: str | Path) -> tuple[dict[str, Any], dict[str, np.ndar
 KEYS_KEPT = 1 << 16  # the latest slots a writer remembers to refuse a duplicate
 
 
+class RecentKeys:
+    """The latest ``capacity`` keys (run, episode, slot) seen, in memory allocated (and touched)
+    once: a ring of the keys and a linear-probing table of ring positions at load <= 1/4, with
+    backward-shift deletion of the key that falls out of the ring. A set and a deque of tuples
+    grew the controller by ~190 B per key until full (+12 MiB, the soak's first 8 minutes)."""
+
+    def __init__(self, capacity: int):
+        if capacity < 1:
+            raise ValueError(f'RecentKeys capacity {capacity} must be >= 1')
+        self.capacity = capacity
+        self.ring = np.full((capacity, 3), -1, np.int64)
+        self.home = np.full(capacity, -1, np.int32)  # each ring entry's home slot in the table
+        self.table = np.full(1 << (4 * capacity - 1).bit_length(), -1, np.int32)
+        self.mask = len(self.table) - 1
+        self.n = 0  # keys added so far; the next goes to ring[n % capacity]
+
+    def __len__(self) -> int:
+        return min(self.n, self.capacity)
+
+    def _find(self, key: tuple[int, int, int], h: int) -> int:
+        """The table slot holding ``key``, or the empty slot where it would go (as ~slot)."""
+        table, ring, mask = self.table, self.ring, self.mask
+        i = h & mask
+        while True:
+            at = int(table[i])
+            if at < 0:
+                return ~i
+            r = ring[at]
+            if int(r[0]) == key[0] and int(r[1]) == key[1] and int(r[2]) == key[2]:
+                return i
+            i = (i + 1) & mask
+
+    def __contains__(self, key: tuple[int, int, int]) -> bool:
+        return self._find(key, hash(key)) >= 0
+
+    def add(self, key: tuple[int, int, int]) -> bool:
+        """Remember ``key`` (the oldest falls out once full); ``False`` if already there."""
+        h = hash(key)
+        i = self._find(key, h)
+        if i >= 0:
+            return False
+        pos = self.n % self.capacity
+        if self.n >= self.capacity:
+            self._delete(pos)
+            i = self._find(key, h)  # the deletion may have moved the empty slot
+        self.ring[pos] = key
+        self.home[pos] = h & self.mask
+        self.table[~i] = pos
+        self.n += 1
+        return True
+
+    def _delete(self, pos: int) -> None:
+        table, home, mask = self.table, self.home, self.mask
+        i = int(home[pos])
+        while int(table[i]) != pos:
+            i = (i + 1) & mask
+        j = i
+        while True:  # shift back the entries whose probe passed the freed slot
+            j = (j + 1) & mask
+            at = int(table[j])
+            if at < 0:
+                break
+            k = int(home[at])
+            if (i < j and i < k <= j) or (i > j and (k > i or k <= j)):
+                continue  # its home lies after the hole: it stays
+            table[i] = at
+            i = j
+        table[i] = -1
+
+    def keys(self) -> set[tuple[int, int, int]]:
+        """The keys held (for tests and inspection)."""
+        rows = self.ring[:len(self)]
+        return {(int(r), int(e), int(s)) for r, e, s in rows}
+
+
 class ExperienceWriter:
     """Appends records to an experience file (created with its header when new). A slot
     (run, episode, slot) already among the latest :data:`KEYS_KEPT` is not written again:
     duplicates come from re-deliveries of recent slots (the worlds' latched backlog, a restarted
-    controller), and remembering every slot ever written grew the controller by ~160 B per
-    record."""
+    controller); remembering every slot ever written grew the controller by ~160 B per record,
+    so the writer keeps a fixed-size :class:`RecentKeys`."""
 
     def __init__(self, path: str | Path, params: Params, segment_bytes: int = 0,
                  keep_segments: int = 0):
@@ -213,8 +287,7 @@ class ExperienceWriter:
         self.first = 0  # global index of the first record of the file PATH
         self.fields = [(n, tuple(sh)) for n, sh in self.header['fields']]
         self.width = 8 * self.header['record_values']
-        self.keys: set[tuple[int, int, int]] = set()
-        self.order: deque[tuple[int, int, int]] = deque()  # self.keys, oldest first
+        self.recent = RecentKeys(KEYS_KEPT)
         self.existing = 0  # records in the file when it was opened
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
@@ -293,19 +366,13 @@ class ExperienceWriter:
             if not want:
                 break
         for r, e, s in np.concatenate(tails[::-1]):
-            self._remember((int(r), int(e), int(s)))
-
-    def _remember(self, key: tuple[int, int, int]) -> None:
-        self.keys.add(key)
-        self.order.append(key)
-        if len(self.order) > KEYS_KEPT:
-            self.keys.discard(self.order.popleft())
+            self.recent.add((int(r), int(e), int(s)))
 
     def append(self, rec: dict[str, Any]) -> bool:
         """Write one record (a dict of the fields); ``False`` if that slot is among the
         latest written."""
         key = (int(rec['run']), int(rec['episode']), int(rec['slot']))
-        if key in self.keys:
+        if key in self.recent:
             return False
         parts = []
         for name, shape in self.fields:
@@ -317,7 +384,7 @@ class ExperienceWriter:
             self._rotate()
         os.write(self.fd, np.concatenate(parts).tobytes())  # one write: a whole record or none
         self.size += self.width
-        self._remember(key)
+        self.recent.add(key)
         self.count += 1
         return True
 

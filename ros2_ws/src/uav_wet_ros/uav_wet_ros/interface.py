@@ -103,10 +103,12 @@ def sim_topic(sim: str, name: str) -> str:
 
 # What a world keeps of its experience topics (global/*, transient-local) and of its device maps
 # (iot/positions), so that a controller that was down gets the slots produced meanwhile when it
-# comes back (de-duplicated by run, episode, slot): 16384 slots, ~55 s at the ~300 slots/s of
-# the test scenario under `up --train` (a 10 s SIGKILL and the restart took 4300-5300), ~15 MB
-# per world of the training scenario once full.
-OUTAGE_SLOTS, OUTAGE_MAPS = 16384, 512
+# comes back (de-duplicated by run, episode, slot): the slots of the latest OUTAGE_S seconds
+# (DDS lifespan), at most OUTAGE_SLOTS of them, and the latest OUTAGE_MAPS maps. A 10 s SIGKILL
+# and the restart took ~22 s (4300-5300 slots of the test scenario under `up --train`). The
+# lifespan keeps the history's memory at its steady size after OUTAGE_S (a history kept by depth
+# alone grew the world by 23 MiB over the soak's first 2.5 minutes, ~470 B per sample).
+OUTAGE_S, OUTAGE_SLOTS, OUTAGE_MAPS = 45.0, 16384, 512
 # Depth of the readers of per-slot topics that another process could also publish on (a UAV's
 # command, observation, team state, device map): a keep-last history is shared by all writers,
 # so with depth 1 a forged sample arriving just after the real one pushed it out before it was
@@ -120,6 +122,15 @@ def qos_latched(depth: int = 1):
     return QoSProfile(depth=depth, history=HistoryPolicy.KEEP_LAST,
                       reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+def qos_outage():
+    """The world's ``global/*`` writers: latched, the latest :data:`OUTAGE_SLOTS` samples, each
+    kept :data:`OUTAGE_S` seconds (lifespan)."""
+    from rclpy.duration import Duration
+    qos = qos_latched(OUTAGE_SLOTS)
+    qos.lifespan = Duration(seconds=OUTAGE_S)
+    return qos
 
 
 def qos_stream(depth: int = 10):
@@ -353,9 +364,33 @@ def process_start_wall() -> float | None:
     return now - (uptime - ticks / os.sysconf('SC_CLK_TCK'))  # stat field 22: start after boot
 
 
-def percentiles_ms(seconds: Sequence[float]) -> dict[str, float | None]:
+class Durations:
+    """The latest ``keep`` durations (s) in a ring allocated and touched once: a deque of
+    100,000 Python floats grew a node by ~3 MiB until full (the soak's first 13 minutes)."""
+
+    def __init__(self, keep: int = 100_000):
+        self._ring = np.full(keep, np.nan)
+        self._n = 0
+
+    def append(self, seconds: float) -> None:
+        self._ring[self._n % len(self._ring)] = seconds
+        self._n += 1
+
+    def __len__(self) -> int:
+        return min(self._n, len(self._ring))
+
+    def values(self) -> np.ndarray:
+        """The durations held (oldest first once the ring has wrapped)."""
+        if self._n <= len(self._ring):
+            return self._ring[:self._n]
+        return np.roll(self._ring, -(self._n % len(self._ring)))
+
+
+def percentiles_ms(seconds: Sequence[float] | Durations) -> dict[str, float | None]:
     """p50 / p99 / mean / max of durations in ms (``None`` without samples)."""
-    if not seconds:
+    if isinstance(seconds, Durations):
+        seconds = seconds.values()
+    if not len(seconds):
         return {'p50_ms': None, 'p99_ms': None, 'mean_ms': None, 'max_ms': None}
     a = 1e3 * np.asarray(seconds)
     return {'p50_ms': float(np.percentile(a, 50)), 'p99_ms': float(np.percentile(a, 99)),

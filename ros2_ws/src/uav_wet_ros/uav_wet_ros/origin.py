@@ -6,10 +6,13 @@ it came from does.
 
 The identity is the DDS writer's GUID (``publisher_gid``), which rclpy 9 (ROS 2 Kilted) gives in
 the message info of every sample, compared with the publishers the graph shows
-(``get_publishers_info_by_topic``). rclpy 7 (Jazzy) gives no publisher gid: there every publisher
-is taken (:data:`AVAILABLE` false, said once in each node's log), and only the content checks
-hold. This is no authentication: a process that joins before the real publisher is pinned
-instead; SROS2 access control (docs/interfaces.md, "Untrusted input") is that.
+(``get_publishers_info_by_topic``). rclpy 7 (Jazzy) leaves it out of the info it builds, though
+rcl's take fills it: there :class:`InfoSubscription` takes each sample through rcl's public C
+function ``rcl_take_serialized_message`` itself (``ctypes``, :class:`_RclTake`), whose
+``rmw_message_info_t`` carries the gid. :data:`AVAILABLE` is false only where neither works
+(then every publisher is taken, said once in each node's log, and only the content checks hold).
+This is no authentication: a process that joins before the real publisher is pinned instead;
+SROS2 access control (docs/interfaces.md, "Untrusted input") is that.
 
 rclpy's events executor, which the agents and the controller use for its low cost per callback,
 gives no message info to subscription callbacks; :class:`InfoSubscription` is a ``Waitable`` (an
@@ -27,11 +30,81 @@ from rclpy.waitable import NumberOfEntities, Waitable
 
 try:
     from rclpy.subscription import MessageInfo
-    AVAILABLE = 'publisher_gid' in MessageInfo.__annotations__
+    NATIVE = 'publisher_gid' in MessageInfo.__annotations__  # rclpy 9: in rclpy's own info
 except ImportError:  # an rclpy without the MessageInfo type
-    AVAILABLE = False
-NOT_AVAILABLE = ('this rclpy gives no publisher gid in the message info (it came with rclpy 9, '
-                 'ROS 2 Kilted): messages are taken from every publisher (issue 12, part 2)')
+    NATIVE = False
+NOT_AVAILABLE = ('this rclpy gives no publisher gid in the message info and rcl could not be '
+                 'called for it: messages are taken from every publisher (issue 12, part 2)')
+
+
+class _RclTake:
+    """``take(subscription) -> (bytes, info) | None`` through rcl's C API (rclpy 7, Jazzy,
+    whose own take drops the publisher gid that rcl returns): ``rcl_take_serialized_message``
+    into a buffer rcutils allocates and grows, with the ``rmw_message_info_t`` of rmw 7 and
+    later (``RMW_GID_STORAGE_SIZE`` 16). ``info`` has the keys of rclpy 9's message info."""
+
+    def __init__(self):
+        import ctypes as c
+
+        class Allocator(c.Structure):
+            _fields_ = [(n, c.c_void_p) for n in
+                        ('allocate', 'deallocate', 'reallocate', 'zero_allocate', 'state')]
+
+        class Bytes(c.Structure):  # rcutils_uint8_array_t (rcl_serialized_message_t)
+            _fields_ = [('buffer', c.POINTER(c.c_char)), ('buffer_length', c.c_size_t),
+                        ('buffer_capacity', c.c_size_t), ('allocator', Allocator)]
+
+        class Gid(c.Structure):
+            _fields_ = [('implementation_identifier', c.c_char_p), ('data', c.c_uint8 * 16)]
+
+        class Info(c.Structure):  # rmw_message_info_t
+            _fields_ = [('source_timestamp', c.c_int64), ('received_timestamp', c.c_int64),
+                        ('publication_sequence_number', c.c_uint64),
+                        ('reception_sequence_number', c.c_uint64), ('publisher_gid', Gid),
+                        ('from_intra_process', c.c_bool)]
+
+        rcl, rcutils = c.CDLL('librcl.so'), c.CDLL('librcutils.so')  # those rclpy has loaded
+        rcutils.rcutils_get_default_allocator.restype = Allocator
+        init, fini = rcutils.rcutils_uint8_array_init, rcutils.rcutils_uint8_array_fini
+        init.argtypes, init.restype = [c.POINTER(Bytes), c.c_size_t, c.POINTER(Allocator)], c.c_int
+        fini.argtypes, fini.restype = [c.POINTER(Bytes)], c.c_int
+        take = rcl.rcl_take_serialized_message
+        take.argtypes = [c.c_void_p, c.POINTER(Bytes), c.POINTER(Info), c.c_void_p]
+        take.restype = c.c_int
+        self._allocator = rcutils.rcutils_get_default_allocator()
+        self._bytes, self._info = Bytes(), Info()
+        self._init = lambda: init(c.byref(self._bytes), 4096, c.byref(self._allocator))
+        if self._init() != 0:
+            raise OSError('rcutils_uint8_array_init failed')
+        self._fini, self._take, self._c = fini, take, c
+        self._refs = c.byref(self._bytes), c.byref(self._info)
+
+    def __call__(self, subscription: Any) -> tuple[bytes, dict] | None:
+        with subscription:
+            if self._take(subscription.pointer, *self._refs, None) != 0:
+                return None  # nothing to take (RCL_RET_SUBSCRIPTION_TAKE_FAILED) or an error
+        b, i = self._bytes, self._info
+        data = self._c.string_at(b.buffer, b.buffer_length)
+        if b.buffer_capacity > SHRINK_ABOVE:  # a large sample (weights, a forger's) not kept
+            self._fini(self._refs[0])
+            self._init()
+        return data, {
+            'source_timestamp': i.source_timestamp, 'received_timestamp': i.received_timestamp,
+            'publication_sequence_number': i.publication_sequence_number,
+            'reception_sequence_number': i.reception_sequence_number,
+            'publisher_gid': {'implementation_identifier':
+                              (i.publisher_gid.implementation_identifier or b'').decode(),
+                              'data': bytes(i.publisher_gid.data)}}
+
+
+SHRINK_ABOVE = 1 << 20  # bytes: _RclTake's buffer grows to a sample's size, and back above this
+_RCL_TAKE: _RclTake | None = None
+if not NATIVE:
+    try:
+        _RCL_TAKE = _RclTake()
+    except (OSError, AttributeError):  # no rcl to call: AVAILABLE stays false
+        pass
+AVAILABLE = NATIVE or _RCL_TAKE is not None
 LOOK_PERIOD = 1.0  # s: at most one graph look per second for a publisher already refused
 
 
@@ -88,9 +161,12 @@ class InfoSubscription(Waitable):
                  callback: Callable[[Any, dict], None], qos: Any, raw: bool = False):
         super().__init__(node.default_callback_group)
         check_is_valid_msg_type(msg_type)  # loads the type support
+        args = node.handle, msg_type, topic, qos.get_c_qos_profile()
         with node.handle:
-            self.handle = _rclpy.Subscription(node.handle, msg_type, topic,
-                                              qos.get_c_qos_profile(), None)
+            try:  # rclpy 9: and the content-filter options (none)
+                self.handle = _rclpy.Subscription(*args, None)
+            except TypeError:  # rclpy 7
+                self.handle = _rclpy.Subscription(*args)
         self.msg_type, self.callback, self.raw = msg_type, callback, raw
         self.topic_name = self.handle.get_topic_name()
         self.index: int | None = None
@@ -114,11 +190,27 @@ class InfoSubscription(Waitable):
     def take_data(self) -> None:
         """Every sample waiting, each handed to the callback here (``execute`` has nothing
         left to do: the events executor makes a task of it)."""
-        while (taken := self.handle.take_message(self.msg_type, self.raw)) is not None:
-            self.callback(*taken)
+        if NATIVE:
+            while (taken := self.handle.take_message(self.msg_type, self.raw)) is not None:
+                self.callback(*taken)
+            return
+        from rclpy.serialization import deserialize_message
+        while (taken := _RCL_TAKE(self.handle)) is not None:
+            data, info = taken
+            self.callback(data if self.raw else deserialize_message(data, self.msg_type), info)
 
     async def execute(self, taken_data: None) -> None:
         return None
+
+
+def info_subscription(node: Any, msg_type: Any, topic: str, callback: Callable[[Any, dict], None],
+                      qos: Any, raw: bool = False) -> Any:
+    """``callback(msg, info)`` with the publisher gid in ``info`` where it can be had: rclpy's
+    own two-argument subscription on rclpy 9, an :class:`InfoSubscription` (rcl's take) on
+    rclpy 7 (for the Python executor; under the events executor use InfoSubscription)."""
+    if NATIVE or not AVAILABLE:
+        return node.create_subscription(msg_type, topic, callback, qos, raw=raw)
+    return InfoSubscription(node, msg_type, topic, callback, qos, raw)
 
 
 def tagged_bound(values: int) -> int:

@@ -40,12 +40,16 @@ from rclpy.qos import (
 )
 
 from uav_wet.errors import UserError
+from uav_wet.marl.weights import MAX_BYTES
 from uav_wet_ros import interface as itf
 from uav_wet_ros import parameters as prm
 
 # The node's names: a world waits for RECORDER_READER to read each of its topics.
 from uav_wet_ros.graph import RECORDER, RECORDER_READER
 
+# The largest message of this graph is an actor broadcast (weights.MAX_BYTES and its config);
+# a larger one (a forger's) is counted, not written to the bag.
+MAX_MESSAGE_BYTES = MAX_BYTES + 4096
 STREAM_DEPTH = 1000  # reader queue of a volatile topic: a burst waits here, it is not lost
 
 
@@ -145,6 +149,9 @@ class BagRecorder(Node):
                    bounds=(0.01, 60.0))
         poll = d('poll_period', 0.02, 'seconds between two takes of what the readers hold',
                  bounds=(0.001, 1.0))
+        self.max_bytes = int(d('max_message_bytes', MAX_MESSAGE_BYTES, 'a message larger than '
+                               'this (serialized) is not recorded, only counted',
+                               bounds=(1, 1 << 31)))
         if not path:
             raise UserError('recorder: parameter bag_path is required (the rosbag2 directory '
                             'to write)')
@@ -171,6 +178,7 @@ class BagRecorder(Node):
         self.readers: list[tuple] = []  # (subscription, connection, topic)
         self.skipped: dict[str, str] = {}
         self.counts: dict[str, int] = {}
+        self.oversized: dict[str, int] = {}  # per topic: messages not recorded for their size
         self.stamp_ns = 0
         self.closed = False
         self.timer = self.create_timer(float(period), self._discover)
@@ -216,6 +224,9 @@ class BagRecorder(Node):
             handle = sub.handle
             with handle:
                 while (got := handle.take_message(sub.msg_type, True)) is not None:
+                    if len(got[0]) > self.max_bytes:
+                        self._refuse(topic, len(got[0]))
+                        continue
                     batch.append((got[1]['source_timestamp'], conn, topic, got[0]))
         batch.sort(key=itemgetter(0))  # stable: a topic's messages keep their order
         for _, conn, topic, data in batch:
@@ -226,6 +237,12 @@ class BagRecorder(Node):
             self.writer.write(conn, self.stamp_ns, data)
             self.counts[topic] += 1
         return len(batch)
+
+    def _refuse(self, topic: str, size: int) -> None:
+        self.oversized[topic] = self.oversized.get(topic, 0) + 1
+        self.get_logger().warning(
+            f'{topic}: a message of {size} bytes not recorded (max_message_bytes '
+            f'{self.max_bytes}; {sum(self.oversized.values())} so far)', throttle_duration_sec=5.0)
 
     def _drain(self, quiet_s: float = 0.2, limit_s: float = 3.0) -> None:
         """Take what the readers hold before closing: DDS acknowledges a sample when it reaches
@@ -250,7 +267,9 @@ class BagRecorder(Node):
         self.writer.close()
         self.reader.destroy_node()
         total = sum(self.counts.values())
-        self.get_logger().info(f'{self.path}: {total} messages on {len(self.counts)} topics')
+        skipped = f'; not recorded for their size: {self.oversized}' if self.oversized else ''
+        self.get_logger().info(f'{self.path}: {total} messages on {len(self.counts)} topics'
+                               f'{skipped}')
 
 
 def main(args: list[str] | None = None) -> int:

@@ -12,7 +12,6 @@ whether a controller listens) and acts on the answers; tested on its own.
 """
 from __future__ import annotations
 
-from collections import deque
 from collections.abc import Callable, Collection
 
 from uav_wet_ros import interface as itf
@@ -32,7 +31,7 @@ class SlotGate:
         self.startup = True  # the first slot of the world's life
         self.opened: float | None = None  # when the slot in progress began
         self._timed = False
-        self.periods: deque[float] = deque(maxlen=keep)  # the latest slots' durations, s
+        self.periods = itf.Durations(keep)  # the latest slots' durations, s
 
     @property
     def limit(self) -> float:
@@ -78,5 +77,5 @@ class SlotGate:
         """Slots timed, slots/s and slot-time percentiles (the start-up slot excluded)."""
         periods = self.periods
         return {'slots_timed': len(periods),
-                'slots_per_s': len(periods) / sum(periods) if periods else None,
+                'slots_per_s': len(periods) / periods.values().sum() if len(periods) else None,
                 'slot_time': itf.percentiles_ms(periods)}

@@ -23,7 +23,6 @@ deterministically with the latest broadcast. The version acted with is published
 """
 from __future__ import annotations
 
-from collections import deque
 from functools import partial
 from pathlib import Path
 import re
@@ -224,7 +223,7 @@ class UavAgent(Node):
         self.pending: tuple[tuple[int, int, int], np.ndarray] | None = None
         self.last: tuple[int, int, int] | None = None
         self.episode_key: tuple[int, int] | None = None
-        self.decision_s: deque[float] = deque(maxlen=100_000)  # the latest decisions
+        self.decision_s = itf.Durations(100_000)  # the latest decisions
         self.decisions = 0
         self.first_command_wall: float | None = None
         self.started_wall = itf.process_start_wall()

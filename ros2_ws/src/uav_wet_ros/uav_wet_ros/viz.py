@@ -22,7 +22,6 @@ import time
 import numpy as np
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.serialization import deserialize_message
 from std_msgs.msg import Float64MultiArray
 
 from uav_wet.errors import UserError
@@ -31,6 +30,7 @@ from uav_wet_ros import interface as itf
 from uav_wet_ros import parameters as prm
 from uav_wet_ros.graph import VIEW
 from uav_wet_ros.live_view import LiveView
+from uav_wet_ros.origin import decode_bounded, tagged_bound
 
 ARRAY = 'std_msgs/msg/Float64MultiArray'
 
@@ -87,21 +87,23 @@ class Viz(Node):
                                f'Foxglove to ws://{host}:{self.view.port}')
 
     def _decode(self, data: bytes, size: int, topic: str):
-        """``(tag, payload)`` of a tagged array, or None (counted, logged throttled)."""
+        """``(tag, payload)`` of a tagged array of ``size`` numbers, or None (counted, logged
+        throttled): bytes over its size bound are not deserialized (origin.decode_bounded)."""
+        msg, why = decode_bounded(data, Float64MultiArray, tagged_bound(size))
         try:
-            got = itf.untag(deserialize_message(data, Float64MultiArray), size)
-        except Exception:  # noqa: BLE001 - bytes that are no Float64MultiArray
+            got = None if msg is None else itf.untag(msg, size)
+        except Exception:  # noqa: BLE001 - a Float64MultiArray of another layout
             got = None
         if got is None:
             self.bad += 1
-            self.get_logger().warning(f'malformed {topic} ignored ({self.bad} so far)',
+            self.get_logger().warning(f'{why or "malformed"} {topic} ignored ({self.bad} so far)',
                                       throttle_duration_sec=5.0)
         return got
 
     def _on_positions(self, data: bytes) -> None:
-        self.view.raw(self.positions_topic, ARRAY, data, 0)
         got = self._decode(data, 2 * self.i, itf.DEVICE_POSITIONS)
         if got is not None and np.isfinite(got[1]).all():
+            self.view.raw(self.positions_topic, ARRAY, data, 0)  # only what was checked
             self.view.devices(got[1].reshape(self.i, 2))
 
     def _on_action(self, data: bytes) -> None:
@@ -114,7 +116,6 @@ class Viz(Node):
         if now - self.shown < self.min_period or not self.view.watched():
             return
         self.shown = now
-        self.view.raw(self.obs_topic, ARRAY, data, 0)
         if self.action_bytes is not None:
             got = self._decode(self.action_bytes, 4 * self.u, itf.GLOBAL_ACTION)
             self.action_bytes = None
@@ -128,6 +129,7 @@ class Viz(Node):
         if not np.isfinite(obs).all():
             self.bad += 1
             return
+        self.view.raw(self.obs_topic, ARRAY, data, 0)  # only what was checked
         if self.key != (run, episode):  # a new episode: no move, no WET yet
             self.key = (run, episode)
             self.heading[:] = 0.0

@@ -55,7 +55,7 @@ from uav_wet_ros import parameters as prm
 from uav_wet_ros.display import Display
 from uav_wet_ros.graph import OBSERVERS, RECORDER_READER
 from uav_wet_ros.inbox import CommandInbox
-from uav_wet_ros.origin import Origin
+from uav_wet_ros.origin import info_subscription, Origin
 from uav_wet_ros.recorder import own_publishers, reads_every_topic
 from uav_wet_ros.slot_gate import MODES, SlotGate
 
@@ -136,11 +136,11 @@ class WorldSim(Node):
             # sent before this world matched them) and a volatile one, which a default-QoS
             # publisher (`ros2 topic pub`) matches; what both deliver counts once.
             for qos in (latched(itf.READER_DEPTH), stream(itf.READER_DEPTH)):
-                self.create_subscription(Float64MultiArray, itf.uav_topic(k, itf.COMMAND),
-                                         partial(self._on_command, k), qos, raw=True)
+                info_subscription(self, Float64MultiArray, itf.uav_topic(k, itf.COMMAND),
+                                  partial(self._on_command, k), qos, raw=True)
         # Latched deep: a controller joining late or coming back from a crash loses nothing.
         self.pub_global_obs, self.pub_global_action, self.pub_global_reward = (
-            self.create_publisher(Float64MultiArray, name, latched(itf.OUTAGE_SLOTS))
+            self.create_publisher(Float64MultiArray, name, itf.qos_outage())
             for name in (itf.GLOBAL_OBSERVATION, itf.GLOBAL_ACTION, itf.GLOBAL_REWARD))
         self.pub_digest = self.create_publisher(String, itf.WORLD_DIGEST, latched())
         self.pub_digest.publish(String(data=self.params.digest()))
