@@ -261,21 +261,28 @@ def test_forged_commands_and_observations_steer_nothing(domain, procs, probe,  #
     params = load_params(TEST)
     actor = make_actor(params, tmp_path / 'actor')
 
+    attacker: list[Forger] = []  # the forger of the run in progress, if any
+
     def slow_hover(tag, obs):
+        if attacker and tag[2] == 0:  # UAV 1 holds slot 0 until the forger reads the world's
+            # observations and UAV 0's agent reads the forger's (discovery took seconds)
+            f = attacker[0].node
+            end = time.monotonic() + 30
+            while not (f.count_publishers('/uav1/observation') and
+                       f.count_subscribers('/uav0/observation')):
+                assert time.monotonic() < end, 'the forger found neither world nor agent'
+                time.sleep(0.05)
         time.sleep(0.02)  # the forger's commands come first
         return [itf_tagged(tag, [0.0, 0.0, 1.0])]
     Puppet(node, 1, slow_hover)
 
     def run(name: str, forger: Forger | None) -> dict:
         out = tmp_path / name
+        attacker[:] = [forger] if forger is not None else []
         world = procs.start('world_sim', '--params-file', TEST, '-p', 'seed:=4',
                             '-p', 'exit_after_episode:=true', '-p', 'markers:=false',
                             '-p', f'record_path:={out}.npz', '-p', f'stats_path:={out}.json',
                             log=f'world-{name}')
-        if forger is not None:  # the episode begins once UAV 0's agent is there: the forger
-            # first (Jazzy's Fast DDS 2 took seconds to discover it, in the test's process)
-            spin_until(ex, lambda: forger.node.count_publishers('/uav1/observation') > 0, 30,
-                       'the forger to see the world')
         agent = procs.start('uav_agent', '-r', '__ns:=/uav0', '--params-file', TEST,
                             '-p', f'policy:={actor}', '-p', f'stats_path:={out}-uav0.json',
                             log=f'uav0-{name}')
