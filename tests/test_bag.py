@@ -233,7 +233,8 @@ def test_a_recorded_lockstep_episode_is_evaluate_bit_for_bit(tmp_path):
            for t in meta['topics_with_message_count']}
     assert qos['/global/observation'][0]['durability'] == 'transient_local'
     from uav_wet_ros.interface import OUTAGE_S  # the world's outage cover (#12): a DDS lifespan
-    assert qos['/global/observation'][0]['lifespan'] == {'sec': int(OUTAGE_S), 'nsec': 0}
+    for topic in ('/global/observation', '/iot/positions'):
+        assert qos[topic][0]['lifespan'] == {'sec': int(OUTAGE_S), 'nsec': 0}, topic
     assert qos['/iot/hoe'][0]['durability'] == 'volatile'
     # the recorded episode plots like an evaluated one
     assert cli(['plot', 'episode', '--bag', str(bag), '--episode', '1', '--out',

@@ -481,6 +481,39 @@ def test_up_binds_loopback_only_and_is_found_from_localhost(domain, probe, tmp_p
     assert up.returncode == 0, err.decode()
 
 
+def test_a_bench_stopped_by_sigterm_stops_the_nodes_it_started(domain, tmp_path):  # noqa: F811
+    """``uav-wet bench soak`` (like every bench that starts a system) ended with SIGTERM stops
+    its nodes: they were left running, orphaned, on the DDS domain."""
+    import signal
+    import subprocess
+    import sys
+
+    from uav_wet_ros.supervisor import ros_env
+
+    bench = subprocess.Popen([sys.executable, '-m', 'uav_wet.cli', 'bench', 'soak', '--minutes',
+                              '2', '--params', TEST], env=ros_env(domain),
+                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                             start_new_session=True)
+    try:
+        end = time.monotonic() + 60
+        while len(pids := _descendants(bench.pid)) < 5 and time.monotonic() < end:
+            time.sleep(0.5)  # the bench, the world, 2 agents, the controller
+        assert len(pids) >= 5, pids
+        time.sleep(3.0)  # running
+        bench.send_signal(signal.SIGTERM)
+        _, err = bench.communicate(timeout=60)
+    finally:
+        if bench.poll() is None:
+            bench.kill()
+    assert bench.returncode == 130, err.decode()
+    end = time.monotonic() + 15
+    while (alive := [p for p in pids[1:] if Path(f'/proc/{p}').exists()
+                     and Path(f'/proc/{p}/stat').read_text().split()[2] != 'Z']) \
+            and time.monotonic() < end:
+        time.sleep(0.2)
+    assert alive == [], f'nodes left running: {alive}'
+
+
 def test_sros2_policy_allows_what_each_node_does(domain, probe, tmp_path):  # noqa: F811
     """The SROS2 policy of the graph (``uav-wet up --sros2-policy``) against the running graph,
     started with one enclave per node (``--enclave-root``; security is off here: the PyPI Fast

@@ -109,10 +109,15 @@ def test_controller_down_10_s_loses_no_slot(domain, tmp_path):
         system.procs['controller'] = subprocess.Popen(
             cmds['controller'], env=env, stdout=log, stderr=subprocess.STDOUT,
             start_new_session=True)
-        wait_for(lambda: read_json(stats / 'controller.json').get('resumed'), 90,
-                 'the restarted controller')
+        # Back: its readers of global/* exist (made before it opens the experience file), and
+        # DDS delivers them the backlog the world keeps; taking it all may take longer.
+        wait_for(lambda: 'recording experience to' in (tmp_path / 'logs' /
+                                                      'controller2.log').read_text(), 90,
+                 'the restarted controller', poll=0.1)
         down = (read_json(world_stats)['episodes_done'] - before + 1) * 100
         down_s = time.monotonic() - killed
+        wait_for(lambda: read_json(stats / 'controller.json').get('resumed'), 90,
+                 'the restarted controller')
         # the guarantee holds for what the world keeps: the slots of the whole downtime
         assert down < itf.OUTAGE_SLOTS, f'{down} slots while the controller was down'
         assert down_s < itf.OUTAGE_S, f'the controller was down {down_s:.1f} s'

@@ -206,6 +206,74 @@ def test_tagged_array_layout():
     msg.data[1] = 0.5
     assert itf.untag(msg, 12) is None  # a tag that is not an integer
     assert list(itf.plain_array(np.array([1.0, 2.0]), 'device').data) == [1.0, 2.0]
+    for bad in (math.nan, math.inf):
+        msg.data[1] = bad
+        assert itf.untag(msg, 12) is None
+
+
+@pytest.mark.parametrize('shape,labels,tag', [
+    ((4, 43), ('uav', 'state'), (1_234_567, 8, 99)), ((43,), ('state',), (5, 0, 0)),
+    ((3,), ('action',), (2**31 - 1, 10**6, 7)), ((1,), ('device',), None),
+    ((20,), ('device',), None), ((2, 4), ('uav', 'xy_battery_and_more'), (1, 2, 3))])
+def test_packed_arrays_are_what_rclpy_serializes_and_read_back_the_same(shape, labels, tag):
+    """The serialized fast path (arrays.py) against rclpy's serializer and deserializer."""
+    from rclpy.serialization import deserialize_message, serialize_message
+    from std_msgs.msg import Float64MultiArray
+
+    from uav_wet_ros import arrays
+    rng = np.random.default_rng(len(labels[-1]))
+    values = rng.normal(size=shape) * 1e3
+    msg = (arrays.tagged_array(tag, values, labels) if tag is not None
+           else arrays.plain_array(values, labels[0]))
+    data = arrays.packed(values, labels, tag)
+    assert deserialize_message(data, Float64MultiArray) == msg
+    assert len(data) == len(serialize_message(msg))
+    assert arrays.packed(values, labels, tag) == data  # no stray padding bytes: reproducible
+    unpack = arrays.Unpacker()
+    first, second = unpack(data), unpack(data)
+    assert (unpack.slow, unpack.fast) == (1, 1)
+    assert isinstance(first, Float64MultiArray) and isinstance(second, arrays.Unpacked)
+    assert second.layout.data_offset == first.layout.data_offset
+    assert second.data.dtype == np.float64 and second.data.flags.writeable
+    assert second.data.tobytes() == np.asarray(first.data).tobytes()
+    if tag is not None:
+        (got_tag, got), (want_tag, want) = arrays.untag(second, values.size), \
+            arrays.untag(first, values.size)
+        assert got_tag == want_tag == tag and np.array_equal(got, want)
+    # Another message of the layout, other numbers: fast; from rclpy's serializer (alignment
+    # padding as it found the buffer, so maybe another prefix): right either way.
+    assert np.array_equal(unpack(arrays.packed(values + 1, labels, tag)).data[-values.size:],
+                          (values + 1).ravel())
+    assert unpack.fast == 2
+    other = serialize_message(msg)
+    assert np.asarray(unpack(other).data).tobytes() == np.asarray(msg.data).tobytes()
+
+
+def test_unpacker_takes_only_known_prefixes_and_forgets_the_oldest():
+    from std_msgs.msg import Float64MultiArray
+
+    from uav_wet_ros import arrays
+    from uav_wet_ros.origin import decode_bounded
+    unpack = arrays.Unpacker(keep=2)
+    v = np.arange(6.0)
+    layouts = [arrays.packed(v, (lab,), (1, 2, 3)) for lab in ('a', 'b', 'c')]
+    for data in layouts:
+        unpack(data)
+    assert unpack.slow == 3 and len(unpack.known) == 2
+    assert isinstance(unpack(layouts[2]), arrays.Unpacked)
+    assert isinstance(unpack(layouts[0]), Float64MultiArray)  # forgotten, the slow way again
+    # Same length, one byte of the prefix changed (data_offset 3 -> 0): not the known layout.
+    forged = bytearray(layouts[2])
+    at = bytes(forged).index(np.array([3, 9], '<u4').tobytes())  # data_offset, len(data)
+    forged[at] = 0
+    got = unpack(bytes(forged))
+    assert isinstance(got, Float64MultiArray) and got.layout.data_offset == 0
+    assert arrays.untag(got, 6) is None
+    # Cut short or garbage: refused by the deserializer, never taken as a layout.
+    assert decode_bounded(layouts[1][:-5], Float64MultiArray, 10_000) == (None, 'undecodable')
+    assert decode_bounded(b'\x00\x01\x00\x00' + b'\xff' * 60, Float64MultiArray, 10_000) \
+        == (None, 'undecodable')
+    assert decode_bounded(layouts[1], Float64MultiArray, 50) == (None, 'oversized')
 
 
 @pytest.mark.parametrize('ns,given,want', [('/uav0', -1, 0), ('/uav1', -1, 1),
@@ -632,8 +700,9 @@ def test_command_inbox_checks_counts_and_throttles_without_dds():
 
 
 def test_executor_choice(monkeypatch):
-    """Nodes that ask for it spin rclpy's C++ events executor (in rclpy 9 and 7.1); the world
-    and any node with UAV_WET_EXECUTOR=single get the Python single-threaded one."""
+    """Nodes that ask for it (every node of the graph, the world included) spin rclpy's C++
+    events executor (in rclpy 9 and 7.1); any node with UAV_WET_EXECUTOR=single gets the Python
+    single-threaded one."""
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
 
@@ -641,7 +710,7 @@ def test_executor_choice(monkeypatch):
     from uav_wet_ros.uav_agent import UavAgent
     from uav_wet_ros.world_sim import WorldSim
 
-    assert UavAgent.EVENTS_EXECUTOR and not getattr(WorldSim, 'EVENTS_EXECUTOR', False)
+    assert UavAgent.EVENTS_EXECUTOR and WorldSim.EVENTS_EXECUTOR
 
     class Asks:
         EVENTS_EXECUTOR = True

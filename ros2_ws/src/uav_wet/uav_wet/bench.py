@@ -10,6 +10,7 @@ import importlib
 import json
 import os
 import platform
+import signal
 import time
 
 import numpy as np
@@ -132,13 +133,22 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         'untrained mlp actor of the paper size)')
 
 
+def _interrupt(signum, frame) -> None:
+    raise KeyboardInterrupt
+
+
 def run(args: argparse.Namespace) -> int:
     if args.seconds <= 0:
         raise UserError(f'--seconds must be > 0, got {args.seconds}')
     if any(n < 1 for n in args.n_envs) or args.loop_envs < 1:
         raise UserError('--n-envs and --loop-envs must be >= 1')
     module, func = TARGETS[args.target].split(':')
-    result = getattr(importlib.import_module(module), func)(args)
+    # SIGTERM as Ctrl-C, so that a bench that starts nodes stops them (its finally blocks)
+    before = signal.signal(signal.SIGTERM, _interrupt)
+    try:
+        result = getattr(importlib.import_module(module), func)(args)
+    finally:
+        signal.signal(signal.SIGTERM, before)
     if args.json:
         print(json.dumps(result, indent=2))
     else:

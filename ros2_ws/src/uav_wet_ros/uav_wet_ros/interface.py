@@ -50,7 +50,6 @@ is the start-up handshake (early volatile messages are lost).
 """
 from __future__ import annotations
 
-import array
 from collections import deque
 from collections.abc import Callable, Sequence
 import os
@@ -62,8 +61,8 @@ from typing import Any
 import numpy as np
 
 from uav_wet.errors import UserError
+from uav_wet_ros.arrays import packed, plain_array, TAG, tagged_array, untag  # noqa: F401
 
-TAG = 3  # [run, episode, slot] in front of every tagged array
 SAFE_ACTION = (0.0, 0.0, -1.0)  # hover, WET off (docs/model.md: C_u = 1 iff wet_raw >= 0)
 
 # Relative topic names (docs/interfaces.md, ROS 2 graph); the world adds uav<k>/ in front of
@@ -104,11 +103,15 @@ def sim_topic(sim: str, name: str) -> str:
 # What a world keeps of its experience topics (global/*, transient-local) and of its device maps
 # (iot/positions), so that a controller that was down gets the slots produced meanwhile when it
 # comes back (de-duplicated by run, episode, slot): the slots of the latest OUTAGE_S seconds
-# (DDS lifespan), at most OUTAGE_SLOTS of them, and the latest OUTAGE_MAPS maps. A 10 s SIGKILL
-# and the restart took ~22 s (4300-5300 slots of the test scenario under `up --train`). The
-# lifespan keeps the history's memory at its steady size after OUTAGE_S (a history kept by depth
-# alone grew the world by 23 MiB over the soak's first 2.5 minutes, ~470 B per sample).
-OUTAGE_S, OUTAGE_SLOTS, OUTAGE_MAPS = 45.0, 16384, 512
+# (DDS lifespan), at most OUTAGE_SLOTS of them (30 s up to ~2,100 slots/s), and the maps of the
+# latest OUTAGE_S seconds, at most OUTAGE_MAPS. A 10 s SIGKILL and the restart took ~22 s
+# (4,300-5,300 slots of the test scenario under `up --train` at ~215 slots/s, 17,700 at ~840).
+# The cover costs the world memory, ~0.8 MiB per second of it on the training scenario at ~300
+# slots/s (heap +16 MiB with 30 s, +44 MiB with 45 s, which also took ~130 s to reach its size
+# and so grew the world by 16 % after the soak's first minute; +1 MiB with 10 s). The lifespan
+# keeps it at that size (kept by depth alone, the global/* history grew the world by 23 MiB over
+# the soak's first 2.5 minutes, and the maps' history stepped its heap near the 512th episode).
+OUTAGE_S, OUTAGE_SLOTS, OUTAGE_MAPS = 30.0, 65536, 512
 # Depth of the readers of per-slot topics that another process could also publish on (a UAV's
 # command, observation, team state, device map): a keep-last history is shared by all writers,
 # so with depth 1 a forged sample arriving just after the real one pushed it out before it was
@@ -124,11 +127,11 @@ def qos_latched(depth: int = 1):
                       durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
-def qos_outage():
-    """The world's ``global/*`` writers: latched, the latest :data:`OUTAGE_SLOTS` samples, each
-    kept :data:`OUTAGE_S` seconds (lifespan)."""
+def qos_outage(depth: int = OUTAGE_SLOTS):
+    """The world's ``global/*`` and device-map writers: latched, the latest ``depth`` samples
+    (:data:`OUTAGE_SLOTS`, :data:`OUTAGE_MAPS`), each kept :data:`OUTAGE_S` seconds (lifespan)."""
     from rclpy.duration import Duration
-    qos = qos_latched(OUTAGE_SLOTS)
+    qos = qos_latched(depth)
     qos.lifespan = Duration(seconds=OUTAGE_S)
     return qos
 
@@ -141,44 +144,10 @@ def qos_stream(depth: int = 10):
                       durability=DurabilityPolicy.VOLATILE)
 
 
-# -- Float64MultiArray <-> arrays ---------------------------------------------------------------
-def plain_array(values: np.ndarray, label: str):
-    """An untagged 1-D Float64MultiArray (``iot/hoe``, ``iot/battery``)."""
-    from std_msgs.msg import Float64MultiArray, MultiArrayDimension
-    v = np.ascontiguousarray(values, dtype=np.float64).ravel()
-    msg = Float64MultiArray()
-    msg.layout.dim = [MultiArrayDimension(label=label, size=v.size, stride=v.size)]
-    msg.data = array.array('d', v.tobytes())
-    return msg
-
-
-def tagged_array(tag: tuple[int, int, int], values: np.ndarray, labels: tuple[str, ...]):
-    """A Float64MultiArray ``[run, episode, slot, values...]`` with ``data_offset = 3`` and one
-    ``layout.dim`` per axis of ``values`` (row-major), labelled ``labels``."""
-    from std_msgs.msg import Float64MultiArray, MultiArrayDimension
-    v = np.ascontiguousarray(values, dtype=np.float64)
-    msg = Float64MultiArray()
-    strides = [int(np.prod(v.shape[j:])) for j in range(v.ndim)]
-    msg.layout.dim = [MultiArrayDimension(label=lab, size=n, stride=s)
-                      for lab, n, s in zip(labels, v.shape, strides)]
-    msg.layout.data_offset = TAG
-    data = np.empty(TAG + v.size)
-    data[:TAG] = tag
-    data[TAG:] = v.ravel()
-    msg.data = array.array('d', data.tobytes())
-    return msg
-
-
-def untag(msg, size: int) -> tuple[tuple[int, int, int], np.ndarray] | None:
-    """``(tag, payload (size,))`` of a tagged array, or ``None`` when it is malformed (wrong
-    offset or length, or a tag that is not three finite integers)."""
-    data = np.asarray(msg.data, dtype=np.float64)
-    if msg.layout.data_offset != TAG or data.size != TAG + size:
-        return None
-    head = data[:TAG]
-    if not np.isfinite(head).all() or (head != np.round(head)).any():
-        return None
-    return (int(head[0]), int(head[1]), int(head[2])), data[TAG:]
+def sim_time(seconds: float):
+    """A builtin_interfaces/Time of ``seconds`` (rounded to the nanosecond)."""
+    from builtin_interfaces.msg import Time
+    return Time(sec=(ns := int(round(seconds * 1e9))) // 10**9, nanosec=ns % 10**9)
 
 
 def new_run_id() -> int:
@@ -334,9 +303,9 @@ def _executor(node, default):
     """The executor of ``node``: rclpy's C++ events executor (``rclpy.experimental``, in rclpy
     9 and 7.1) where the node asks for it (``EVENTS_EXECUTOR = True``: the Python executor's own
     cost per callback was about half of an agent's CPU per slot), else ``default``.
-    ``UAV_WET_EXECUTOR=single`` gives every node the Python executor. The world keeps the
-    Python executor: it uses a guard condition, which the events executor does not support, and
-    two-argument (message info) callbacks."""
+    ``UAV_WET_EXECUTOR=single`` gives every node the Python executor. Every node of this
+    package asks for it (the world since its message-info readers became waitables,
+    origin.InfoSubscription, and its guard condition a timer)."""
     choice = os.environ.get('UAV_WET_EXECUTOR', '')  # 'single': the Python one everywhere
     if choice != 'single' and getattr(node, 'EVENTS_EXECUTOR', False):
         try:
@@ -366,10 +335,15 @@ def process_start_wall() -> float | None:
 
 class Durations:
     """The latest ``keep`` durations (s) in a ring allocated and touched once: a deque of
-    100,000 Python floats grew a node by ~3 MiB until full (the soak's first 13 minutes)."""
+    100,000 Python floats grew a node by ~3 MiB until full (the soak's first 13 minutes). Its
+    statistics (:meth:`stats_ms`, :meth:`total`) need no order, so they work on the ring and one
+    preallocated scratch copy: ``np.roll`` and ``np.percentile`` of the full ring made ~6
+    temporaries of 800 kB per episode, which glibc then served from the main heap (the world's
+    RSS stepped by ~5 MiB once the ring was full, near the soak's 1,150th episode)."""
 
     def __init__(self, keep: int = 100_000):
         self._ring = np.full(keep, np.nan)
+        self._scratch = np.full(keep, np.nan)
         self._n = 0
 
     def append(self, seconds: float) -> None:
@@ -380,16 +354,30 @@ class Durations:
         return min(self._n, len(self._ring))
 
     def values(self) -> np.ndarray:
-        """The durations held (oldest first once the ring has wrapped)."""
+        """The durations held (oldest first once the ring has wrapped; a new array then)."""
         if self._n <= len(self._ring):
             return self._ring[:self._n]
         return np.roll(self._ring, -(self._n % len(self._ring)))
+
+    def total(self) -> float:
+        return float(self._ring[:len(self)].sum())
+
+    def stats_ms(self) -> dict[str, float | None]:
+        """:func:`percentiles_ms` of the durations held, in the scratch copy."""
+        n = len(self)
+        if not n:
+            return percentiles_ms(())
+        held, work = self._ring[:n], self._scratch[:n]
+        np.copyto(work, held)
+        p50, p99 = np.percentile(work, (50, 99), overwrite_input=True)
+        return {'p50_ms': 1e3 * float(p50), 'p99_ms': 1e3 * float(p99),
+                'mean_ms': 1e3 * float(held.mean()), 'max_ms': 1e3 * float(held.max())}
 
 
 def percentiles_ms(seconds: Sequence[float] | Durations) -> dict[str, float | None]:
     """p50 / p99 / mean / max of durations in ms (``None`` without samples)."""
     if isinstance(seconds, Durations):
-        seconds = seconds.values()
+        return seconds.stats_ms()
     if not len(seconds):
         return {'p50_ms': None, 'p99_ms': None, 'mean_ms': None, 'max_ms': None}
     a = 1e3 * np.asarray(seconds)

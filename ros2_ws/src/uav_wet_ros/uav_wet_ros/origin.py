@@ -25,8 +25,12 @@ import time
 from typing import Any
 
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+from rclpy.serialization import deserialize_message
 from rclpy.type_support import check_is_valid_msg_type
 from rclpy.waitable import NumberOfEntities, Waitable
+from std_msgs.msg import Float64MultiArray
+
+from uav_wet_ros.arrays import Unpacker
 
 try:
     from rclpy.subscription import MessageInfo
@@ -194,7 +198,6 @@ class InfoSubscription(Waitable):
             while (taken := self.handle.take_message(self.msg_type, self.raw)) is not None:
                 self.callback(*taken)
             return
-        from rclpy.serialization import deserialize_message
         while (taken := _RCL_TAKE(self.handle)) is not None:
             data, info = taken
             self.callback(data if self.raw else deserialize_message(data, self.msg_type), info)
@@ -205,10 +208,11 @@ class InfoSubscription(Waitable):
 
 def info_subscription(node: Any, msg_type: Any, topic: str, callback: Callable[[Any, dict], None],
                       qos: Any, raw: bool = False) -> Any:
-    """``callback(msg, info)`` with the publisher gid in ``info`` where it can be had: rclpy's
-    own two-argument subscription on rclpy 9, an :class:`InfoSubscription` (rcl's take) on
-    rclpy 7 (for the Python executor; under the events executor use InfoSubscription)."""
-    if NATIVE or not AVAILABLE:
+    """``callback(msg, info)`` with the publisher gid in ``info`` where it can be had: an
+    :class:`InfoSubscription` (rclpy's take on rclpy 9, rcl's on rclpy 7), which every executor
+    runs, the events executor included; rclpy's own two-argument subscription (no gid, and
+    only for the Python executor) where rcl cannot be called."""
+    if not AVAILABLE:
         return node.create_subscription(msg_type, topic, callback, qos, raw=raw)
     return InfoSubscription(node, msg_type, topic, callback, qos, raw)
 
@@ -219,13 +223,19 @@ def tagged_bound(values: int) -> int:
     return 8 * (values + 3) + 1024
 
 
+_UNPACK = Unpacker()  # this process's Float64MultiArray layouts (arrays.py)
+
+
 def decode_bounded(data: bytes, msg_type: Any, max_bytes: int) -> tuple[Any, str | None]:
     """``(message, None)`` from serialized ``data`` of at most ``max_bytes`` (checked before it
-    is deserialized), else ``(None, 'oversized' | 'undecodable')``; never raises."""
-    from rclpy.serialization import deserialize_message
+    is deserialized), else ``(None, 'oversized' | 'undecodable')``; never raises. A
+    Float64MultiArray of a layout met before comes as an :class:`~uav_wet_ros.arrays.Unpacked`
+    (its ``layout.data_offset`` and ``data``), without rclpy's deserializer."""
     if len(data) > max_bytes:
         return None, 'oversized'
     try:
+        if msg_type is Float64MultiArray:
+            return _UNPACK(data), None
         return deserialize_message(data, msg_type), None
     except Exception:  # noqa: BLE001 (bytes a forger made: never raise)
         return None, 'undecodable'

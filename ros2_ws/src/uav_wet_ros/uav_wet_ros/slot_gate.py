@@ -77,5 +77,5 @@ class SlotGate:
         """Slots timed, slots/s and slot-time percentiles (the start-up slot excluded)."""
         periods = self.periods
         return {'slots_timed': len(periods),
-                'slots_per_s': len(periods) / periods.values().sum() if len(periods) else None,
+                'slots_per_s': len(periods) / periods.total() if len(periods) else None,
                 'slot_time': itf.percentiles_ms(periods)}

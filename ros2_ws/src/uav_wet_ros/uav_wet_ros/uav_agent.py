@@ -345,7 +345,7 @@ class UavAgent(Node):
         action = self.decide(obs_u, self.devices[tag[:2]], tag[2], self.teams.get(tag))
         self.decision_s.append(time.perf_counter() - t0)
         self.decisions += 1
-        self.pub_command.publish(itf.tagged_array(tag, action, ('action',)))
+        self.pub_command.publish(itf.packed(action, ('action',), tag))
         self.last = tag
         if self.first_command_wall is None:
             self.first_command_wall = time.time()

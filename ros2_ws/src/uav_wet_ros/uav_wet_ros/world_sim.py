@@ -17,10 +17,8 @@ earlier slot are *late*, a second one for a slot a *duplicate*, one without a va
 *malformed*, one from another publisher than the UAV's agent *foreign*: all counted, none stops
 the world (the rules: :class:`uav_wet_ros.inbox.CommandInbox`, tested without DDS).
 
-The world publishes its parameters' digest (:meth:`uav_wet.params.Params.digest`) on
-``world/params_digest`` (latched), so that a training controller can refuse experience made
-under another reward or scenario.
-
+The world publishes its parameters' digest (``Params.digest``) on ``world/params_digest``
+(latched): a training controller refuses experience made under another reward or scenario.
 The episode's initial condition is that of ``uav-wet evaluate`` episode ``seed`` + e
 (:func:`uav_wet.sim.model.initial_condition`). With ``record_path`` the finished episode is
 written in the OUT.npz layout of ``uav-wet replay`` (:class:`uav_wet.replay.Recorder`), and next
@@ -34,7 +32,6 @@ import math
 from pathlib import Path
 import time
 
-from builtin_interfaces.msg import Time
 from geometry_msgs.msg import PoseStamped
 import numpy as np
 from rclpy.clock import Clock as RosClock
@@ -60,12 +57,9 @@ from uav_wet_ros.recorder import own_publishers, reads_every_topic
 from uav_wet_ros.slot_gate import MODES, SlotGate
 
 
-def sim_time(seconds: float) -> Time:
-    return Time(sec=(ns := int(round(seconds * 1e9))) // 10**9, nanosec=ns % 10**9)
-
-
 class WorldSim(Node):
     """The world node; see the module docstring."""
+    EVENTS_EXECUTOR = True  # rclpy's C++ executor: the Python one's own cost per callback
 
     def __init__(self):
         super().__init__('world_sim', **prm.NODE_OPTIONS)
@@ -118,7 +112,7 @@ class WorldSim(Node):
         self.pub_dev_battery = self.create_publisher(Float64MultiArray, itf.DEVICE_BATTERY,
                                                      stream())
         self.pub_positions = self.create_publisher(Float64MultiArray, itf.DEVICE_POSITIONS,
-                                                   latched(itf.OUTAGE_MAPS))
+                                                   itf.qos_outage(itf.OUTAGE_MAPS))
         self.pub_obs, self.pub_pose, self.pub_battery, self.pub_uav_devices = [], [], [], []
         self.pub_team = []
         for k in range(self.n_uavs):
@@ -162,7 +156,9 @@ class WorldSim(Node):
         self.episode = 0
         self.clock_slots = 0  # states published so far: the sim time of /clock, in slots
         self.t: int | None = None
-        self.kick = self.create_guard_condition(self._maybe_advance)
+        # A look at the UAVs again from the executor, armed by reset() (the events executor
+        # runs no guard condition).
+        self.kick = self.create_timer(1e-4, self._on_kick, clock=self.wall, autostart=False)
         if self.mode == 'lockstep':
             self.deadline = self.create_timer(startup_timeout, self._on_deadline,
                                               clock=self.wall)
@@ -230,7 +226,7 @@ class WorldSim(Node):
         self.last_wet = None
         self.heading = np.zeros(self.n_uavs)
         self.t = 0
-        positions = itf.tagged_array(self._tag(), ic.device_xy, ('device', 'xy'))
+        positions = itf.packed(ic.device_xy, ('device', 'xy'), self._tag())
         self.pub_positions.publish(positions)
         for pub in self.pub_uav_devices:
             pub.publish(positions)
@@ -244,33 +240,32 @@ class WorldSim(Node):
         self.inbox.open_slot(self.episode, self.t)
         obs = self.model.observation(self.state)[0]
         # Before the observations: an agent that needs the team's state has it when s_u comes.
-        team = itf.tagged_array(self._tag(), np.column_stack(
-            [self.state.uav_xy[0], self.state.uav_battery[0]]), ('uav', 'xy_battery'))
+        team = itf.packed(np.column_stack([self.state.uav_xy[0], self.state.uav_battery[0]]),
+                          ('uav', 'xy_battery'), self._tag())
         for k in range(self.n_uavs):
             self.pub_team[k].publish(team)
         for k in range(self.n_uavs):
-            self.pub_obs[k].publish(itf.tagged_array(self._tag(), obs[k], ('state',)))
+            self.pub_obs[k].publish(itf.packed(obs[k], ('state',), self._tag()))
         self._publish_state(obs)
         if self.mode == 'lockstep':
             self.deadline.reset()
             # A UAV without a command publisher (agent stopped) will not answer: look again at
             # once rather than at the deadline (one executor round, so only when needed).
             if not self.gate.startup and not all(self._can_answer(k) for k in range(self.n_uavs)):
-                self.kick.trigger()
+                self.kick.reset()
 
     def _publish_state(self, obs: np.ndarray) -> None:
-        """Everything but the per-UAV observations: also published for the final t = T. The
-        display-only messages (pose, battery, markers) are built only while someone listens:
-        building them costs more than the model step."""
+        """Everything but the per-UAV observations, also for the final t = T. The display-only
+        messages (pose, battery, markers) are built only while someone listens."""
         st = self.state
         # Sim time over the world's life (CONTRACTS: /clock never decreases): every published
         # state is one slot_length after the one before, across episodes too (an episode's
         # final state t = T and the next episode's t = 0 are two states, one slot apart).
-        stamp = sim_time(self.clock_slots * self.params.scenario.slot_length)
+        stamp = itf.sim_time(self.clock_slots * self.params.scenario.slot_length)
         self.clock_slots += 1
-        self.pub_global_obs.publish(itf.tagged_array(self._tag(), obs, ('uav', 'state')))
-        self.pub_hoe.publish(itf.plain_array(st.hoe[0], 'device'))
-        self.pub_dev_battery.publish(itf.plain_array(st.device_battery[0], 'device'))
+        self.pub_global_obs.publish(itf.packed(obs, ('uav', 'state'), self._tag()))
+        self.pub_hoe.publish(itf.packed(st.hoe[0], ('device',)))
+        self.pub_dev_battery.publish(itf.packed(st.device_battery[0], ('device',)))
         self.pub_clock.publish(Clock(clock=stamp))
         self.display.publish(stamp, st.uav_xy[0], st.uav_battery[0], self.heading,
                              st.device_xy[0], st.device_battery[0], st.hoe[0], self.last_wet)
@@ -294,6 +289,10 @@ class WorldSim(Node):
         if self.t is not None and self.mode == 'lockstep' and self.gate.answered(
                 self.inbox.waiting(), self._can_answer, self._controller):
             self._advance()
+
+    def _on_kick(self) -> None:
+        self.kick.cancel()
+        self._maybe_advance()
 
     def _on_deadline(self) -> None:
         if self.t is not None and self.gate.timed_out(time.perf_counter()):
@@ -323,9 +322,9 @@ class WorldSim(Node):
             self.ep[f].append(flags[f])
         tag = self._tag()
         substituted = (missing | flags['refused'])[:, None]
-        self.pub_global_action.publish(itf.tagged_array(
-            tag, np.hstack([action, substituted]), ('uav', 'action')))
-        self.pub_global_reward.publish(itf.tagged_array(tag, res.reward[0], ('uav',)))
+        self.pub_global_action.publish(itf.packed(np.hstack([action, substituted]),
+                                                  ('uav', 'action'), tag))
+        self.pub_global_reward.publish(itf.packed(res.reward[0], ('uav',), tag))
         moved = res.speed[0] > 0
         self.heading = np.where(moved, action[:, 1], self.heading)
         self.last_wet = res.wet[0]
