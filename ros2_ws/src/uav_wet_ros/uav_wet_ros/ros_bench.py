@@ -243,9 +243,11 @@ def bench_distributed(args: argparse.Namespace | None = None) -> dict:
 
 def _fresh_sample(system: System, stats: Path) -> tuple[int, dict[str, float | None]]:
     """The controller's transition count the moment it rewrites its 1 Hz stats file, and every
-    process's CPU time at that moment."""
+    process's CPU time at that moment. The 1 Hz timer waits behind the controller's messages
+    and its learner thread: with 2 simulators of the test scenario (~600 slots/s) it came up to
+    4 s late, so a stale file means stopped only after 20 s."""
     before = _read_json(stats).get('transitions')
-    deadline = time.monotonic() + 5
+    deadline = time.monotonic() + 20
     while time.monotonic() < deadline:
         now = _read_json(stats).get('transitions')
         if now is not None and now != before:
