@@ -4,7 +4,7 @@
 Building a Float64MultiArray in Python and publishing it costs ~45 us (rclpy converts the object
 field by field to C, then serializes), deserializing one and reading it ~50 us: ~1.5 ms of a
 slot summed over the world, the agents and the controller (issue 13). :func:`packed` and
-:func:`unpack` do the same on the serialized bytes in ~2 us:
+:class:`Unpacker` do the same on the serialized bytes in ~2 and ~6 us:
 
 * a layout (labels, shape, tagged or not) is serialized once by rclpy, with its numbers last
   (``data`` is the message's last field): the bytes before them are that layout's *prefix*, and
@@ -75,6 +75,12 @@ _PREFIX: dict[tuple, tuple[bytes, str]] = {}  # layout -> (prefix, numpy byte or
 _TAG = {'<': struct.Struct('<3d'), '>': struct.Struct('>3d')}
 
 
+def byte_order(data: bytes) -> str | None:
+    """The numpy/struct byte order of serialized CDR ``data`` from its encapsulation header
+    (CDR_BE = 0x0000, CDR_LE = 0x0001), or None for any other encapsulation."""
+    return {b'\x00\x00': '>', b'\x00\x01': '<'}.get(bytes(data[:2]))
+
+
 def _layout_prefix(key: tuple) -> tuple[bytes, str]:
     """The serialized bytes of layout ``key`` before its numbers, from rclpy's serializer."""
     from rclpy.serialization import serialize_message
@@ -82,12 +88,11 @@ def _layout_prefix(key: tuple) -> tuple[bytes, str]:
     values = np.arange(1, 1 + int(np.prod(shape)), dtype=np.float64).reshape(shape)
     msg = tagged_array((7, 8, 9), values, labels) if tagged else plain_array(values, labels[0])
     data = serialize_message(msg)
-    order = '<' if data[1] == 1 else '>'  # CDR_LE = 0x0001, CDR_BE = 0x0000
-    numbers = np.asarray(msg.data, dtype=order + 'f8').tobytes()
-    if data[1] not in (0, 1) or not data.endswith(numbers):
+    order = byte_order(data)
+    if order is None or not data.endswith(np.asarray(msg.data, dtype=order + 'f8').tobytes()):
         raise ValueError(f'a Float64MultiArray of layout {key} does not serialize with its '
                          'numbers last')
-    return _zero_padding(data[:len(data) - len(numbers)], data, msg), order
+    return _zero_padding(data[:len(data) - 8 * len(msg.data)], data, msg), order
 
 
 def _zero_padding(prefix: bytes, data: bytes, msg) -> bytes:
@@ -147,7 +152,7 @@ class _Layout:
 
 
 class Unpacked:
-    """What :func:`unpack` gives: ``layout.data_offset`` and ``data`` (a float64 array) of a
+    """What an :class:`Unpacker` gives: ``layout.data_offset`` and ``data`` (a float64 array) of a
     Float64MultiArray, which is all :func:`untag` and this package's readers use."""
     __slots__ = ('layout', 'data')
 
@@ -182,9 +187,9 @@ class Unpacker:
         from std_msgs.msg import Float64MultiArray
         msg = deserialize_message(data, Float64MultiArray)
         self.slow += 1
-        order = '<' if data[1:2] == b'\x01' else '>'
-        numbers = np.asarray(msg.data, dtype=order + 'f8').tobytes()
-        if data[:2] in (b'\x00\x00', b'\x00\x01') and data.endswith(numbers):
+        order = byte_order(data)
+        if order is not None and data.endswith(
+                numbers := np.asarray(msg.data, dtype=order + 'f8').tobytes()):
             cut = len(data) - len(numbers)
             prefix = data[:cut]
             if prefix not in self.known:

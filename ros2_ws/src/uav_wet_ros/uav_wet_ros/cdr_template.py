@@ -18,6 +18,8 @@ import struct
 
 from rclpy.serialization import deserialize_message, serialize_message
 
+from uav_wet_ros.arrays import byte_order
+
 # ROS field type -> struct code; fields of one byte are found like the others (their value
 # changed to one that differs in that byte).
 _CODES = {'double': 'd', 'float': 'f', 'int64': 'q', 'uint64': 'Q', 'int32': 'i',
@@ -94,9 +96,9 @@ class CdrTemplate:
         self.msg_type = type(msg)
         self.paths = list(paths)
         base = serialize_message(msg)
-        if base[1] not in (0, 1):
+        order = byte_order(base)
+        if order is None:
             raise ValueError(f'unknown CDR encapsulation {base[:2]!r}')
-        order = '<' if base[1] == 1 else '>'
         self.buffer = bytearray(base)
         self.fields: list[tuple[struct.Struct, int]] = []
         for path in paths:
