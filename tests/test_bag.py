@@ -232,9 +232,9 @@ def test_a_recorded_lockstep_episode_is_evaluate_bit_for_bit(tmp_path):
     qos = {t['topic_metadata']['name']: t['topic_metadata']['offered_qos_profiles']
            for t in meta['topics_with_message_count']}
     assert qos['/global/observation'][0]['durability'] == 'transient_local'
-    from uav_wet_ros.interface import OUTAGE_S  # the world's outage cover (#12): a DDS lifespan
-    for topic in ('/global/observation', '/iot/positions'):
-        assert qos[topic][0]['lifespan'] == {'sec': int(OUTAGE_S), 'nsec': 0}, topic
+    for topic in ('/global/observation', '/iot/positions'):  # the world's outage cover (#12)
+        assert qos[topic][0]['durability'] == 'transient_local', topic
+        assert qos[topic][0]['reliability'] == 'reliable', topic
     assert qos['/iot/hoe'][0]['durability'] == 'volatile'
     # the recorded episode plots like an evaluated one
     assert cli(['plot', 'episode', '--bag', str(bag), '--episode', '1', '--out',

@@ -83,8 +83,8 @@ def test_up_train_two_sims(domain, tmp_path):
 def test_controller_down_10_s_loses_no_slot(domain, tmp_path):
     """#12: the controller SIGKILLed for 10 s while the world trains on, then restarted: every
     slot the world produced (its complete episodes) is in the experience file exactly once (the
-    world keeps the global/* slots of the latest itf.OUTAGE_S seconds, at most itf.OUTAGE_SLOTS,
-    latched; the restarted controller takes the backlog and drops what it already had)."""
+    world keeps the latest itf.OUTAGE_SLOTS global/* slots, latched; the restarted controller
+    takes the backlog and drops what it already had)."""
     from uav_wet_ros import interface as itf
 
     out, stats = tmp_path / 'run', tmp_path / 'stats'
@@ -119,8 +119,8 @@ def test_controller_down_10_s_loses_no_slot(domain, tmp_path):
         wait_for(lambda: read_json(stats / 'controller.json').get('resumed'), 90,
                  'the restarted controller')
         # the guarantee holds for what the world keeps: the slots of the whole downtime
-        assert down < itf.OUTAGE_SLOTS, f'{down} slots while the controller was down'
-        assert down_s < itf.OUTAGE_S, f'the controller was down {down_s:.1f} s'
+        assert down < itf.OUTAGE_SLOTS, \
+            f'{down} slots in the {down_s:.1f} s the controller was down'
         target = read_json(world_stats)['episodes_done'] + 3
         wait_for(lambda: read_json(world_stats).get('episodes_done', 0) >= target, 120,
                  'three more episodes')

@@ -392,7 +392,10 @@ def test_fastdds_profiles_announce_often_and_are_the_nodes_defaults(monkeypatch)
                              ('LOCALHOST', '/mine.xml', '/mine.xml')):
         monkeypatch.setenv(R, rng)
         for var in itf.PROFILE_VARS:
-            monkeypatch.delenv(var, raising=False)
+            # set first: monkeypatch records (and undoes) no delenv of an absent variable, and
+            # run_node sets it in os.environ (it leaked into the later tests' `uav-wet up`)
+            monkeypatch.setenv(var, '')
+            monkeypatch.delenv(var)
         if given is not None:
             monkeypatch.setenv(F, given)
         assert interface.run_node('test', lambda: None, ['x']) == 2  # the RuntimeError

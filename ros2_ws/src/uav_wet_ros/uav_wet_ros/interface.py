@@ -102,16 +102,18 @@ def sim_topic(sim: str, name: str) -> str:
 
 # What a world keeps of its experience topics (global/*, transient-local) and of its device maps
 # (iot/positions), so that a controller that was down gets the slots produced meanwhile when it
-# comes back (de-duplicated by run, episode, slot): the slots of the latest OUTAGE_S seconds
-# (DDS lifespan), at most OUTAGE_SLOTS of them (30 s up to ~2,100 slots/s), and the maps of the
-# latest OUTAGE_S seconds, at most OUTAGE_MAPS. A 10 s SIGKILL and the restart took ~22 s
-# (4,300-5,300 slots of the test scenario under `up --train` at ~215 slots/s, 17,700 at ~840).
-# The cover costs the world memory, ~0.8 MiB per second of it on the training scenario at ~300
-# slots/s (heap +16 MiB with 30 s, +44 MiB with 45 s, which also took ~130 s to reach its size
-# and so grew the world by 16 % after the soak's first minute; +1 MiB with 10 s). The lifespan
-# keeps it at that size (kept by depth alone, the global/* history grew the world by 23 MiB over
-# the soak's first 2.5 minutes, and the maps' history stepped its heap near the 512th episode).
-OUTAGE_S, OUTAGE_SLOTS, OUTAGE_MAPS = 30.0, 65536, 512
+# comes back (de-duplicated by run, episode, slot): the latest OUTAGE_SLOTS slots and the latest
+# OUTAGE_MAPS maps (a keep-last depth, no lifespan). The cover in time is OUTAGE_SLOTS over the
+# world's slot rate: 52 s at ~316 slots/s (training scenario, lockstep), 19.5 s at ~840 (the test
+# scenario under `up --train`, where a 10 s SIGKILL and the restart took ~14 s to the restarted
+# controller's readers). A count, not a time: Fast DDS keeps a lifespan-bound history larger
+# than the lifespan's worth of samples and lets it grow for minutes (measured with one writer of
+# 3 topics at 3,160 samples/s: lifespan 3 s, the heap +14 MiB at 3 s, +28 MiB at 9 s, +36 MiB at
+# 21 s; depth 9,000: +13 MiB at 3 s, then flat to the byte), so the 30 s lifespan used before grew
+# the world by 14.6 % over a 30-minute soak. The cost: ~1 kB of the world's memory per slot kept
+# (training scenario), full after ~52 s at ~316 slots/s. OUTAGE_MAPS covers the slot history
+# for episodes of 16 slots or more.
+OUTAGE_SLOTS, OUTAGE_MAPS = 16384, 1024
 # Depth of the readers of per-slot topics that another process could also publish on (a UAV's
 # command, observation, team state, device map): a keep-last history is shared by all writers,
 # so with depth 1 a forged sample arriving just after the real one pushed it out before it was
@@ -129,11 +131,8 @@ def qos_latched(depth: int = 1):
 
 def qos_outage(depth: int = OUTAGE_SLOTS):
     """The world's ``global/*`` and device-map writers: latched, the latest ``depth`` samples
-    (:data:`OUTAGE_SLOTS`, :data:`OUTAGE_MAPS`), each kept :data:`OUTAGE_S` seconds (lifespan)."""
-    from rclpy.duration import Duration
-    qos = qos_latched(depth)
-    qos.lifespan = Duration(seconds=OUTAGE_S)
-    return qos
+    (:data:`OUTAGE_SLOTS`, :data:`OUTAGE_MAPS`); no lifespan (the comment above says why)."""
+    return qos_latched(depth)
 
 
 def qos_stream(depth: int = 10):
@@ -304,8 +303,8 @@ def _executor(node, default):
     9 and 7.1) where the node asks for it (``EVENTS_EXECUTOR = True``: the Python executor's own
     cost per callback was about half of an agent's CPU per slot), else ``default``.
     ``UAV_WET_EXECUTOR=single`` gives every node the Python executor. Every node of this
-    package asks for it (the world since its message-info readers became waitables,
-    origin.InfoSubscription, and its guard condition a timer)."""
+    package asks for it (the world since its message-info readers work under it,
+    origin.info_subscription, and its guard condition became a timer)."""
     choice = os.environ.get('UAV_WET_EXECUTOR', '')  # 'single': the Python one everywhere
     if choice != 'single' and getattr(node, 'EVENTS_EXECUTOR', False):
         try:

@@ -14,13 +14,18 @@ function ``rcl_take_serialized_message`` itself (``ctypes``, :class:`_RclTake`),
 This is no authentication: a process that joins before the real publisher is pinned instead;
 SROS2 access control (docs/interfaces.md, "Untrusted input") is that.
 
-rclpy's events executor, which the agents and the controller use for its low cost per callback,
-gives no message info to subscription callbacks; :class:`InfoSubscription` is a ``Waitable`` (an
-rclpy extension point that executor runs) that takes each sample with its info itself.
+Every node spins rclpy's events executor for its low cost per callback. On rclpy 9 it hands a
+subscription whose callback takes message info the ``(message, info)`` pair as one argument
+(the Python executors pass two), so :func:`with_info` makes a callback that rclpy takes for a
+two-argument one and that accepts either form: such a subscription costs ~55-65 us of CPU per
+sample, against ~80-100 us for an :class:`InfoSubscription` (a ``Waitable``, the rclpy extension
+point every executor runs, which takes each sample with its info itself), measured by one
+reader of 10,000 samples at 2,000/s. rclpy 7 uses InfoSubscription (its own take drops the gid).
 """
 from __future__ import annotations
 
 from collections.abc import Callable
+import inspect
 import time
 from typing import Any
 
@@ -206,14 +211,28 @@ class InfoSubscription(Waitable):
         return None
 
 
+_TWO = inspect.Signature([inspect.Parameter(name, inspect.Parameter.POSITIONAL_ONLY)
+                          for name in ('msg', 'info')])
+
+
+def with_info(callback: Callable[[Any, dict], None]) -> Callable[..., None]:
+    """``callback(msg, info)`` as a subscription callback that rclpy sees as taking message info
+    (its signature has two parameters) and that takes ``(msg, info)`` or the pair as one
+    argument, as rclpy 9's events executor passes it."""
+    def call(*args: Any) -> None:
+        callback(*(args[0] if len(args) == 1 else args))
+    call.__signature__ = _TWO
+    return call
+
+
 def info_subscription(node: Any, msg_type: Any, topic: str, callback: Callable[[Any, dict], None],
                       qos: Any, raw: bool = False) -> Any:
-    """``callback(msg, info)`` with the publisher gid in ``info`` where it can be had: an
-    :class:`InfoSubscription` (rclpy's take on rclpy 9, rcl's on rclpy 7), which every executor
-    runs, the events executor included; rclpy's own two-argument subscription (no gid, and
-    only for the Python executor) where rcl cannot be called."""
-    if not AVAILABLE:
-        return node.create_subscription(msg_type, topic, callback, qos, raw=raw)
+    """``callback(msg, info)`` with the publisher gid in ``info`` where it can be had, under any
+    executor: rclpy's own subscription with message info on rclpy 9 (:func:`with_info`), an
+    :class:`InfoSubscription` (rcl's take) on rclpy 7; where neither gives a gid, rclpy's
+    subscription with its info (no gid)."""
+    if NATIVE or not AVAILABLE:
+        return node.create_subscription(msg_type, topic, with_info(callback), qos, raw=raw)
     return InfoSubscription(node, msg_type, topic, callback, qos, raw)
 
 
@@ -270,7 +289,7 @@ def subscribe_trusted(node: Any, msg_type: Any, topic: str, callback: Callable[[
             return
         plain(data)
 
-    sub = InfoSubscription(node, msg_type, topic, take, qos, raw=True)
+    sub = info_subscription(node, msg_type, topic, take, qos, raw=True)
     origin = Origin(node, sub.topic_name)
     name = origin.topic
     return origin
