@@ -126,14 +126,18 @@ def test_controller_down_10_s_loses_no_slot(domain, tmp_path):
                  'three more episodes')
         stop_process(system.procs['world0'], 'world0')
         run, done = read_json(world_stats)['run'], read_json(world_stats)['episodes_done']
-        seen = [-1]
+        seen = [-1, 0.0]
+        ctrl_json = stats / 'controller.json'
 
-        def settled() -> bool:  # the backlog taken: no new record for 3 s
-            n = read_json(stats / 'controller.json').get('records', 0)
+        def settled() -> bool:
+            # The backlog taken: a statistics file written 3 s after the last new record still
+            # says the same count (its 1 Hz timer can run seconds late while the controller
+            # takes a backlog and learns: 3 s of an unchanged file are not 3 s without records).
+            n, written = read_json(ctrl_json).get('records', 0), ctrl_json.stat().st_mtime
             if n != seen[0]:
-                seen[0], seen[1:] = n, [time.monotonic()]
+                seen[:] = [n, written]
                 return False
-            return time.monotonic() - seen[1] > 3.0
+            return written - seen[1] > 3.0
         wait_for(settled, 90, 'the controller to take the backlog', poll=0.5)
     finally:
         system.stop()

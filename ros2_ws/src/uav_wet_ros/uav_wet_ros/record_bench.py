@@ -4,7 +4,9 @@ system, and whether the recorder's memory stays flat.
 The system of ``uav-wet bench ros`` (the training scenario, 4 agent processes with an untrained
 actor of the shipped size, the controller) runs alternately without and with the recorder
 (``pairs`` times each, A B A B ..., so that both see the same machine load), ``episodes``
-episodes per run; slots/s are the world's own (its stats file). Then one long run with the
+episodes per run; slots/s are the world's own (its stats file). The cost is the median of the
+pairs' costs (each pair ran back to back); each process's CPU per slot (episodes 2 to the last
+but one, from the processes' own counters) says where it goes. Then one long run with the
 recorder (``long_slots`` slots) samples the recorder's resident memory (/proc/<pid>/status)
 after every episode.
 """
@@ -20,7 +22,7 @@ import time
 
 from uav_wet.errors import UserError
 from uav_wet.paths import REPO
-from uav_wet_ros.ros_bench import _bench_actor, _read_json
+from uav_wet_ros.ros_bench import _bench_actor, _read_json, _run_system
 from uav_wet_ros.supervisor import ros_env, System
 from uav_wet_ros.up import commands, Config
 
@@ -84,11 +86,16 @@ def bench_record(args: argparse.Namespace | None = None) -> dict:
                           bag=str(tmp / f'{name}.bag') if bag else '')
 
         rates: dict[str, list[float]] = {'off': [], 'on': []}
+        cpu: dict[str, list[dict]] = {'off': [], 'on': []}  # CPU ms per slot by process
         for i in range(pairs):
             for mode in ('off', 'on'):
-                world, _ = _run(cfg(f'{mode}{i}', mode == 'on', episodes), env, tmp,
-                                f'{mode}{i}')
-                rates[mode].append(world['slots_per_s'])
+                name = f'{mode}{i}'
+                c = cfg(name, mode == 'on', episodes)
+                by = _run_system(commands(c), env, tmp / f'logs-{name}',
+                                 world_stats=Path(c.stats_dir) / 'world.json',
+                                 marks=(1, episodes - 1))
+                rates[mode].append(_read_json(Path(c.stats_dir) / 'world.json')['slots_per_s'])
+                cpu[mode].append(by['cpu_ms_per_slot_by_process'])
         world, rss = _run(cfg('long', True, long_episodes), env, tmp, 'long', watch='recorder')
         bag = tmp / 'long.bag'
         size = sum(f.stat().st_size for f in bag.iterdir()) if bag.is_dir() else 0
@@ -96,14 +103,26 @@ def bench_record(args: argparse.Namespace | None = None) -> dict:
         raise UserError("the benchmark could not sample the recorder's memory")
     first = next((mb for done, mb in rss if done >= max(1, long_episodes // 10)), rss[0][1])
     off, on = statistics.median(rates['off']), statistics.median(rates['on'])
+    pair_costs = [round(100.0 * (1.0 - b / a), 1) for a, b in zip(rates['off'], rates['on'])]
+
+    def median_cpu(runs: list[dict]) -> dict:
+        return {k: round(statistics.median(r[k] for r in runs if r.get(k) is not None), 3)
+                for k in runs[0] if any(r.get(k) is not None for r in runs)}
     return {
         'benchmark': 'record', 'params': params_file, 'mode': 'lockstep',
         'uav_processes': params.scenario.n_uavs, 'runs_per_setting': pairs,
         'episodes_per_run': episodes, 'slots_per_s_without_bag': rates['off'],
         'slots_per_s_with_bag': rates['on'], 'median_without': round(off, 1),
-        'median_with': round(on, 1), 'cost_pct': round(100.0 * (1.0 - on / off), 1),
+        'median_with': round(on, 1),
+        # each pair ran back to back: its cost is the least touched by this machine's slow and
+        # fast phases (up to 1.8x between runs minutes apart), the median of the pairs' the figure
+        'cost_pct_by_pair': pair_costs, 'cost_pct': round(statistics.median(pair_costs), 1),
+        'cost_pct_of_medians': round(100.0 * (1.0 - on / off), 1),
         # the same as time: what recording adds to a slot (less tied to how fast the rest is)
         'added_ms_per_slot': round(1000.0 / on - 1000.0 / off, 2),
+        # where it goes: each process's CPU per slot (median of the runs), episodes 2-4
+        'cpu_ms_per_slot_by_process_without_bag': median_cpu(cpu['off']),
+        'cpu_ms_per_slot_by_process_with_bag': median_cpu(cpu['on']),
         'long_run_slots': long_episodes * t,
         'long_run_slots_per_s': world['slots_per_s'],
         'recorder_rss_mb': [[d, round(mb, 1)] for d, mb in rss],
@@ -161,7 +180,6 @@ def bench_view(args: argparse.Namespace | None = None) -> dict:
     import threading
 
     from uav_wet.params import load_params
-    from uav_wet_ros.ros_bench import _run_system
 
     def free_port() -> int:
         with socket.socket() as s:

@@ -44,8 +44,9 @@ class SlotJoiner:
         self.latest: dict[int, tuple[int, int]] = {}  # run -> last slot joined since a flush
         # The worlds' model: under training the scenario with the training reward.
         self.model = Model(node.world_params, np.float64) if node.verify_records else None
-        # As deep as the world's: a late start or a restart gets the slots produced meanwhile.
-        qos = itf.qos_latched(itf.OUTAGE_SLOTS)
+        # Deeper than the world's: a late start or a restart gets the slots produced meanwhile
+        # and those that come while it takes them (interface.BACKLOG_SLOTS).
+        qos = itf.qos_latched(itf.BACKLOG_SLOTS)
         u, m = self.n_uavs, node.params.obs_dim
         t = partial(itf.sim_topic, sim)
         # Each topic only from the world that publishes it (origin.py): not from a forger; and
@@ -59,9 +60,9 @@ class SlotJoiner:
                 (Float64MultiArray, itf.GLOBAL_REWARD, partial(self._on, self.rew, (u,)), qos,
                  tagged_bound(u)),
                 (Float64MultiArray, itf.DEVICE_POSITIONS, self._on_devices,
-                 itf.qos_latched(itf.OUTAGE_MAPS), tagged_bound(2 * self.n_devices)),
+                 itf.qos_latched(itf.BACKLOG_MAPS), tagged_bound(2 * self.n_devices)),
                 (String, itf.WORLD_DIGEST, self._on_digest, itf.qos_latched(), 1024)):
-            subscribe_trusted(node, kind, t(topic), cb, q, self._on_refused, size)
+            subscribe_trusted(node, kind, t(topic), cb, q, self._on_refused, size, backlog=True)
 
     def _on_refused(self, topic: str, why: str) -> None:
         if why == 'foreign':
@@ -187,7 +188,8 @@ class SlotJoiner:
         for store in (self.obs, self.z, self.act, self.rew):
             for old in [k for k in store if k[0] == run and (k[1], k[2]) < (episode, t - 1)]:
                 del store[old]
-            if len(store) > itf.OUTAGE_SLOTS + 4 * self.n_slots:  # an earlier run's leftovers
+            # an earlier run's leftovers (a backlog being taken holds up to BACKLOG_SLOTS)
+            if len(store) > itf.BACKLOG_SLOTS + 4 * self.n_slots:
                 for old in sorted(store, key=lambda k: (k[0] == run, k))[
-                        :len(store) - itf.OUTAGE_SLOTS - 2 * self.n_slots]:
+                        :len(store) - itf.BACKLOG_SLOTS - 2 * self.n_slots]:
                     del store[old]
