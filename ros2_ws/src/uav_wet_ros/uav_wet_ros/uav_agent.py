@@ -10,7 +10,8 @@ start if it was trained for another scenario) or a baseline, ``hover``, ``random
 ``uav-wet evaluate`` runs (no torch in this process), bit for bit its row of the in-process
 (1, U) batch, so a lockstep episode over ROS 2 reproduces the in-process one. The choice
 actor, greedy and the planner also read ``team_state`` (every UAV's position and battery in
-the slot, tagged like the observation) and act once it has arrived too; every agent of a
+the slot, tagged like the observation; the agent of an mlp actor does not subscribe to it) and
+act once it has arrived too; every agent of a
 greedy or planner team computes the same joint decision from the same inputs and applies its
 own row.
 
@@ -234,11 +235,8 @@ class UavAgent(Node):
         # size (origin.py); what is refused is counted per reason and topic.
         self.refused: dict[str, dict[str, int]] = {
             why: {} for why in ('foreign', 'oversized', 'undecodable')}
-        self.origins = [subscribe_trusted(self, Float64MultiArray, topic, cb,
-                                          itf.qos_latched(itf.READER_DEPTH), self._on_refused,
-                                          tagged_bound(n)) for topic, cb, n in (
+        self.origins = [self._subscribe(topic, cb, n) for topic, cb, n in (
             (itf.DEVICE_POSITIONS_UAV, self._on_devices, 2 * self.n_devices),
-            (itf.TEAM_STATE, self._on_team, 3 * self.n_uavs),
             (itf.OBSERVATION, self._on_observation, self.obs_dim))]
         if not ORIGIN_AVAILABLE:
             self.get_logger().warning(NOT_AVAILABLE)
@@ -252,11 +250,23 @@ class UavAgent(Node):
                                        self.k, explore=self.mode == 'train', seed=seed,
                                        max_step=int(max_step))
             self.pub_version.publish(Int64(data=0))
+        # team_state only where the decision reads it (greedy, the planner, the choice actor;
+        # the controller's broadcasts, followed in train mode, may bring a choice actor): one
+        # message less per slot for a deployed mlp actor.
+        self.reads_team = policy == CONTROLLER or self.mode == 'train' or self.decide.needs_team
+        if self.reads_team:
+            self.origins.append(self._subscribe(itf.TEAM_STATE, self._on_team, 3 * self.n_uavs))
         if self.mode == 'train' or policy == CONTROLLER:
             self.origins.append(subscribe_trusted(self, UInt8MultiArray, weights_topic,
                                                   self._on_weights, itf.qos_latched(),
                                                   self._on_refused, MAX_BYTES + 4096))
         self.get_logger().info(f'UAV {self.k} ready, policy {policy}, mode {self.mode}')
+
+    def _subscribe(self, topic: str, callback, values: int):
+        """A world topic of tagged arrays of ``values`` numbers, from the world only."""
+        return subscribe_trusted(self, Float64MultiArray, topic, callback,
+                                 itf.qos_latched(itf.READER_DEPTH), self._on_refused,
+                                 tagged_bound(values))
 
     def _on_weights(self, msg: UInt8MultiArray) -> None:
         """A broadcast of the controller: the next decision uses it (never in the middle of
