@@ -262,19 +262,21 @@ def decode_bounded(data: bytes, msg_type: Any, max_bytes: int) -> tuple[Any, str
 
 def subscribe_trusted(node: Any, msg_type: Any, topic: str, callback: Callable[[Any], None],
                       qos: Any, on_refused: Callable[[str, str], None],
-                      max_bytes: int, backlog: bool = False) -> Origin | None:
+                      max_bytes: int) -> Origin | None:
     """Subscribe ``callback(msg)`` to ``topic``, taking samples only from the topic's
     :class:`Origin` and only of at most ``max_bytes`` serialized (checked before they are
     deserialized); ``on_refused(topic, why)`` is told of each sample refused, ``why`` one of
     ``foreign``, ``oversized``, ``undecodable``. Returns the Origin, or None where rclpy gives
     no publisher gid (then every publisher is taken, within the size bound).
 
-    ``backlog``: a reader that may be handed thousands of samples at once (the controller's of
-    the world's latched experience topics) is an :class:`InfoSubscription` on every rclpy. With
-    rclpy's own subscription, a controller restarted under ``up --train`` fell seconds behind
-    in DDS itself while it took its backlog: the world's last samples were not acknowledged
-    within its 2 s at exit, and 39 to 9,478 slots were missing in 9 of 10 runs of the down
-    test (tests/test_ros_distributed.py; 0 of 6 with InfoSubscription); why, not found."""
+    The reader is :func:`info_subscription` (rclpy's own subscription on rclpy 9). The
+    controller's readers of the world's experience topics were InfoSubscriptions for a while:
+    with rclpy's own subscription a controller restarted under ``up --train`` was still
+    thousands of slots behind when the down test stopped the world, whose 2 s wait for
+    acknowledgements at exit then lost the last ones (9 of 10 runs). The world waits up to 8 s
+    now (world_sim.STOP_FLUSH_S): 4 of 4 runs complete with rclpy's subscription, and the
+    controller uses ~0.08 ms less CPU per slot than with the InfoSubscription (no task per
+    sample under the events executor)."""
     name = topic
 
     def plain(data: bytes) -> None:
@@ -296,8 +298,7 @@ def subscribe_trusted(node: Any, msg_type: Any, topic: str, callback: Callable[[
             return
         plain(data)
 
-    sub = InfoSubscription(node, msg_type, topic, take, qos, raw=True) if backlog else \
-        info_subscription(node, msg_type, topic, take, qos, raw=True)
+    sub = info_subscription(node, msg_type, topic, take, qos, raw=True)
     origin = Origin(node, sub.topic_name)
     name = origin.topic
     return origin

@@ -62,7 +62,7 @@ class SlotJoiner:
                 (Float64MultiArray, itf.DEVICE_POSITIONS, self._on_devices,
                  itf.qos_latched(itf.BACKLOG_MAPS), tagged_bound(2 * self.n_devices)),
                 (String, itf.WORLD_DIGEST, self._on_digest, itf.qos_latched(), 1024)):
-            subscribe_trusted(node, kind, t(topic), cb, q, self._on_refused, size, backlog=True)
+            subscribe_trusted(node, kind, t(topic), cb, q, self._on_refused, size)
 
     def _on_refused(self, topic: str, why: str) -> None:
         if why == 'foreign':
