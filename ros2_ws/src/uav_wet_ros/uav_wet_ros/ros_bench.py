@@ -245,9 +245,10 @@ def _fresh_sample(system: System, stats: Path) -> tuple[int, dict[str, float | N
     """The controller's transition count the moment it rewrites its 1 Hz stats file, and every
     process's CPU time at that moment. The 1 Hz timer waits behind the controller's messages
     and its learner thread: with 2 simulators of the test scenario (~600 slots/s) it came up to
-    4 s late, so a stale file means stopped only after 20 s."""
+    4 s late, with 4 simulators of the training scenario up to 14 s (8 processes per core), so
+    a stale file means stopped only after 60 s."""
     before = _read_json(stats).get('transitions')
-    deadline = time.monotonic() + 20
+    deadline = time.monotonic() + 60
     while time.monotonic() < deadline:
         now = _read_json(stats).get('transitions')
         if now is not None and now != before:
