@@ -11,9 +11,8 @@ start if it was trained for another scenario) or a baseline, ``hover``, ``random
 (1, U) batch, so a lockstep episode over ROS 2 reproduces the in-process one. The choice
 actor, greedy and the planner also read ``team_state`` (every UAV's position and battery in
 the slot, tagged like the observation; the agent of an mlp actor does not subscribe to it) and
-act once it has arrived too; every agent of a
-greedy or planner team computes the same joint decision from the same inputs and applies its
-own row.
+act once it has arrived too; every agent of a greedy or planner team computes the same joint
+decision from the same inputs and applies its own row.
 
 Parameter ``mode``: ``eval`` (deterministic actions, the default) or ``train`` (sample
 from the actor, and follow the central controller's versioned actor broadcasts on
