@@ -36,9 +36,7 @@ from geometry_msgs.msg import PoseStamped
 import numpy as np
 from rclpy.clock import Clock as RosClock
 from rclpy.clock import ClockType
-from rclpy.expand_topic_name import expand_topic_name
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy
 from rclpy.task import Future
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import BatteryState
@@ -51,16 +49,15 @@ from uav_wet.replay import Recorder, save_npz_atomic
 from uav_wet.sim.model import initial_condition, InitialCondition, Model
 from uav_wet_ros import interface as itf
 from uav_wet_ros import parameters as prm
+from uav_wet_ros.command_readers import CommandReaders
 from uav_wet_ros.display import Display
 from uav_wet_ros.graph import OBSERVERS, RECORDER_READER
 from uav_wet_ros.inbox import CommandInbox
-from uav_wet_ros.origin import info_subscription, Origin
+from uav_wet_ros.origin import Origin
 from uav_wet_ros.recorder import own_publishers, reads_every_topic
 from uav_wet_ros.slot_gate import MODES, SlotGate
 
-WATCH_S = 0.25  # s between two looks for a volatile command publisher
-STOP_FLUSH_S = 8.0  # s a stopped world waits for its readers' acknowledgements (uav-wet up
-# sends SIGTERM 10 s after SIGINT)
+STOP_FLUSH_S = 8.0  # s a stopped world waits for acknowledgements (up: SIGTERM 10 s after SIGINT)
 
 
 class WorldSim(Node):
@@ -132,12 +129,6 @@ class WorldSim(Node):
                 PoseStamped, itf.uav_topic(k, itf.POSE), stream()))
             self.pub_battery.append(self.create_publisher(
                 BatteryState, itf.uav_topic(k, itf.BATTERY), stream()))
-            # The agents' commands: a latched reader (also what an agent sent before this world
-            # matched it). A volatile reader, which a default-QoS publisher (`ros2 topic pub`)
-            # matches, is added once such a publisher appears (_watch_commands): every agent's
-            # command came through both readers before, twice the work per command.
-            info_subscription(self, Float64MultiArray, itf.uav_topic(k, itf.COMMAND),
-                              partial(self._on_command, k), latched(itf.READER_DEPTH), raw=True)
         # Latched deep: a controller joining late or coming back from a crash loses nothing.
         self.pub_global_obs, self.pub_global_action, self.pub_global_reward = (
             self.create_publisher(Float64MultiArray, name, itf.qos_outage())
@@ -151,11 +142,8 @@ class WorldSim(Node):
         self.display = Display(self.params, self.pub_pose, self.pub_battery, self.pub_markers,
                                self.publish_markers)
 
-        self.command_topics = [expand_topic_name(itf.uav_topic(k, itf.COMMAND), self.get_name(),
-                                                 self.get_namespace()) for k in range(self.n_uavs)]
-        self.volatile_readers: list = [None] * self.n_uavs
-        self.watch = self.create_timer(WATCH_S, self._watch_commands, clock=self.wall)
-        self._answers: dict[int, bool] = {}  # _can_answer of the slot in progress
+        self.commands = CommandReaders(self, self.n_uavs, self._on_command, self.wall)
+        self._can_answer = self.commands.can_answer
         self.inbox = CommandInbox(self.n_uavs, s.max_speed, self.run,
                                   lambda text: self.get_logger().warning(text), self.log_every_s,
                                   [Origin(self, itf.uav_topic(k, itf.COMMAND)) for k in range(
@@ -247,7 +235,7 @@ class WorldSim(Node):
         return self.run, self.episode, self.t
 
     def _begin_slot(self) -> None:
-        self._answers = {}
+        self.commands.new_slot()
         self.gate.open(time.perf_counter())
         self.inbox.open_slot(self.episode, self.t)
         obs = self.model.observation(self.state)[0]
@@ -292,31 +280,6 @@ class WorldSim(Node):
     def _controller(self) -> bool:  # a reader of global/observation that is no observer
         return any(i.node_name not in OBSERVERS
                    for i in self.get_subscriptions_info_by_topic(itf.GLOBAL_OBSERVATION))
-
-    def _can_answer(self, k: int) -> bool:
-        """UAV k's command topic has a publisher; asked of the graph once per slot (the first
-        time a slot needs it), not once per command."""
-        known = self._answers.get(k)
-        if known is None:
-            with self.handle:
-                known = self.handle.get_count_publishers(self.command_topics[k]) > 0
-            self._answers[k] = known
-        return known
-
-    def _watch_commands(self) -> None:
-        """A volatile reader of UAV k's command topic once a volatile publisher is on it (a
-        default-QoS ``ros2 topic pub``, which the latched reader cannot match); it stays."""
-        for k, reader in enumerate(self.volatile_readers):
-            if reader is not None:
-                continue
-            topic = self.command_topics[k]
-            if any(i.qos_profile.durability == DurabilityPolicy.VOLATILE
-                   for i in self.get_publishers_info_by_topic(topic)):
-                self.volatile_readers[k] = info_subscription(
-                    self, Float64MultiArray, topic, partial(self._on_command, k),
-                    itf.qos_stream(itf.READER_DEPTH), raw=True)
-                self.get_logger().info(f'{topic}: a volatile publisher (default QoS, as '
-                                       '`ros2 topic pub`): reading it too')
 
     def _maybe_advance(self) -> None:
         """Lockstep: step once every UAV that can still answer has answered."""
