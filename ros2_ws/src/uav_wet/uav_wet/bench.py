@@ -26,6 +26,7 @@ TARGETS = {
     'choice': 'uav_wet.marl.choice_bench:bench_choice_cli',
     'ros': 'uav_wet_ros.ros_bench:bench_ros',
     'distributed': 'uav_wet_ros.ros_bench:bench_distributed',
+    'floor': 'uav_wet_ros.floor_bench:bench_floor',
     'record': 'uav_wet_ros.record_bench:bench_record',
     'view': 'uav_wet_ros.record_bench:bench_view',
     'soak': 'uav_wet_ros.soak_bench:bench_soak',
