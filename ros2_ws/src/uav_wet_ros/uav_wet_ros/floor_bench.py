@@ -34,25 +34,17 @@ import sys
 import tempfile
 import time
 
+from uav_wet_ros import interface as itf
+
 N_UAVS = 4
 SIZES = {'observation': 300, 'global': 1100, 'device': 120, 'command': 100, 'small': 40,
          'markers': 2000}  # serialized bytes, about those of the training scenario
-HISTORY = 16384  # interface.OUTAGE_SLOTS: the world's global/* keep-last depth
 WARMUP_SLOTS = 500
 
 
-def _cpu_s(pid: int) -> float:
-    with open(f'/proc/{pid}/stat') as f:
-        fields = f.read().rsplit(')', 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
-
-
 def _qos(latched: bool, depth: int):
-    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-    return QoSProfile(depth=depth, history=HistoryPolicy.KEEP_LAST,
-                      reliability=ReliabilityPolicy.RELIABLE,
-                      durability=DurabilityPolicy.TRANSIENT_LOCAL if latched
-                      else DurabilityPolicy.VOLATILE)
+    """The project's QoS: latched (reliable, transient-local) or stream (reliable, volatile)."""
+    return (itf.qos_latched if latched else itf.qos_stream)(depth)
 
 
 def _payload(kind: str) -> bytes:
@@ -110,7 +102,7 @@ def _controller() -> None:
     node = _node('floor_controller')
     for name in ('observation', 'action', 'reward'):
         node.create_subscription(Float64MultiArray, f'/floor/global/{name}', lambda _: None,
-                                 _qos(True, 4 * HISTORY), raw=True)
+                                 _qos(True, itf.BACKLOG_SLOTS), raw=True)
     _spin(node)
 
 
@@ -119,7 +111,7 @@ def _topics() -> list[tuple[str, bool, int]]:
     out = [(f'/floor/uav{k}/{n}', n in ('team_state', 'observation', 'command'), 1000)
            for k in range(N_UAVS) for n in ('team_state', 'observation', 'command', 'pose',
                                             'battery')]
-    out += [(f'/floor/global/{n}', True, 4 * HISTORY) for n in ('observation', 'action',
+    out += [(f'/floor/global/{n}', True, itf.BACKLOG_SLOTS) for n in ('observation', 'action',
                                                                  'reward')]
     return out + [(f'/floor/{n}', False, 1000) for n in ('hoe', 'device_battery', 'markers',
                                                           'clock')]
@@ -150,9 +142,10 @@ def _world(seconds: float, work_s: float, display: bool, pids: list[int]) -> Non
     from rosgraph_msgs.msg import Clock
     from std_msgs.msg import Float64MultiArray
     node = _node('floor_world')
+    from uav_wet_ros.ros_bench import cpu_seconds  # after _node: rclpy under the DDS settings
     f64 = Float64MultiArray
     pub = {name: node.create_publisher(Clock if name.endswith('clock') else f64, name,
-                                       _qos(latched, HISTORY if '/global/' in name else
+                                       _qos(latched, itf.OUTAGE_SLOTS if '/global/' in name else
                                             (1 if latched else 10)))
            for name, latched, _ in _topics() if not name.endswith('/command')}
     team = [pub[f'/floor/uav{k}/team_state'] for k in range(N_UAVS)]
@@ -187,7 +180,7 @@ def _world(seconds: float, work_s: float, display: bool, pids: list[int]) -> Non
         state['slot'] += 1
         now = time.perf_counter()
         if state['slot'] == WARMUP_SLOTS or (marks and now - marks[0][1] >= seconds):
-            marks.append((state['slot'], now, [_cpu_s(q) for q in pids]))
+            marks.append((state['slot'], now, [cpu_seconds(q) for q in pids]))
             if len(marks) == 2:
                 done.set_result(None)
                 return
