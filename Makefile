@@ -41,7 +41,7 @@ $(COLCON_STAMP): $(VENV_STAMP) $(ROS_SRC)
 	touch $@
 
 demo: venv
-	$(PY) -m uav_wet.demo --out demo_out
+	$(PY) -m uav_wet.cli demo --out demo_out
 
 test: venv
 	$(PY) -m ruff check .

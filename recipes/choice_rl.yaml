@@ -6,9 +6,7 @@ description: >-
   options for the first learning_starts transitions. Used for the paper's Fig. 2 comparison
   of the four methods, which the paper trains from scratch.
 actor: choice
-choice_hidden: 64
 choice_decode: matching
-critic_hidden: 32
 critic_norm: true
 gamma: 0.95
 tau: 0.995
@@ -16,18 +14,13 @@ lr: 3.0e-4
 actor_lr: 3.0e-5
 alpha_lr: 3.0e-4
 init_alpha: 0.01
-choice_entropy: 0.05
 shaping_k: 5.0
 shaping_gamma: 1.0
 shaping_charge: 1.0
 train_xi2: 1.0e-6
 att_dim: 32
 global_hidden: 128
-batch_size: 128
-n_envs: 8
 episodes: 800
-updates_per_step: 1.0
-learning_starts: 2000
 eval_every: 5
 eval_episodes: 50
 max_minutes: 55

@@ -1,5 +1,5 @@
 """What a transient-local keep-last history costs a Fast DDS writer over time, with and without a
-lifespan: the measurement behind ``uav_wet_ros.interface.OUTAGE_SLOTS`` (the world's outage cover
+lifespan: the measurement behind ``uav_wet_ros.wire.topics.OUTAGE_SLOTS`` (the world's outage cover
 is a depth, not a lifespan).
 
 One process writes the same serialized Float64MultiArray on 3 topics at ``--rate`` samples/s per
@@ -94,7 +94,7 @@ def main() -> None:
     a = ap.parse_args()
     if a.reader:
         return reader(a.depth)
-    from uav_wet_ros.dds import dds_environment
+    from uav_wet_ros.wire.dds import dds_environment
     env = dict(os.environ)
     env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     env.setdefault('ROS_DOMAIN_ID', str(os.getpid() % 100 + 1))

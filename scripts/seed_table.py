@@ -14,8 +14,8 @@ import sys
 
 import numpy as np
 
-from uav_wet.evaluate import evaluate
-from uav_wet.marl.policy import load_policy
+from uav_wet.act.evaluate import evaluate
+from uav_wet.act.policy_files import load_policy
 from uav_wet.params import load_params
 
 T975 = {1: 12.706, 2: 4.303, 3: 3.182, 4: 2.776, 5: 2.571, 6: 2.447, 7: 2.365}

@@ -82,7 +82,7 @@ def from_launch(path: str, arguments: dict[str, str]) -> list[dict]:
 
 
 def from_up(cfg: dict) -> list[dict]:
-    from uav_wet_ros.up import commands, Config
+    from uav_wet_ros.system.up import commands, Config
 
     found = []
     for cmd in commands(Config(**cfg)).values():

@@ -5,11 +5,11 @@ import numpy as np
 from PIL import Image, ImageChops
 import pytest
 
-from uav_wet.animation import animate_episode, device_colors
+from uav_wet.act.evaluate import episode_record, evaluate
 from uav_wet.cli import main
 from uav_wet.errors import UserError
-from uav_wet.evaluate import episode_record, evaluate
 from uav_wet.params import load_params
+from uav_wet.viz.animation import animate_episode, device_colors
 
 PARAMS = Path(__file__).resolve().parents[1] / 'params' / 'paper_test.yaml'
 

@@ -20,12 +20,12 @@ import numpy as np
 import pytest
 import yaml
 
-from uav_wet.bag import episode_record, info
+from uav_wet.act.evaluate import episode_record as evaluated
+from uav_wet.act.evaluate import evaluate
 from uav_wet.cli import main as cli
 from uav_wet.errors import UserError
-from uav_wet.evaluate import episode_record as evaluated
-from uav_wet.evaluate import evaluate
 from uav_wet.params import dump_params, load_params
+from uav_wet.records.bag import episode_record, info
 from uav_wet.sim.model import ObsLayout
 
 REPO = Path(__file__).resolve().parents[1]
@@ -92,8 +92,8 @@ def write_bag(path: Path, params, episodes: list[dict], run: int = 7, ns: str = 
 def random_episodes():
     """Two episodes of random actions rolled out by `uav-wet replay`'s model (float64), with
     their actions and device maps: what a world would publish."""
-    from uav_wet.replay import replay
     from uav_wet.sim.model import initial_condition
+    from uav_wet.sim.replay import replay
 
     params = load_params(TEST)
     s = params.scenario
@@ -306,7 +306,7 @@ def test_up_train_records_every_simulator(tmp_path):
     (['-p', 'bag_path:=NEW', '-p', "topics:=['(']"], 'no regular expression'),
 ])
 def test_recorder_bad_parameters_are_one_line_errors(tmp_path, args, message):
-    from uav_wet_ros.supervisor import executable
+    from uav_wet_ros.system.supervisor import executable
     args = [a.replace('EXISTS', str(tmp_path)).replace('NOPARENT', str(tmp_path / 'no' / 'pe'))
             .replace('NEW', str(tmp_path / 'new.bag')) for a in args]
     res = subprocess.run([str(executable('recorder')), '--ros-args', *args], env=ros_domain(),
@@ -325,8 +325,8 @@ def test_recorder_counts_and_skips_an_oversized_message(tmp_path):
     from rclpy.serialization import deserialize_message
     from std_msgs.msg import UInt8MultiArray
 
-    from uav_wet_ros.interface import qos_latched
-    from uav_wet_ros.supervisor import executable
+    from uav_wet_ros.system.supervisor import executable
+    from uav_wet_ros.wire.topics import qos_latched
     env, bag = ros_domain(), tmp_path / 'bag'
     msgs = [UInt8MultiArray(data=bytes(n)) for n in (10, 100_000, 20)]
     ctx = rclpy.Context()

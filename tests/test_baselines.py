@@ -4,8 +4,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from uav_wet.act.baselines import BASELINES, make_baseline
 from uav_wet.errors import UserError
-from uav_wet.marl.baselines import BASELINES, make_baseline
 from uav_wet.params import load_params, Params
 from uav_wet.sim import InitialCondition, VecEnv
 from uav_wet.sim import physics as ph

@@ -41,7 +41,7 @@ def test_cpu_per_slot_from_the_processes_own_counters():
     import os
     import time
 
-    from uav_wet_ros.ros_bench import cpu_per_slot, cpu_seconds
+    from uav_wet_ros.bench.system import cpu_per_slot, cpu_seconds
 
     before = cpu_seconds(os.getpid())
     t0 = time.process_time()

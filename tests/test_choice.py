@@ -8,21 +8,22 @@ import numpy as np
 import pytest
 import torch
 
-from uav_wet.errors import UserError
-from uav_wet.evaluate import evaluate
-from uav_wet.marl.choice import (
+from uav_wet.act.choice_actor import (
     choice_features,
     ChoiceActor,
     ChoiceConfig,
     forward,
     network_shapes,
 )
+from uav_wet.act.evaluate import evaluate
+from uav_wet.act.options import all_option_actions, n_options, option_env_action
+from uav_wet.act.policy_files import load_policy
+from uav_wet.errors import UserError
 from uav_wet.marl.choice_learner import nearest_option, velocity_action
 from uav_wet.marl.choice_nets import ChoiceNet
-from uav_wet.marl.config import args_with
+from uav_wet.marl.export import save_agent_policy
 from uav_wet.marl.learner import build_learner
-from uav_wet.marl.options import all_option_actions, n_options, option_env_action
-from uav_wet.marl.policy import load_policy, save_agent_policy
+from uav_wet.marl.settings import args_with
 from uav_wet.marl.train import train
 from uav_wet.params import dump_params, Params
 from uav_wet.sim import VecEnv
@@ -254,7 +255,7 @@ def test_shipped_device_agnostic_actor_serves_any_device_count(n_devices):
 
 
 def test_matching_decode_gives_each_device_to_one_uav():
-    from uav_wet.marl.choice import decode
+    from uav_wet.act.choice_actor import decode
     rng = np.random.default_rng(0)
     scores = rng.normal(size=(200, 4, 2 * (3 + 1)))
     scores[:50, :, 0] = 10.0  # every UAV's favourite: device 0 (WET off)

@@ -10,7 +10,7 @@ import pytest
 def run_demo(tmp_path, *extra):
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
                ROS_DOMAIN_ID=str(os.getpid() % 90 + 5))
-    return subprocess.run([sys.executable, '-m', 'uav_wet.demo', '--out', str(tmp_path),
+    return subprocess.run([sys.executable, '-m', 'uav_wet.cli', 'demo', '--out', str(tmp_path),
                            '--episodes', '2', *extra], env=env, capture_output=True, text=True,
                           timeout=300)
 

@@ -9,15 +9,15 @@ import numpy as np
 import pytest
 import torch
 
+from uav_wet.act.mlp_actor import env_action, normalised_action, NumpyActor
+from uav_wet.act.weights import decode_weights, encode_weights
 from uav_wet.errors import UserError
-from uav_wet.experience import ExperienceWriter, read_experience
-from uav_wet.marl.config import Args
-from uav_wet.marl.distributed import StreamTrainer
-from uav_wet.marl.inference import env_action, normalised_action, NumpyActor
+from uav_wet.marl.export import actor_arrays, policy_config
 from uav_wet.marl.networks import Actor, ObsConfig
-from uav_wet.marl.policy import actor_arrays, policy_config
-from uav_wet.marl.weights import decode_weights, encode_weights
+from uav_wet.marl.settings import Args
+from uav_wet.marl.stream import StreamTrainer
 from uav_wet.params import load_params
+from uav_wet.records.experience import ExperienceWriter, read_experience
 from uav_wet.sim import VecEnv
 
 REPO = Path(__file__).resolve().parents[1]
@@ -98,9 +98,10 @@ def test_numpy_actor_samples_the_training_distribution():
                                np_actor.to_env(np.tanh(mean[k, 0].detach().numpy())), atol=1e-5)
 
 
-def stream(params, n_episodes: int, seed: int = 0, run: int = 5, first_episode: int = 0):
+def stream(params, n_episodes: int, seed: int = 0, run: int = 5, first_episode: int = 0,
+           dtype: type = np.float32):
     """Experience records of random-action episodes, as the controller's joiner emits them."""
-    env = VecEnv(params, 1, seed=seed, auto_reset=False)
+    env = VecEnv(params, 1, seed=seed, auto_reset=False, dtype=dtype)
     rng = np.random.default_rng(seed)
     u = params.scenario.n_uavs
     for e in range(first_episode, first_episode + n_episodes):
@@ -181,7 +182,7 @@ def test_a_damaged_checkpoint_is_a_one_line_error(tmp_path):
     """#12: a checkpoint with a zeroed 4 KB block is refused by the SHA-256 recorded beside it
     (it used to resume and train); one cut short with no record is refused as unreadable; both
     name the file; an intact one resumes."""
-    from uav_wet.marl.checksum import digest_path
+    from uav_wet.act.checksum import digest_path
 
     args = small_args(tmp_path / 'run')
     tr = StreamTrainer(args, tmp_path / 'run' / 'x.uwx', None, log=lambda m: None)
@@ -310,6 +311,28 @@ def test_stream_trainer_equals_the_update_of_train(tmp_path):
     assert tr.updates == len(recs) - args.learning_starts + 1
     for k, v in tr.lr.agent.state_dict().items():
         assert torch.equal(v, ref.agent.state_dict()[k]), k
+
+
+@pytest.mark.parametrize('kw', [{'train_xi2': 1e-6}, {'method': 'magrl-hoe', 'train_xi0': 0.5}])
+def test_a_reweighted_training_reward_comes_from_the_model_not_the_worlds(tmp_path, kw):
+    """The worlds run the scenario's reward; a run on another one (train_xi0, train_xi2, the
+    -hoe methods) learns from the reward a world of its training parameters would have
+    published, bit for bit (float64 worlds, as the ROS 2 world runs)."""
+    args = small_args(tmp_path / 'a', **kw)
+    tr = StreamTrainer(args, tmp_path / 'a' / 'x.uwx', None, log=lambda m: None)
+    assert tr.lr.env_params.digest() != P.digest()
+    seen = list(stream(P, 1, dtype=np.float64))
+    under_training = list(stream(tr.lr.env_params, 1, dtype=np.float64))
+    for a, b in zip(seen, under_training):
+        np.testing.assert_array_equal(a['action'], b['action'])
+        np.testing.assert_array_equal(a['next_obs'], b['next_obs'])
+    recs = {k: np.stack([np.asarray(r[k]) for r in seen]) for k in seen[0]}
+    want = np.stack([r['reward'] for r in under_training])
+    assert not np.array_equal(recs['reward'], want)
+    np.testing.assert_array_equal(tr.training_reward(recs), want)
+    plain = StreamTrainer(small_args(tmp_path / 'b'), tmp_path / 'b' / 'x.uwx', None,
+                          log=lambda m: None)
+    assert plain.training_reward(recs) is recs['reward']
 
 
 def test_bad_settings_refused(tmp_path):

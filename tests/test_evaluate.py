@@ -7,8 +7,8 @@ import sys
 import numpy as np
 import pytest
 
+from uav_wet.act.evaluate import episode_record, evaluate, stacked_initial_conditions
 from uav_wet.errors import UserError
-from uav_wet.evaluate import episode_record, evaluate, stacked_initial_conditions
 from uav_wet.params import load_params
 from uav_wet.sim import initial_condition
 
@@ -225,7 +225,7 @@ def test_hard_scenario_defeats_greedy_in_most_episodes():
 
 def test_report_table(tmp_path, capsys):
     from uav_wet.cli import main
-    from uav_wet.report import ci95
+    from uav_wet.experiments.report import ci95
 
     out = tmp_path / 'r.json'
     repo = Path(__file__).resolve().parents[1]

@@ -1,4 +1,4 @@
-"""The DDS-free live view (uav_wet_ros.live_view): its Foxglove WebSocket channels as a plain
+"""The DDS-free live view (uav_wet_ros.view.live_view): its Foxglove WebSocket channels as a plain
 WebSocket client sees them, the forwarded CDR messages, the HTTP server, the page in a real
 headless browser (Debian's chromium) and freeing the ports on stop. No ROS nodes."""
 from __future__ import annotations
@@ -21,7 +21,7 @@ import pytest
 import websocket
 
 from uav_wet.params import load_params
-from uav_wet_ros import live_view as lv
+from uav_wet_ros.view import live_view as lv
 
 ROOT = Path(__file__).resolve().parents[1]
 CHROMIUM = Path('/usr/bin/chromium')
@@ -208,7 +208,7 @@ def test_the_layout_shows_the_views_topics():
 
 
 def test_the_module_imports_without_ros():
-    code = ('import sys, uav_wet_ros.live_view; '
+    code = ('import sys, uav_wet_ros.view.live_view; '
             "print(sorted(m for m in sys.modules if m.split('.')[0] in "
             "('rclpy', 'std_msgs', 'geometry_msgs', 'visualization_msgs')))")
     out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
@@ -218,7 +218,7 @@ def test_the_module_imports_without_ros():
 
 def test_the_colours_are_those_of_the_rviz_markers():
     pytest.importorskip('visualization_msgs.msg', reason='ROS message types not installed')
-    from uav_wet_ros import display
+    from uav_wet_ros.world import display
     for name in ('FRAME', 'HOE_RED', 'SATISFIED', 'UAV', 'DISC'):
         assert getattr(lv, name) == getattr(display, name), name
     assert lv.hoe_rgba(3.0, 12.0, 10.0) == display.SATISFIED

@@ -11,16 +11,11 @@ import pytest
 from safetensors.numpy import load_file, save_file
 import torch
 
+from uav_wet.act.mlp_actor import env_action, features, NumpyActor, SPEED_MAPS
+from uav_wet.act.policy_files import load_numpy_actor, load_policy
 from uav_wet.errors import UserError
-from uav_wet.marl.inference import (
-    env_action,
-    features,
-    load_numpy_actor,
-    NumpyActor,
-    SPEED_MAPS,
-)
+from uav_wet.marl.export import save_policy
 from uav_wet.marl.networks import Actor, actor_input, ObsConfig
-from uav_wet.marl.policy import load_policy, save_policy
 from uav_wet.params import load_params, Params
 from uav_wet.sim import VecEnv
 
@@ -130,7 +125,7 @@ def test_deployed_inference_never_imports_torch(tmp_path):
     code = (
         'import sys\n'
         'import numpy as np\n'
-        'from uav_wet.marl.policy import load_policy\n'
+        'from uav_wet.act.policy_files import load_policy\n'
         'from uav_wet.params import Params\n'
         f'actor = load_policy({str(folder)!r}, Params()).actor\n'
         'obs, dev = np.zeros((1, 2, 9)), np.ones((1, 3, 2))\n'
@@ -166,7 +161,7 @@ def test_corrupted_or_non_finite_policy_weights_are_refused(tmp_path):
     """#12: a policy whose weight bytes were changed (one byte of the data) is refused by its
     checksum; one with NaN weights (checksum and all, as a diverged training writes it) is
     refused as non-finite; both name the file."""
-    from uav_wet.marl.policy import write_policy_files
+    from uav_wet.act.policy_files import write_policy_files
 
     _, _, folder = saved_actor(P, tmp_path / 'p', (32, 32))
     w = folder / 'actor.safetensors'

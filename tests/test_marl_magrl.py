@@ -4,10 +4,11 @@ import numpy as np
 import pytest
 import torch
 
+from uav_wet.bench.train import bench_train
 from uav_wet.marl.buffer import ReplayBuffer
-from uav_wet.marl.config import Args
-from uav_wet.marl.magrl import bench_train, Magrl, METHODS, polyak_update
+from uav_wet.marl.magrl import Magrl, polyak_update
 from uav_wet.marl.networks import ObsConfig
+from uav_wet.marl.settings import Args, METHODS
 from uav_wet.params import Params
 from uav_wet.sim import VecEnv
 

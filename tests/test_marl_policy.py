@@ -6,11 +6,12 @@ import numpy as np
 import pytest
 import torch
 
+from uav_wet.act.policy_files import load_policy
 from uav_wet.errors import UserError
-from uav_wet.marl.config import Args
+from uav_wet.marl.export import load_actor, save_policy
 from uav_wet.marl.magrl import Magrl
 from uav_wet.marl.networks import ObsConfig
-from uav_wet.marl.policy import load_actor, load_policy, save_policy
+from uav_wet.marl.settings import Args
 from uav_wet.params import Params
 from uav_wet.sim import VecEnv
 

@@ -6,8 +6,8 @@ import pytest
 import torch
 
 from uav_wet.errors import UserError
-from uav_wet.marl.config import Args
 from uav_wet.marl.learner import shaping_potential
+from uav_wet.marl.settings import Args
 from uav_wet.marl.train import train
 from uav_wet.params import load_params
 

@@ -1,15 +1,17 @@
 """``uav-wet train``: a smoke run per method, exact resume, the CLI flags, refusals."""
 import csv
 import json
+from pathlib import Path
 
 import pytest
 import torch
 
+from uav_wet.act.policy_files import load_policy
 from uav_wet.cli import build_parser
+from uav_wet.cli.train import settings_of
 from uav_wet.errors import UserError
-from uav_wet.marl.config import Args, args_from, args_with, field_help, load_recipe
-from uav_wet.marl.policy import load_policy
 from uav_wet.marl.run import CSV_COLUMNS
+from uav_wet.marl.settings import Args, args_with, field_help, load_recipe
 from uav_wet.marl.train import train
 from uav_wet.params import dump_params, Params
 
@@ -82,7 +84,7 @@ def test_every_field_has_help_and_a_flag():
     assert set(helps) == set(names)
     ns = build_parser().parse_args(['train', '--batch-size', '64', '--no-tensorboard',
                                     '--method', 'magrl-g', '--gamma', '0.9'])
-    args = args_from(ns)
+    args = settings_of(ns)
     assert args.batch_size == 64 and args.tensorboard is False and args.method == 'magrl-g'
     assert args.gamma == 0.9 and args.epsilon == 0.8 and args.tau == 0.999
     assert args.buffer_size == 2 ** 17 and args.lr == 2e-4 and args.actor_lr == 3e-4
@@ -94,15 +96,15 @@ def test_recipe_then_flags_then_set(tmp_path):
                       'critic_norm: true\n')
     ns = build_parser().parse_args(['train', '--recipe', str(recipe), '--gamma', '0.7',
                                     '--set', 'episodes=80', '--set', 'lr=1e-3'])
-    args = args_from(ns)
+    args = settings_of(ns)
     assert (args.width, args.gamma, args.episodes, args.lr) == (32, 0.7, 80, 1e-3)
     assert args.critic_norm is True and args.recipe == 'mine' and args.depth == 4
     for bad, word in (('--set=nope=1', 'unknown setting'), ('--set=width=wide', 'int'),
                       ('--set=width', 'KEY=VALUE')):
         with pytest.raises(UserError, match=word):
-            args_from(build_parser().parse_args(['train', bad]))
+            settings_of(build_parser().parse_args(['train', bad]))
     with pytest.raises(UserError, match='unknown recipe'):
-        args_from(build_parser().parse_args(['train', '--recipe', 'no-such-recipe']))
+        settings_of(build_parser().parse_args(['train', '--recipe', 'no-such-recipe']))
     recipe.write_text('width: [1, 2]\n')
     with pytest.raises(UserError, match='width must be int'):
         load_recipe(str(recipe))
@@ -134,3 +136,13 @@ def test_training_reward_reweighting_is_recorded(tmp_path, params_file):
     policy = load_policy(out / 'policy', P)
     assert policy.actor.speed_map == 'relu'
 
+
+
+def test_recipes_restate_no_default():
+    """A shipped recipe holds what differs from the defaults, nothing else."""
+    from dataclasses import asdict
+
+    defaults = asdict(Args())
+    for path in sorted((Path(__file__).resolve().parents[1] / 'recipes').glob('*.yaml')):
+        same = {k: v for k, v in load_recipe(str(path)).items() if defaults[k] == v}
+        assert same == {}, path.name

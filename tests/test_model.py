@@ -3,9 +3,9 @@ import numpy as np
 import pytest
 
 from uav_wet.params import Params
-from uav_wet.replay import replay
 from uav_wet.sim import InitialCondition
 from uav_wet.sim import physics as ph
+from uav_wet.sim.replay import replay
 
 P2 = Params().replace(scenario={'n_uavs': 2, 'n_devices': 2})
 HOVER_WET = (168.49 + 1.0) * 7.0  # W*s per slot

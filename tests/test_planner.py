@@ -7,15 +7,10 @@ import sys
 import numpy as np
 import pytest
 
-from uav_wet.evaluate import evaluate, stacked_initial_conditions
-from uav_wet.marl.baselines import make_baseline
-from uav_wet.marl.options import (
-    charge_per_slot,
-    loiter_motion,
-    option_env_action,
-    OptionSpace,
-)
-from uav_wet.marl.planner import (
+from uav_wet.act.baselines import make_baseline
+from uav_wet.act.evaluate import evaluate, stacked_initial_conditions
+from uav_wet.act.options import loiter_motion, option_env_action, OptionSpace
+from uav_wet.act.planner import (
     exhaustive_candidates,
     follow,
     heuristic_candidates,
@@ -25,6 +20,7 @@ from uav_wet.marl.planner import (
 )
 from uav_wet.params import load_params
 from uav_wet.sim import InitialCondition, Model, VecEnv
+from uav_wet.sim.slots import SlotFacts
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER_TEST = load_params(ROOT / 'params' / 'paper_test.yaml')
@@ -68,7 +64,7 @@ def test_one_uav_one_device_timing_is_the_model_s():
         obs, _, _, _, info = env.step(a)
     d = 150.0 - 10.0
     travel = int(np.ceil(d / (20.0 * 7.0)))
-    charge = int(np.ceil((10.0 - 2.5) / charge_per_slot(p)))
+    charge = int(np.ceil((10.0 - 2.5) / SlotFacts.of(p).charge_per_slot))
     assert info['slots_to_all_satisfied'][0] == travel + charge
     assert speeds[0] == pytest.approx(min(20.0, d / 7.0))
     # Over the device it hovers until the last charging slot, then already flies off (loiters).
@@ -131,7 +127,7 @@ def test_follow_targets_the_first_device_this_slot_will_not_satisfy():
     state = model.initial_state(ic)
     space = OptionSpace.from_params(params)
     routes = np.array([[[0, 1, -1], [2, -1, -1]]])
-    option, action = follow(state, routes, params, space)
+    option, action = follow(state, routes, SlotFacts.of(params), space)
     # UAV 0 is over device 0, which this slot completes (9.5 + 3.01 >= 10): it radiates and
     # already flies to device 1; UAV 1 flies to device 2 with WET off (nothing in reach).
     np.testing.assert_array_equal(option, [[2 * 1 + 1, 2 * 2 + 0]])
@@ -163,13 +159,13 @@ def test_loiter_orbits_are_the_cheapest_flight_apart_and_inside():
 
 def test_heuristic_search_finds_the_exhaustive_optimum_on_small_instances():
     params = PAPER_TRAIN.replace(scenario={'n_devices': 5, 'n_uavs': 3})
-    e1 = charge_per_slot(params)
+    facts = SlotFacts.of(params)
     model = Model(params)
     worse = 0
     for seed in range(15):
         ic = stacked_initial_conditions(params, 1, 500 + seed)
         state = model.initial_state(ic)
-        tm = Timing(state, 0, params, e1)
+        tm = Timing(state, 0, params, facts)
         best = tm.cost(exhaustive_candidates(tm, 3, 1)[0])
         found = tm.cost(heuristic_candidates(tm, 3, 4, restarts=4)[0])
         assert found >= best - 1e-9

@@ -7,7 +7,7 @@ import sys
 import numpy as np
 import pytest
 
-from uav_wet.plots import _mean_ci
+from uav_wet.viz.plots import _mean_ci
 
 CLI = [sys.executable, '-m', 'uav_wet.cli', 'plot']
 
@@ -62,7 +62,7 @@ def test_episode_plots(tmp_path):
 
 
 def test_curves_grouped_by_label_with_evaluations(tmp_path):
-    from uav_wet.plots import read_run
+    from uav_wet.viz.plots import read_run
 
     folder = tmp_path / 'run'
     folder.mkdir()
@@ -86,10 +86,10 @@ def test_curves_grouped_by_label_with_evaluations(tmp_path):
 
 def test_curves_against_training_time_include_the_imitation_rounds(tmp_path):
     """--x time: the evaluations of a run's DAgger rounds (imitation.csv) come first."""
-    from uav_wet.marl.config import args_with
+    from uav_wet.marl.settings import args_with
     from uav_wet.marl.train import train
     from uav_wet.params import dump_params, Params
-    from uav_wet.plots import read_run
+    from uav_wet.viz.plots import read_run
 
     path = tmp_path / 'p.yaml'
     path.write_text(dump_params(Params().replace(scenario={'n_slots': 20})))

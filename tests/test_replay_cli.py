@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from uav_wet.params import load_params
-from uav_wet.replay import OUT_KEYS
 from uav_wet.sim import initial_condition
+from uav_wet.sim.replay import OUT_KEYS
 
 ROOT = Path(__file__).resolve().parents[1]
 PARAMS = ROOT / 'params' / 'paper_test.yaml'

@@ -17,10 +17,11 @@ pytest.importorskip('rclpy')
 from test_ros_system import domain, probe, procs, spin_until, TEST  # noqa: E402,F401
 from test_ros_units import _broadcast, _forged  # noqa: E402
 
-from uav_wet.experience import read_experience  # noqa: E402
 from uav_wet.params import load_params  # noqa: E402
+from uav_wet.records.experience import read_experience  # noqa: E402
 from uav_wet.sim import VecEnv  # noqa: E402
-from uav_wet_ros.origin import AVAILABLE, NOT_AVAILABLE  # noqa: E402
+from uav_wet_ros.wire import arrays  # noqa: E402
+from uav_wet_ros.wire.subscriptions import AVAILABLE, NOT_AVAILABLE  # noqa: E402
 
 pytestmark = pytest.mark.ros
 by_origin = pytest.mark.skipif(not AVAILABLE, reason=NOT_AVAILABLE)
@@ -43,11 +44,12 @@ def test_rcl_take_gives_each_sample_with_its_publisher_gid(probe, monkeypatch,  
     from rclpy.serialization import serialize_message
     from std_msgs.msg import UInt8MultiArray
 
-    from uav_wet_ros import origin
-    from uav_wet_ros.interface import qos_latched
+    from uav_wet_ros.wire import subscriptions as subs
+    from uav_wet_ros.wire.topics import qos_latched
+    from uav_wet_ros.wire.trust import publisher_gid
 
-    monkeypatch.setattr(origin, 'NATIVE', False)
-    monkeypatch.setattr(origin, '_RCL_TAKE', origin._RclTake())
+    monkeypatch.setattr(subs, 'NATIVE', False)
+    monkeypatch.setattr(subs, '_RCL_TAKE', subs._RclTake())
     probe_node, probe_ex = probe
     node, ex = probe_node, probe_ex
     if executor == 'events':
@@ -57,7 +59,7 @@ def test_rcl_take_gives_each_sample_with_its_publisher_gid(probe, monkeypatch,  
         ex.add_node(node)
     try:
         got: list[tuple[bytes, dict]] = []
-        origin.InfoSubscription(node, UInt8MultiArray, '/rcl_take',
+        subs.InfoSubscription(node, UInt8MultiArray, '/rcl_take',
                                 lambda m, i: got.append((m, i)), qos_latched(8), raw=True)
         pub = probe_node.create_publisher(UInt8MultiArray, '/rcl_take', qos_latched(8))
         msgs = [UInt8MultiArray(data=bytes([k]) * n) for k, n in ((1, 10), (2, 3 << 20), (3, 5))]
@@ -66,9 +68,9 @@ def test_rcl_take_gives_each_sample_with_its_publisher_gid(probe, monkeypatch,  
         spin_until(ex, lambda: len(got) == 3, 20, 'three samples')
         gid = bytes(probe_node.get_publishers_info_by_topic('/rcl_take')[0].endpoint_gid)
         assert [m for m, _ in got] == [serialize_message(m) for m in msgs]
-        assert [origin.publisher_gid(i) for _, i in got] == [gid] * 3
+        assert [publisher_gid(i) for _, i in got] == [gid] * 3
         assert [i['publication_sequence_number'] for _, i in got] == [1, 2, 3]
-        assert origin._RCL_TAKE._bytes.buffer_capacity <= origin.SHRINK_ABOVE
+        assert subs._RCL_TAKE._bytes.buffer_capacity <= subs.SHRINK_ABOVE
     finally:
         if node is not probe_node:
             ex.shutdown()
@@ -84,8 +86,8 @@ def test_forged_actor_broadcasts_neither_stop_nor_steer_an_agent(procs, probe, t
     from safetensors.numpy import load
     from std_msgs.msg import Int64, UInt8MultiArray
 
-    from uav_wet.marl.weights import decode_weights
-    from uav_wet_ros import interface as itf
+    from uav_wet.act.weights import decode_weights
+    from uav_wet_ros.wire import topics as itf
 
     node, ex = probe
     params = load_params(TEST)
@@ -132,7 +134,8 @@ def test_forged_and_non_finite_episodes_never_reach_the_file(procs, probe, tmp_p
     (each counted as invalid), and every true one."""
     from std_msgs.msg import Float64MultiArray
 
-    from uav_wet_ros import interface as itf
+    from uav_wet_ros.wire import arrays
+    from uav_wet_ros.wire import topics as itf
 
     node, ex = probe
     params = load_params(TEST)
@@ -151,18 +154,18 @@ def test_forged_and_non_finite_episodes_never_reach_the_file(procs, probe, tmp_p
         """One episode of hovering UAVs (radiating), true to the model, then ``spoil``t."""
         env = VecEnv(params, 1, seed=seed, dtype=np.float64, auto_reset=False)
         obs = env.reset()[0]
-        dev_pub.publish(itf.tagged_array((run, 0, 0), env.device_xy[0], ('device', 'xy')))
+        dev_pub.publish(arrays.tagged_array((run, 0, 0), env.device_xy[0], ('device', 'xy')))
         action = np.tile([0.0, 0.0, 1.0], (s.n_uavs, 1))
         for t in range(s.n_slots):
             nxt, rew = env.step(action[None])[:2]
             o, r = spoil(t, obs.copy(), rew[0].copy())
-            pubs[itf.GLOBAL_OBSERVATION].publish(itf.tagged_array((run, 0, t), o, ('uav', 's')))
-            pubs[itf.GLOBAL_ACTION].publish(itf.tagged_array(
+            pubs[itf.GLOBAL_OBSERVATION].publish(arrays.tagged_array((run, 0, t), o, ('uav', 's')))
+            pubs[itf.GLOBAL_ACTION].publish(arrays.tagged_array(
                 (run, 0, t), np.column_stack([action, np.zeros(s.n_uavs)]), ('uav', 'a')))
-            pubs[itf.GLOBAL_REWARD].publish(itf.tagged_array((run, 0, t), r, ('uav',)))
+            pubs[itf.GLOBAL_REWARD].publish(arrays.tagged_array((run, 0, t), r, ('uav',)))
             obs = nxt[0]
             ex.spin_once(timeout_sec=0.0)
-        pubs[itf.GLOBAL_OBSERVATION].publish(itf.tagged_array((run, 0, s.n_slots), obs,
+        pubs[itf.GLOBAL_OBSERVATION].publish(arrays.tagged_array((run, 0, s.n_slots), obs,
                                                               ('uav', 's')))
         _spin_for(ex, 1.0)
 
@@ -206,7 +209,7 @@ class Forger:
         from rclpy.executors import SingleThreadedExecutor
         from std_msgs.msg import Float64MultiArray
 
-        from uav_wet_ros import interface as itf
+        from uav_wet_ros.wire import topics as itf
         self.params, self.sent, self.itf, self.stop = params, [], itf, threading.Event()
         self.ctx = rclpy.Context()
         rclpy.init(context=self.ctx, domain_id=domain_id)
@@ -226,17 +229,17 @@ class Forger:
             self.ex.spin_once(timeout_sec=0.02)
 
     def _on(self, msg) -> None:
-        itf, s = self.itf, self.params.scenario
-        (run, ep, t), obs = itf.untag(msg, self.params.obs_dim)
+        s = self.params.scenario
+        (run, ep, t), obs = arrays.untag(msg, self.params.obs_dim)
         if t < 2:
             return
         for slot in (t, t + 1):
-            self.cmd1.publish(itf.tagged_array((run, ep, slot), np.array([s.max_speed, 0.5, 1.0]),
-                                               ('action',)))
-        self.obs0.publish(itf.tagged_array((run, ep, t + 1), obs + 100.0, ('state',)))
-        self.dev0.publish(itf.tagged_array((run, ep + 10**6, 0), np.zeros(2 * s.n_devices),
-                                           ('device', 'xy')))
-        self.obs0.publish(itf.tagged_array((run, ep + 10**6, 0), obs, ('state',)))
+            self.cmd1.publish(arrays.tagged_array(
+                (run, ep, slot), np.array([s.max_speed, 0.5, 1.0]), ('action',)))
+        self.obs0.publish(arrays.tagged_array((run, ep, t + 1), obs + 100.0, ('state',)))
+        self.dev0.publish(arrays.tagged_array((run, ep + 10**6, 0), np.zeros(2 * s.n_devices),
+                                              ('device', 'xy')))
+        self.obs0.publish(arrays.tagged_array((run, ep + 10**6, 0), obs, ('state',)))
         self.sent.append(t)
 
     def close(self) -> None:
@@ -310,7 +313,7 @@ def test_forged_commands_and_observations_steer_nothing(domain, procs, probe,  #
     foreign = attacked['world']['faults']['foreign']
     assert foreign[0] == 0 and foreign[1] >= len(forger.sent), foreign
     seen = attacked['uav0']['foreign']
-    from uav_wet_ros.origin import NATIVE
+    from uav_wet_ros.wire.subscriptions import NATIVE
     # rclpy 7 (Jazzy, rcl's take under its events executor): the agent's 16-deep keep-last
     # history drops some of the forger's samples (2 per slot) before they are taken and counted
     # (34-64 of 196 counted, measured); the world's own all came through (nothing missing above)
@@ -320,8 +323,7 @@ def test_forged_commands_and_observations_steer_nothing(domain, procs, probe,  #
 
 
 def itf_tagged(tag, action):
-    from uav_wet_ros import interface as itf
-    return itf.tagged_array(tag, np.asarray(action, dtype=float), ('action',))
+    return arrays.tagged_array(tag, np.asarray(action, dtype=float), ('action',))
 
 
 @by_origin
@@ -332,7 +334,8 @@ def test_true_looking_records_and_weights_from_a_second_publisher(procs, probe, 
     and of a new run, is not taken; the first publisher's next ones are."""
     from std_msgs.msg import Float64MultiArray, Int64, UInt8MultiArray
 
-    from uav_wet_ros import interface as itf
+    from uav_wet_ros.wire import arrays
+    from uav_wet_ros.wire import topics as itf
 
     node, ex = probe
     params = load_params(TEST)
@@ -358,17 +361,17 @@ def test_true_looking_records_and_weights_from_a_second_publisher(procs, probe, 
     def episode(pubs, run: int, seed: int) -> None:
         env = VecEnv(params, 1, seed=seed, dtype=np.float64, auto_reset=False)
         obs = env.reset()[0]
-        pubs[itf.DEVICE_POSITIONS].publish(itf.tagged_array((run, 0, 0), env.device_xy[0],
+        pubs[itf.DEVICE_POSITIONS].publish(arrays.tagged_array((run, 0, 0), env.device_xy[0],
                                                             ('device', 'xy')))
         action = np.tile([0.0, 0.0, 1.0], (s.n_uavs, 1))
         for t in range(s.n_slots):
             nxt, rew = env.step(action[None])[:2]
             for name, value in ((itf.GLOBAL_OBSERVATION, obs), (itf.GLOBAL_ACTION, np.column_stack(
                     [action, np.zeros(s.n_uavs)])), (itf.GLOBAL_REWARD, rew[0])):
-                pubs[name].publish(itf.tagged_array((run, 0, t), value, ('x',)))
+                pubs[name].publish(arrays.tagged_array((run, 0, t), value, ('x',)))
             obs = nxt[0]
             ex.spin_once(timeout_sec=0.0)
-        pubs[itf.GLOBAL_OBSERVATION].publish(itf.tagged_array((run, 0, s.n_slots), obs, ('x',)))
+        pubs[itf.GLOBAL_OBSERVATION].publish(arrays.tagged_array((run, 0, s.n_slots), obs, ('x',)))
         _spin_for(ex, 1.0)
 
     episode(real, 21, 1)  # the first publisher heard from: taken
@@ -378,7 +381,7 @@ def test_true_looking_records_and_weights_from_a_second_publisher(procs, probe, 
                >= s.n_slots, 30, 'the first episode recorded')
 
     # From the first publisher, but larger than a reward record can be: refused undecoded.
-    real[itf.GLOBAL_REWARD].publish(itf.tagged_array((21, 1, 0), np.zeros(100_000), ('x',)))
+    real[itf.GLOBAL_REWARD].publish(arrays.tagged_array((21, 1, 0), np.zeros(100_000), ('x',)))
     forger = {n: node.create_publisher(Float64MultiArray, n, qos) for n in names}
     forged_weights = node.create_publisher(UInt8MultiArray, itf.TRAINING_ACTOR,
                                            itf.qos_latched())
@@ -456,8 +459,8 @@ def test_up_binds_loopback_only_and_is_found_from_localhost(domain, probe, tmp_p
 
     from std_msgs.msg import Float64MultiArray
 
-    from uav_wet_ros import interface as itf
-    from uav_wet_ros.supervisor import ros_env
+    from uav_wet_ros.system.supervisor import ros_env
+    from uav_wet_ros.wire import topics as itf
 
     node, ex = probe
     hoe = []
@@ -488,7 +491,7 @@ def test_a_bench_stopped_by_sigterm_stops_the_nodes_it_started(domain, tmp_path)
     import subprocess
     import sys
 
-    from uav_wet_ros.supervisor import ros_env
+    from uav_wet_ros.system.supervisor import ros_env
 
     bench = subprocess.Popen([sys.executable, '-m', 'uav_wet.cli', 'bench', 'soak', '--minutes',
                               '2', '--params', TEST], env=ros_env(domain),
@@ -524,10 +527,10 @@ def test_sros2_policy_allows_what_each_node_does(domain, probe, tmp_path):  # no
 
     from std_msgs.msg import Float64MultiArray
 
-    from uav_wet_ros import interface as itf
-    from uav_wet_ros.sros2 import policy_xml
-    from uav_wet_ros.supervisor import command, ros_env, System
-    from uav_wet_ros.up import Config, nodes
+    from uav_wet_ros.system.sros2 import policy_xml
+    from uav_wet_ros.system.supervisor import command, ros_env, System
+    from uav_wet_ros.system.up import Config, nodes
+    from uav_wet_ros.wire import topics as itf
 
     node, ex = probe
     cfg = Config(params_file=TEST, policy='random', experience=str(tmp_path / 'x.uwx'),

@@ -20,7 +20,7 @@ import time
 import numpy as np
 import pytest
 
-from uav_wet.evaluate import episode_record, evaluate, resolve_policy
+from uav_wet.act.evaluate import episode_record, evaluate, resolve_policy
 from uav_wet.params import load_params
 
 pytestmark = [pytest.mark.ros, pytest.mark.ros_cli, pytest.mark.skipif(

@@ -15,9 +15,9 @@ import time
 import numpy as np
 import pytest
 
-from uav_wet.experience import read_experience
-from uav_wet_ros.supervisor import ros_env, stop_process, System
-from uav_wet_ros.up import commands, Config
+from uav_wet.records.experience import read_experience
+from uav_wet_ros.system.supervisor import ros_env, stop_process, System
+from uav_wet_ros.system.up import commands, Config
 
 pytestmark = pytest.mark.ros
 
@@ -85,7 +85,7 @@ def test_controller_down_10_s_loses_no_slot(domain, tmp_path):
     slot the world produced (its complete episodes) is in the experience file exactly once (the
     world keeps the latest itf.OUTAGE_SLOTS global/* slots, latched; the restarted controller
     takes the backlog and drops what it already had)."""
-    from uav_wet_ros import interface as itf
+    from uav_wet_ros.wire import topics as itf
 
     out, stats = tmp_path / 'run', tmp_path / 'stats'
     cfg = Config(params_file=TEST, policy='', experience='', train=True, sims=1, out=str(out),
@@ -209,17 +209,12 @@ def test_controller_killed_and_restarted_resumes(domain, tmp_path):
 
 def test_world_with_another_reward_is_refused(domain, tmp_path):
     out, stats = tmp_path / 'run', tmp_path / 'stats'
-    cfg = Config(params_file=TEST, policy='', experience='', train=True, sims=1, out=str(out),
-                 stats_dir=str(stats), train_params=[*SMALL, 'episodes:=100000'])
-    cmds = commands(cfg)
-    # The world without the training reward (train_xi2 1e-6) that up --train passes it.
-    world, keep = cmds['world0'], []
-    for i, a in enumerate(world):
-        if a.startswith('reward.') or (a == '-p' and world[i + 1].startswith('reward.')):
-            continue
-        keep.append(a)
-    assert len(keep) < len(world)
-    cmds['world0'] = keep
+    cmds = commands(Config(params_file=TEST, policy='', experience='', train=True, sims=1,
+                           out=str(out), stats_dir=str(stats),
+                           train_params=[*SMALL, 'episodes:=100000'],
+                           extra_world=['reward.xi2:=1.0e-06']))
+    # A world that runs another reward than the controller's scenario: its experience refused.
+    assert 'reward.xi2:=1.0e-06' in cmds['world0']
     system = System(cmds, ros_env(domain), tmp_path / 'logs')
     try:
         st = wait_for(lambda: (lambda s: s if s.get('refused', {}).get('/sim0', 0) > 50

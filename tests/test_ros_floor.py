@@ -1,4 +1,4 @@
-"""``uav-wet bench floor``: the bare-rclpy floor of a lockstep slot (uav_wet_ros.floor_bench),
+"""``uav-wet bench floor``: the bare-rclpy floor of a lockstep slot (uav_wet_ros.bench.floor),
 run briefly with real processes on loopback; the figures must be measured ones and the bounds
 follow from them."""
 from __future__ import annotations
@@ -8,7 +8,7 @@ import os
 
 import pytest
 
-from uav_wet_ros import floor_bench
+from uav_wet_ros.bench import floor as floor_bench
 
 pytestmark = pytest.mark.ros
 

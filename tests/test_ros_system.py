@@ -19,12 +19,13 @@ import time
 import numpy as np
 import pytest
 
-from uav_wet.evaluate import episode_record, evaluate, resolve_policy
+from uav_wet.act.evaluate import episode_record, evaluate, resolve_policy
 from uav_wet.params import load_params
-from uav_wet.replay import replay
 from uav_wet.sim.model import initial_condition
-from uav_wet_ros.supervisor import executable, ros_env, stop_process, System
-from uav_wet_ros.up import commands, Config
+from uav_wet.sim.replay import replay
+from uav_wet_ros.system.supervisor import executable, ros_env, stop_process, System
+from uav_wet_ros.system.up import commands, Config
+from uav_wet_ros.wire import arrays
 
 pytestmark = pytest.mark.ros
 
@@ -64,7 +65,8 @@ class Procs:
         return Path(proc.log_path).read_text()
 
     def stop(self, proc: subprocess.Popen, timeout: float = 15.0) -> int | None:
-        """SIGINT and wait (``uav_wet_ros.supervisor.System.stop`` says why one at a time)."""
+        """SIGINT and wait (``uav_wet_ros.system.supervisor.System.stop`` says why one at a
+        time)."""
         code = stop_process(proc, Path(proc.args[0]).name, timeout)
         time.sleep(0.3)
         return code
@@ -109,9 +111,9 @@ def make_choice_actor(params, folder: Path, seed: int = 0, decode: str = 'indepe
     """An untrained device-choice actor (random weights choose varied devices)."""
     import torch
 
-    from uav_wet.marl.choice import ChoiceConfig
+    from uav_wet.act.choice_actor import ChoiceConfig
+    from uav_wet.act.policy_files import write_policy_files
     from uav_wet.marl.choice_nets import ChoiceNet
-    from uav_wet.marl.policy import write_policy_files
     torch.manual_seed(seed)
     net = ChoiceNet(32, 2)
     with torch.no_grad():
@@ -134,8 +136,8 @@ def make_actor(params, folder: Path, seed: int = 0) -> str:
     """An untrained actor of the shipped size (equivalence does not need a good one)."""
     import torch
 
+    from uav_wet.marl.export import save_policy
     from uav_wet.marl.networks import Actor, hidden_sizes, ObsConfig
-    from uav_wet.marl.policy import save_policy
     torch.manual_seed(seed)
     obs = ObsConfig.from_params(params)
     actor = Actor(params.scenario.n_uavs, obs.dim, hidden_sizes(256, 4), params.scenario.max_speed)
@@ -260,9 +262,9 @@ SHIPPED = REPO / 'policies' / 'paper_test'
 @pytest.mark.parametrize('policy', ['random', 'actor', 'shipped', 'choice', 'choice_matching',
                                     'planner'])
 def test_lockstep_equals_evaluate(policy, domain, tmp_path):
-    """Same seed and policy: the recorded OUT.npz equals ``uav_wet.evaluate`` (one episode) bit
+    """Same seed and policy: the recorded OUT.npz equals ``uav_wet.act.evaluate`` (one episode) bit
     for bit; its inputs file replays to it; the controller's records are the same slots."""
-    from uav_wet.experience import read_experience
+    from uav_wet.records.experience import read_experience
     params = load_params(TEST)
     seed = 11
     if policy == 'shipped' and not SHIPPED.exists():
@@ -343,7 +345,7 @@ class Puppet:
     def __init__(self, node, k: int, respond):
         from std_msgs.msg import Float64MultiArray
 
-        from uav_wet_ros import interface as itf
+        from uav_wet_ros.wire import topics as itf
         self.respond = respond
         self.slots: list[int] = []
         self.tags: list[tuple[int, int, int]] = []
@@ -355,8 +357,7 @@ class Puppet:
         self.dim = load_params(TEST).obs_dim
 
     def _on(self, msg) -> None:
-        from uav_wet_ros import interface as itf
-        tag, obs = itf.untag(msg, self.dim)
+        tag, obs = arrays.untag(msg, self.dim)
         if self.tags and tag[0] == self.tags[-1][0] and tag[1:] <= self.tags[-1][1:]:
             return  # answered (a new run, another world, starts again at slot 0)
         self.tags.append(tag)
@@ -366,8 +367,7 @@ class Puppet:
 
 
 def hover(tag, obs):
-    from uav_wet_ros import interface as itf
-    return [itf.tagged_array(tag, np.array([0.0, 0.0, 1.0]), ('action',))]
+    return [arrays.tagged_array(tag, np.array([0.0, 0.0, 1.0]), ('action',))]
 
 
 def test_agent_killed_mid_episode_rejoins(procs, probe, tmp_path):
@@ -419,13 +419,12 @@ def test_bad_commands_counted_world_survives(procs, probe, tmp_path):
     the episode completes, and the applied actions replay to the recorded trajectory."""
     from std_msgs.msg import Float64MultiArray
 
-    from uav_wet_ros import interface as itf
     node, ex = probe
     t_end = 20
 
     def rogue(tag, obs):
         t = tag[2]
-        a = lambda *v: itf.tagged_array(tag, np.array(v, dtype=float), ('action',))  # noqa: E731
+        a = lambda *v: arrays.tagged_array(tag, np.array(v, dtype=float), ('action',))  # noqa: E731
         kind = t % 5
         if kind == 0:
             return [a(math.nan, 0.0, 1.0)]
@@ -438,7 +437,7 @@ def test_bad_commands_counted_world_survives(procs, probe, tmp_path):
         if kind == 3:
             return [a(3.0, 1.0, -0.5), a(4.0, 1.0, -0.5)]
         late = (tag[0], tag[1], t - 1)
-        return [itf.tagged_array(late, np.array([1.0, 0.0, 0.0]), ('action',)),
+        return [arrays.tagged_array(late, np.array([1.0, 0.0, 0.0]), ('action',)),
                 a(2.0, -1.0, 0.5)]
     Puppet(node, 1, rogue)
     world = procs.start('world_sim', '--params-file', TEST, '-p', f'scenario.n_slots:={t_end}',

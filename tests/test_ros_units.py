@@ -11,9 +11,10 @@ import numpy as np
 import pytest
 
 from uav_wet.errors import UserError
-from uav_wet.experience import ExperienceWriter, make_header, read_experience
 from uav_wet.params import load_params, Params
-from uav_wet_ros.up import commands, Config
+from uav_wet.records.experience import ExperienceWriter, make_header, read_experience
+from uav_wet_ros.system.up import commands, Config
+from uav_wet_ros.wire import arrays
 
 REPO = Path(__file__).resolve().parents[1]
 TEST_PARAMS = str(REPO / 'params' / 'paper_test.yaml')
@@ -61,7 +62,7 @@ def test_experience_rotates_with_retention_and_reads_as_one(tmp_path):
     begins; only the newest ``keep_segments`` stay, so the storage is bounded; readers read the
     segments and PATH as one sequence, with the global index of its first record; a reopened
     writer continues the numbering and still refuses a recent slot of a segment."""
-    from uav_wet.experience import segments
+    from uav_wet.records.experience import segments
 
     probe = ExperienceWriter(tmp_path / 'probe.uwx', P)
     empty, width = probe.size, probe.width
@@ -110,7 +111,7 @@ def test_experience_refuses_another_scenario(tmp_path):
 def test_experience_writer_memory_is_bounded(tmp_path, monkeypatch):
     """#12: the writer remembers only the latest KEYS_KEPT slots (flat memory over a long run;
     a recent duplicate is still refused), also when it reopens a longer file."""
-    from uav_wet import experience
+    from uav_wet.records import experience
 
     monkeypatch.setattr(experience, 'KEYS_KEPT', 4)
     path = tmp_path / 'x.uwx'
@@ -132,7 +133,7 @@ def test_recent_keys_equal_a_set_of_the_latest_keys():
     and allocates nothing after construction."""
     from collections import deque
 
-    from uav_wet.experience import RecentKeys
+    from uav_wet.records.experience import RecentKeys
 
     rng = np.random.default_rng(0)
     for capacity in (1, 3, 8, 50):
@@ -158,7 +159,7 @@ def test_malformed_experience_headers_are_one_line_errors(tmp_path, case):
     import json
     import struct
 
-    from uav_wet.experience import MAGIC
+    from uav_wet.records.experience import MAGIC
 
     path = tmp_path / 'x.uwx'
     header = make_header(P)
@@ -177,7 +178,7 @@ def test_malformed_experience_headers_are_one_line_errors(tmp_path, case):
 
 
 def test_enforce_bounds():
-    from uav_wet_ros.inbox import enforce_bounds
+    from uav_wet_ros.world.commands import enforce_bounds
     inside = np.array([12.5, -math.pi, 0.0])
     clean, changed = enforce_bounds(inside, 20.0)
     assert not changed and clean.tobytes() == inside.tobytes()  # bit for bit
@@ -194,21 +195,21 @@ def test_enforce_bounds():
 
 
 def test_tagged_array_layout():
-    from uav_wet_ros import interface as itf
+    from uav_wet_ros.wire import arrays
     values = np.arange(12.0).reshape(4, 3)
-    msg = itf.tagged_array((5, 2, 9), values, ('uav', 'action'))
+    msg = arrays.tagged_array((5, 2, 9), values, ('uav', 'action'))
     assert msg.layout.data_offset == 3
     assert [(d.label, d.size, d.stride) for d in msg.layout.dim] == [('uav', 4, 12),
                                                                       ('action', 3, 3)]
-    tag, data = itf.untag(msg, 12)
+    tag, data = arrays.untag(msg, 12)
     assert tag == (5, 2, 9) and np.array_equal(data.reshape(4, 3), values)
-    assert itf.untag(msg, 11) is None  # wrong length
+    assert arrays.untag(msg, 11) is None  # wrong length
     msg.data[1] = 0.5
-    assert itf.untag(msg, 12) is None  # a tag that is not an integer
-    assert list(itf.plain_array(np.array([1.0, 2.0]), 'device').data) == [1.0, 2.0]
+    assert arrays.untag(msg, 12) is None  # a tag that is not an integer
+    assert list(arrays.plain_array(np.array([1.0, 2.0]), 'device').data) == [1.0, 2.0]
     for bad in (math.nan, math.inf):
         msg.data[1] = bad
-        assert itf.untag(msg, 12) is None
+        assert arrays.untag(msg, 12) is None
 
 
 @pytest.mark.parametrize('shape,labels,tag', [
@@ -220,7 +221,7 @@ def test_packed_arrays_are_what_rclpy_serializes_and_read_back_the_same(shape, l
     from rclpy.serialization import deserialize_message, serialize_message
     from std_msgs.msg import Float64MultiArray
 
-    from uav_wet_ros import arrays
+    from uav_wet_ros.wire import arrays
     rng = np.random.default_rng(len(labels[-1]))
     values = rng.normal(size=shape) * 1e3
     msg = (arrays.tagged_array(tag, values, labels) if tag is not None
@@ -252,8 +253,8 @@ def test_packed_arrays_are_what_rclpy_serializes_and_read_back_the_same(shape, l
 def test_unpacker_takes_only_known_prefixes_and_forgets_the_oldest():
     from std_msgs.msg import Float64MultiArray
 
-    from uav_wet_ros import arrays
-    from uav_wet_ros.origin import decode_bounded
+    from uav_wet_ros.wire import arrays
+    from uav_wet_ros.wire.decode import decode_bounded
     unpack = arrays.Unpacker(keep=2)
     v = np.arange(6.0)
     layouts = [arrays.packed(v, (lab,), (1, 2, 3)) for lab in ('a', 'b', 'c')]
@@ -354,8 +355,8 @@ def test_fastdds_profiles_announce_often_and_are_the_nodes_defaults(monkeypatch)
     one, with range SYSTEM_DEFAULT so that the rmw keeps its transports (#12, part 6)."""
     import xml.etree.ElementTree as ET
 
-    from uav_wet_ros import dds as itf
-    from uav_wet_ros import interface
+    from uav_wet_ros.node import run_node
+    from uav_wet_ros.wire import dds as itf
     ns = {'d': 'http://www.eprosima.com'}
     for path in (itf.FASTDDS_PROFILES, itf.FASTDDS_LOOPBACK):
         part = ET.parse(path).getroot().find('d:profiles/d:participant', ns)
@@ -398,16 +399,16 @@ def test_fastdds_profiles_announce_often_and_are_the_nodes_defaults(monkeypatch)
             monkeypatch.delenv(var)
         if given is not None:
             monkeypatch.setenv(F, given)
-        assert interface.run_node('test', lambda: None, ['x']) == 2  # the RuntimeError
+        assert run_node('test', lambda: None, ['x']) == 2  # the RuntimeError
         assert os.environ[F] == want
 
 
 def _broadcast(params, version: int, run: int = 1, explore: str = 'actor', seed: int = 0):
     import torch
 
+    from uav_wet.act.weights import encode_weights
+    from uav_wet.marl.export import actor_arrays, policy_config
     from uav_wet.marl.networks import Actor, ObsConfig
-    from uav_wet.marl.policy import actor_arrays, policy_config
-    from uav_wet.marl.weights import encode_weights
 
     torch.manual_seed(seed)
     obs = ObsConfig.from_params(params)
@@ -448,7 +449,7 @@ def _forged(params, version: int = 1, run: int = 1, config=None, arrays=None):
     """A broadcast with the given config and/or arrays in place of the real ones."""
     from safetensors.numpy import load
 
-    from uav_wet.marl.weights import decode_weights, encode_weights
+    from uav_wet.act.weights import decode_weights, encode_weights
 
     real = decode_weights(_broadcast(params, version, run))
     return encode_weights(real.config if config is None else config,
@@ -465,7 +466,7 @@ def test_agent_refuses_forged_broadcasts_and_never_raises():
     from safetensors.numpy import load
     from std_msgs.msg import UInt8MultiArray
 
-    from uav_wet.marl.weights import decode_weights, MAX_BYTES
+    from uav_wet.act.weights import decode_weights, MAX_BYTES
     from uav_wet_ros.uav_agent import ActorDecider, UavAgent
 
     params = load_params(REPO / 'params' / 'paper_test.yaml')
@@ -506,8 +507,8 @@ def test_agent_refuses_forged_broadcasts_and_never_raises():
 
 
 def test_up_train_commands(tmp_path):
-    from uav_wet_ros.graph import ros_literal
-    from uav_wet_ros.up import parse_train_params
+    from uav_wet_ros.system.graph import ros_literal
+    from uav_wet_ros.system.up import parse_train_params
 
     cmds = commands(Config(params_file=str(REPO / 'params' / 'paper_test.yaml'), policy='',
                            train=True, sims=2, out=str(tmp_path / 'r'),
@@ -516,8 +517,8 @@ def test_up_train_commands(tmp_path):
                             'world0', 'world1']
     assert '__ns:=/sim1/uav0' in cmds['sim1_uav0'] and 'mode:="train"' in cmds['sim1_uav0']
     w1 = cmds['world1']
-    # The world runs the training reward: xi2 re-weighted, HoE off for the -hoe methods.
-    assert 'reward.xi2:=1.0e-06' in w1 and 'reward.use_hoe:=false' in w1
+    # The worlds run the scenario file's reward; the controller learns from its training one.
+    assert not any(a.startswith('reward.') for a in w1)
     assert '__ns:=/sim1' in w1
     ctrl = ' '.join(cmds['controller'])
     assert "sims:=['/sim0', '/sim1']" in ctrl.replace('"', "'")
@@ -532,10 +533,14 @@ def test_up_train_commands(tmp_path):
     ctrl = ' '.join(recipe['controller'])
     assert 'train.actor:="choice"' in ctrl and 'train.choice_hidden:=16' in ctrl
     assert 'train.width:=24' in ctrl and 'train.recipe:="smoke"' in ctrl
-    with pytest.raises(UserError, match='NAME:=VALUE'):
+    with pytest.raises(UserError, match="unknown setting 'widht' .did you mean width"):
         parse_train_params(['widht:=3'])
-    with pytest.raises(UserError, match='not a valid int'):
+    with pytest.raises(UserError, match='NAME:=VALUE'):
+        parse_train_params(['width=3'])
+    with pytest.raises(UserError, match='width must be int'):
         parse_train_params(['width:=wide'])
+    with pytest.raises(UserError, match='set by the controller'):
+        parse_train_params(['out:=elsewhere'])
     with pytest.raises(UserError, match='at least 1'):
         commands(Config(params_file=str(REPO / 'params' / 'paper_test.yaml'), policy='',
                         train=True, sims=0))
@@ -543,7 +548,8 @@ def test_up_train_commands(tmp_path):
 
 def test_launch_files_compile_and_build_their_nodes_from_the_graph():
     """Without the launch tools (not on PyPI; test_ros_cli compares the evaluated launch files
-    with uav-wet up): each launch file compiles and takes its nodes from uav_wet_ros.graph."""
+    with uav-wet up): each launch file compiles and takes its nodes from
+    uav_wet_ros.system.graph."""
     launch = REPO / 'ros2_ws' / 'src' / 'uav_wet_bringup' / 'launch'
     for name, fn in (('system.launch.py', 'system_nodes'), ('train.launch.py', 'training_nodes')):
         text = (launch / name).read_text()
@@ -552,7 +558,7 @@ def test_launch_files_compile_and_build_their_nodes_from_the_graph():
 
 
 def test_graph_describes_the_system_and_training_nodes(tmp_path):
-    from uav_wet_ros import graph
+    from uav_wet_ros.system import graph
     specs = graph.system_nodes(TEST_PARAMS, 'hover', seed=4, experience_path='x.uwx')
     assert [(s.key, s.executable, s.namespace) for s in specs] == [
         ('world', 'world_sim', ''), ('uav0', 'uav_agent', 'uav0'), ('uav1', 'uav_agent', 'uav1'),
@@ -581,7 +587,7 @@ def test_graph_describes_the_system_and_training_nodes(tmp_path):
 
 
 def test_throttle_logs_first_then_once_per_period_with_the_count():
-    from uav_wet_ros.interface import Throttle
+    from uav_wet_ros.node import Throttle
     th = Throttle(5.0)
     assert th.allow('a', 0.0) == 0  # the first: logged, nothing held back
     assert th.allow('a', 1.0) is None and th.allow('a', 4.9) is None
@@ -592,7 +598,7 @@ def test_throttle_logs_first_then_once_per_period_with_the_count():
 
 
 def test_deliveries_count_a_sample_once_across_readers():
-    from uav_wet_ros.interface import Deliveries
+    from uav_wet_ros.node import Deliveries
     d = Deliveries(keep=2)
 
     def info(gid: bytes | None, stamp: int, seq):  # rclpy 9 gives the gid, rclpy 7 does not
@@ -658,15 +664,14 @@ def test_command_inbox_checks_counts_and_throttles_without_dds():
     sample through two readers taken once, warnings throttled per (fault, UAV)."""
     from std_msgs.msg import Float64MultiArray
 
-    from uav_wet_ros import interface as itf
-    from uav_wet_ros.inbox import CommandInbox
+    from uav_wet_ros.world.commands import CommandInbox
     now = [0.0]
     warned = []
     box = CommandInbox(2, 20.0, run=7, warn=warned.append, log_every_s=5.0,
                        clock=lambda: now[0])
 
     def cmd(ep, slot, *a, run=7):
-        return itf.tagged_array((run, ep, slot), np.array(a, dtype=float), ('action',))
+        return arrays.tagged_array((run, ep, slot), np.array(a, dtype=float), ('action',))
     box.open_slot(0, 3)
     assert box.waiting() == [0, 1]
     info = {'source_timestamp': 1, 'publication_sequence_number': 1}
@@ -709,7 +714,7 @@ def test_executor_choice(monkeypatch):
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
 
-    from uav_wet_ros.interface import _executor
+    from uav_wet_ros.node import _executor
     from uav_wet_ros.uav_agent import UavAgent
     from uav_wet_ros.world_sim import WorldSim
 
@@ -736,7 +741,7 @@ def test_origin_pins_the_first_publisher_heard_until_it_leaves():
     next sender is pinned. No gid (rclpy 7): every sample is taken."""
     from types import SimpleNamespace
 
-    from uav_wet_ros.origin import LOOK_PERIOD, Origin, publisher_gid
+    from uav_wet_ros.wire.trust import LOOK_PERIOD, Origin, publisher_gid
 
     graph = [b'agent']
     looks = []
@@ -773,17 +778,16 @@ def test_inbox_bounds_serialized_commands_before_decoding():
     that do not deserialize, are malformed (counted), never raised; true ones are taken."""
     from rclpy.serialization import serialize_message
 
-    from uav_wet_ros import interface as itf
-    from uav_wet_ros.inbox import CommandInbox, MAX_COMMAND_BYTES
+    from uav_wet_ros.world.commands import CommandInbox, MAX_COMMAND_BYTES
 
     box = CommandInbox(1, 20.0, run=7, warn=lambda text: None)
     box.open_slot(0, 0)
-    big = itf.tagged_array((7, 0, 0), np.zeros(10_000), ('action',))
+    big = arrays.tagged_array((7, 0, 0), np.zeros(10_000), ('action',))
     assert len(serialize_message(big)) > MAX_COMMAND_BYTES
     assert not box.receive(0, serialize_message(big))
     assert not box.receive(0, b'\x00\x01\x02')
     assert box.faults['malformed'] == [2]
-    good = itf.tagged_array((7, 0, 0), np.array([3.0, 0.5, 1.0]), ('action',))
+    good = arrays.tagged_array((7, 0, 0), np.array([3.0, 0.5, 1.0]), ('action',))
     assert len(serialize_message(good)) <= MAX_COMMAND_BYTES
     assert box.receive(0, serialize_message(good))
     assert box.close_slot(0.01)[0].tolist() == [[3.0, 0.5, 1.0]]
@@ -792,8 +796,7 @@ def test_inbox_bounds_serialized_commands_before_decoding():
 def test_inbox_counts_commands_from_another_publisher_as_foreign():
     from std_msgs.msg import Float64MultiArray  # noqa: F401 (the inbox takes its messages)
 
-    from uav_wet_ros import interface as itf
-    from uav_wet_ros.inbox import CommandInbox
+    from uav_wet_ros.world.commands import CommandInbox
 
     class Only:
         def __init__(self, gid):
@@ -807,7 +810,7 @@ def test_inbox_counts_commands_from_another_publisher_as_foreign():
     box.open_slot(0, 0)
 
     def cmd(v):
-        return itf.tagged_array((7, 0, 0), np.array([v, 0.0, 1.0]), ('action',))
+        return arrays.tagged_array((7, 0, 0), np.array([v, 0.0, 1.0]), ('action',))
 
     def info(gid, seq):
         return {'publisher_gid': {'data': gid}, 'source_timestamp': seq,
@@ -826,7 +829,7 @@ def test_up_picks_a_free_domain_unless_given():
     import socket
 
     from uav_wet.errors import UserError
-    from uav_wet_ros.supervisor import domain_in_use, pick_domain
+    from uav_wet_ros.system.supervisor import domain_in_use, pick_domain
 
     assert pick_domain('7') == (7, False) and pick_domain('0') == (0, False)
     for bad in ('x', '233', '-1', '1.5'):

@@ -94,7 +94,8 @@ def test_oversized_and_malformed_maps_are_neither_shown_nor_forwarded(live_syste
     import rclpy
     from std_msgs.msg import Float64MultiArray
 
-    from uav_wet_ros.interface import qos_latched, tagged_array
+    from uav_wet_ros.wire.arrays import tagged_array
+    from uav_wet_ros.wire.topics import qos_latched
     ws_port, _, logs = live_system
     client = Client(ws_port)
     client.wait_for('/iot/positions', timeout=10.0)
@@ -148,7 +149,7 @@ def test_the_page_shows_the_running_world_in_a_browser(live_system, tmp_path):
 
 
 def test_viz_on_a_port_in_use_is_a_one_line_error():
-    from uav_wet_ros.supervisor import executable
+    from uav_wet_ros.system.supervisor import executable
     with socket.socket() as busy:
         busy.bind(('127.0.0.1', 0))
         busy.listen()

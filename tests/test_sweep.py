@@ -15,7 +15,7 @@ import time
 import pytest
 
 from uav_wet.errors import UserError
-from uav_wet.sweep import seed_list, Sweep
+from uav_wet.experiments.sweep import seed_list, Sweep
 
 REPO = Path(__file__).resolve().parents[1]
 TEST = str(REPO / 'params' / 'paper_test.yaml')
@@ -54,7 +54,7 @@ def test_trials_are_the_product_with_variants_and_a_grid():
 
 
 def test_shipped_sweep_files_load():
-    from uav_wet.sweep import load_sweep
+    from uav_wet.experiments.sweep import load_sweep
     sizes = {p.stem: len(Sweep.from_dict(load_sweep(str(p)), p.name).trials())
              for p in (REPO / 'sweeps').glob('*.yaml')}
     assert sizes['fig2'] == 12 and sizes['hard'] == 18 and sizes['smoke'] == 4
@@ -160,13 +160,13 @@ def test_sweep_interrupted_resumes_and_reports(tmp_path):
     assert third.returncode == 0 and '4 finished, 0 to resume, 0 to start' in third.stdout
 
     # a resumed trial's progress.csv equals an uninterrupted uav-wet train run's
-    from uav_wet.marl.config import args_with
+    from uav_wet.marl.settings import args_with
     from uav_wet.marl.train import train
     resumed = next(n for n in names if n not in first_done)
     method, seed = resumed.split('_')[2], int(resumed[-1])
     train(args_with('smoke', params=TEST, method=method, seed=seed, episodes=8,
                     checkpoint_every=1, out=str(tmp_path / 'plain'), progress=False))
-    from uav_wet.sweep_bench import comparable_rows
+    from uav_wet.bench.sweep import comparable_rows
     plain = comparable_rows(tmp_path / 'plain' / 'progress.csv')
     assert len(plain) == 4 and comparable_rows(out / resumed / 'progress.csv') == plain
 

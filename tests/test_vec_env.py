@@ -3,9 +3,9 @@ import numpy as np
 import pytest
 
 from uav_wet.params import Params
-from uav_wet.replay import replay
 from uav_wet.sim import initial_condition, InitialCondition, VecEnv
 from uav_wet.sim.model import Model
+from uav_wet.sim.replay import replay
 
 TRAIN = Params().replace(scenario={'n_uavs': 4, 'n_devices': 6, 'area': [400.0, 400.0]})
 

@@ -17,8 +17,8 @@ from sensor_msgs.msg import BatteryState  # noqa: E402
 from visualization_msgs.msg import MarkerArray  # noqa: E402
 
 from uav_wet.params import load_params  # noqa: E402
-from uav_wet_ros.cdr_template import CdrTemplate  # noqa: E402
-from uav_wet_ros.display import (  # noqa: E402
+from uav_wet_ros.wire.cdr_template import CdrTemplate  # noqa: E402
+from uav_wet_ros.world.display import (  # noqa: E402
     BATTERY_FIELDS,
     battery_message,
     battery_values,
@@ -28,7 +28,7 @@ from uav_wet_ros.display import (  # noqa: E402
     pose_message,
     pose_values,
 )
-from uav_wet_ros.slot_gate import SlotGate  # noqa: E402
+from uav_wet_ros.world.slot_gate import SlotGate  # noqa: E402
 
 pytestmark = pytest.mark.ros
 PARAMS = Path(__file__).resolve().parents[1] / 'params' / 'paper_test.yaml'
@@ -63,7 +63,7 @@ def test_lockstep_gate_waits_for_answerable_uavs_and_times_slots():
 def test_durations_ring_keeps_the_latest_in_fixed_memory():
     """#12: slot and decision times are kept in a ring allocated once (the soak's flat RSS);
     the statistics are those of the latest ``keep`` durations."""
-    from uav_wet_ros.interface import Durations, percentiles_ms
+    from uav_wet_ros.node import Durations, percentiles_ms
 
     d = Durations(5)
     assert len(d) == 0 and percentiles_ms(d)['p50_ms'] is None

@@ -1,5 +1,5 @@
 <?xml version="1.0" encoding="UTF-8"?>
-<!-- SROS2 policy of the uav-wet graph: uav_wet_ros/sros2.py wrote it. -->
+<!-- SROS2 policy of the uav-wet graph: uav_wet_ros/system/sros2.py wrote it. -->
 <policy version="0.2.0">
   <enclaves>
     <enclave path="/uav_wet/world0">

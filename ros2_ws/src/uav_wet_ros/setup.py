@@ -7,8 +7,8 @@ setup(
     name=package_name,
     version='0.1.0',
     packages=find_packages(exclude=['test']),
-    package_data={package_name: ['fastdds_profiles.xml', 'fastdds_loopback.xml', 'web/view.html',
-                                 'web/foxglove_layout.json']},
+    package_data={package_name: ['wire/fastdds_profiles.xml', 'wire/fastdds_loopback.xml',
+                                 'view/web/view.html', 'view/web/foxglove_layout.json']},
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),

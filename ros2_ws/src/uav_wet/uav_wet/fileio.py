@@ -7,6 +7,9 @@ import json
 import os
 from pathlib import Path
 import tempfile
+from typing import Any
+
+from uav_wet.errors import UserError
 
 
 def atomic_write(path: str | Path, write: Callable[[str], None], mode: int | None = None,
@@ -39,3 +42,12 @@ def write_json(path: str | Path, data: object, indent: int | None = 1) -> Path:
             json.dump(data, f, indent=indent)
             f.write('\n')
     return atomic_write(path, write, 0o644)
+
+
+def save_json(path: str | Path, data: Any) -> None:
+    """:func:`write_json`, a failure to write as a one-line :class:`UserError` (for commands
+    that write what a user asked for)."""
+    try:
+        write_json(path, data)
+    except OSError as exc:
+        raise UserError(f'cannot write {str(path)!r}: {exc.strerror}') from None

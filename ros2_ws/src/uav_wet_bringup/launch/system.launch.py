@@ -4,7 +4,7 @@ central_controller, all reading the same parameter file.
     ros2 launch uav_wet_bringup system.launch.py params_file:=params/paper_test.yaml \\
         policy:=policies/paper_test
 
-The nodes and their parameters come from ``uav_wet_ros.graph.system_nodes``, the description
+The nodes and their parameters come from ``uav_wet_ros.system.graph.system_nodes``, the description
 that ``uav-wet up`` starts too (where the ROS 2 launch tools are not installed: they are not on
 PyPI).
 """
@@ -12,7 +12,7 @@ from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument, OpaqueFunction
 from launch.substitutions import LaunchConfiguration
 
-from uav_wet_ros import graph
+from uav_wet_ros.system import graph
 
 
 def nodes(context):

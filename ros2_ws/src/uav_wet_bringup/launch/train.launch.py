@@ -5,18 +5,17 @@
         out:=runs/distributed
 
 Settings of the run go to the controller as ``train.<name>`` parameters (every flag of
-``uav-wet train``); put them in a YAML file given as ``train_params_file``. Worlds here run the
-parameter file's reward: when the run re-weights the training reward (``train.train_xi0``,
-``train.train_xi2``, a -hoe method), give the worlds the same ``reward.*`` values in
-``world_params_file``; the controller refuses experience from a world whose parameter digest
-differs. ``uav-wet up --train`` starts the same graph (``uav_wet_ros.graph.training_nodes``) and
-derives those overrides itself.
+``uav-wet train``); put them in a YAML file given as ``train_params_file``. The worlds run the
+scenario file as it is, also when the run trains on a re-weighted reward (``train.train_xi0``,
+``train.train_xi2``, a -hoe method): the controller derives that reward from each recorded slot
+itself. ``uav-wet up --train`` starts the same graph
+(``uav_wet_ros.system.graph.training_nodes``).
 """
 from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument, OpaqueFunction
 from launch.substitutions import LaunchConfiguration
 
-from uav_wet_ros import graph
+from uav_wet_ros.system import graph
 
 
 def nodes(context):
@@ -49,7 +48,8 @@ def generate_launch_description():
         DeclareLaunchArgument('train_params_file', default_value='',
                               description="YAML with the controller's train.* parameters"),
         DeclareLaunchArgument('world_params_file', default_value='',
-                              description="YAML with the worlds' reward.* overrides"),
+                              description='YAML with more world_sim parameters, e.g. '
+                                          'slot_timeout'),
         *graph.observer_launch_arguments(),
         OpaqueFunction(function=nodes),
     ])

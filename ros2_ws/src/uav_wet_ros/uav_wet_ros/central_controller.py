@@ -7,23 +7,24 @@ started without a namespace; ``['/sim0', '/sim1']`` for several) it subscribes t
 slot t, with the substituted flags), ``global/reward`` (r[t]) and ``iot/positions`` (the
 episode's device map), joins them by their tag [run, episode, slot], computes the similarity
 matrices Z[t], Z[t+1] (eq. 12, the core's :func:`uav_wet.sim.physics.similarity`) and appends
-one record per slot to ``experience_path`` (format: :mod:`uav_wet.experience`).
+one record per slot to ``experience_path`` (format: :mod:`uav_wet.records.experience`).
 
-``mode: train`` also runs :class:`uav_wet.marl.distributed.StreamTrainer`, the learner
+``mode: train`` also runs :class:`uav_wet.marl.stream.StreamTrainer`, the learner
 of ``uav-wet train`` (same networks, buffer, update, evaluation and files), on a learner thread:
 every record, once written to the experience file, goes to it; it makes the updates owed and
 publishes the actor every ``publish_every`` updates on ``training/actor``
-(std_msgs/UInt8MultiArray, latched: the safetensors bytes of :mod:`uav_wet.marl.weights`, with
+(std_msgs/UInt8MultiArray, latched: the safetensors bytes of :mod:`uav_wet.act.weights`, with
 the version in the metadata) and the version alone on ``training/version`` (std_msgs/Int64,
 latched). Settings of the run are parameters ``train.<name>`` (every field of
-:class:`uav_wet.marl.config.Args`, e.g. ``train.width``); the run folder is ``out``. A restarted
-controller continues from ``out/checkpoint.pt``. The worlds must run the training reward
-(``reward.*`` overrides of ``train_xi0``/``train_xi2``/the -hoe methods): each publishes its
-parameter digest on ``world/params_digest``, and experience from a world with another digest is
-refused (counted, logged). Every joined slot is checked against the model before it is written
-or learnt from (``verify_records``, default true: the world's model is deterministic, so that
-o' and r must be what ``Model.step`` gives from o and the applied a, bit for bit): a forged,
-corrupted or non-finite record is dropped and counted (``invalid`` in the stats); slots are
+:class:`uav_wet.marl.settings.Args`, e.g. ``train.width``); the run folder is ``out``. A restarted
+controller continues from ``out/checkpoint.pt``. The worlds run the scenario file's reward (a
+run that trains on a re-weighted one derives it from each slot: the stream trainer's
+``training_reward``): each world publishes its parameter digest on ``world/params_digest``, and
+experience from a world whose digest is not this node's scenario's is refused (counted,
+logged). Every joined slot is checked against the model before it is written or learnt from
+(``verify_records``, default true: the world's model is deterministic, so that o' and r must be
+what ``Model.step`` gives from o and the applied a, bit for bit): a forged, corrupted or
+non-finite record is dropped and counted (``invalid`` in the stats); slots are
 checked 64 at a time or every 50 ms, ~10-30 us of CPU each. With ``exit_when_done`` the node
 exits 0 once the run's episodes or ``train.max_minutes`` are reached.
 """
@@ -46,20 +47,20 @@ from rclpy.task import Future
 from std_msgs.msg import Int64, MultiArrayDimension, UInt8MultiArray
 
 from uav_wet.errors import UserError
-from uav_wet.experience import ExperienceWriter
 from uav_wet.fileio import write_json
-from uav_wet_ros import interface as itf
+from uav_wet.records.experience import ExperienceWriter
+from uav_wet_ros import node
 from uav_wet_ros import parameters as prm
-from uav_wet_ros.slot_joiner import FLUSH_PERIOD, SlotJoiner
+from uav_wet_ros.controller.slot_joiner import FLUSH_PERIOD, SlotJoiner
+from uav_wet_ros.wire import topics as itf
 
 MODES = ('record', 'train')
 
 
 def train_args(node: Node, out: str) -> Any:
-    """An :class:`uav_wet.marl.config.Args` from parameters ``train.<field>`` (defaults as
-    ``uav-wet train``'s)."""
-    from uav_wet.marl.config import Args, field_help
-    from uav_wet.marl.distributed import SET_BY_CONTROLLER
+    """The training settings from parameters ``train.<field>`` (defaults as ``uav-wet
+    train``'s), read by :func:`uav_wet.marl.settings.settings_from` like every front door."""
+    from uav_wet.marl.settings import Args, field_help, SET_BY_CONTROLLER, settings_from
 
     helps = field_help()
     values: dict[str, Any] = {}
@@ -69,7 +70,8 @@ def train_args(node: Node, out: str) -> Any:
         values[f.name] = prm.declare(node, f'train.{f.name}', f.default,
                                      f'uav-wet train --{f.name.replace("_", "-")}: '
                                      f'{helps.get(f.name, "")}')
-    return Args(**values, out=out, resume=False, progress=False, tensorboard=False)
+    return settings_from(None, {**values, 'out': out, 'resume': False, 'progress': False,
+                                'tensorboard': False}, 'central_controller train.*')
 
 
 class CentralController(Node):
@@ -85,8 +87,9 @@ class CentralController(Node):
                       check=lambda v: None if v in MODES else f'allowed: {", ".join(MODES)}')
         sims = d('sims', [''], "simulator namespaces, e.g. ['/sim0', '/sim1'] ('' = own)")
         out = d('out', 'runs/distributed', 'train: run folder (checkpoint, logs, policies)')
-        path = d('experience_path', '', 'append-only experience file (uav_wet.experience); '
-                 "'' = experience.uwx, in train mode out/experience.uwx")
+        path = d('experience_path', '', 'append-only experience file '
+                 "(uav_wet.records.experience); '' = experience.uwx, in train mode "
+                 'out/experience.uwx')
         segment_mb = d('experience_segment_mb', 256,
                        'rotate the experience file into PATH.000001, ... at this size (MiB); '
                        '0: never', bounds=(0, prm.INT_MAX))
@@ -119,7 +122,7 @@ class CentralController(Node):
         self.stop_event = threading.Event()
         self.learner_error: BaseException | None = None
         if self.mode == 'train':
-            from uav_wet.marl.distributed import StreamTrainer
+            from uav_wet.marl.stream import StreamTrainer
 
             args = train_args(self, out)
             self.pub_weights = self.create_publisher(UInt8MultiArray, itf.TRAINING_ACTOR,
@@ -133,7 +136,7 @@ class CentralController(Node):
                                          lambda m: self.get_logger().info(m),
                                          command='central_controller mode:=train',
                                          params=self.params)
-            self.world_params = self.trainer.lr.env_params
+            self.world_params = self.trainer.lr.params
             self.expected_digest = self.world_params.digest()
             self.queue: queue.SimpleQueue = queue.SimpleQueue()
         # After the trainer took in what the file holds: the writer appends from here on.
@@ -243,7 +246,7 @@ class CentralController(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    return itf.run_node('central_controller', CentralController, args)
+    return node.run_node('central_controller', CentralController, args)
 
 
 if __name__ == '__main__':

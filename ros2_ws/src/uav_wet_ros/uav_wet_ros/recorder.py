@@ -39,13 +39,14 @@ from rclpy.qos import (
     ReliabilityPolicy,
 )
 
+from uav_wet.act.weights import MAX_BYTES
 from uav_wet.errors import UserError
-from uav_wet.marl.weights import MAX_BYTES
-from uav_wet_ros import interface as itf
+from uav_wet_ros import node
 from uav_wet_ros import parameters as prm
+from uav_wet_ros.wire import topics as itf
 
 # The node's names: a world waits for RECORDER_READER to read each of its topics.
-from uav_wet_ros.graph import RECORDER, RECORDER_READER
+from uav_wet_ros.wire.topics import RECORDER, RECORDER_READER
 
 # The largest message of this graph is an actor broadcast (weights.MAX_BYTES and its config);
 # a larger one (a forger's) is counted, not written to the bag.
@@ -273,7 +274,7 @@ class BagRecorder(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    return itf.run_node('recorder', BagRecorder, args)
+    return node.run_node('recorder', BagRecorder, args)
 
 
 if __name__ == '__main__':

@@ -4,7 +4,7 @@ Subscribes to its own ``observation`` (the tagged local state s_u of slot t) and
 ``device_positions`` (the episode's device map, which the learned actor needs and s_u lacks),
 and publishes ``command`` = ``[run, episode, slot, speed, heading, wet_raw]`` for that slot.
 
-Parameter ``policy``: a trained policy (folder or file of ``uav_wet.marl.policy``; refused at
+Parameter ``policy``: a trained policy (folder or file of ``uav_wet.act.policy_files``; refused at
 start if it was trained for another scenario) or a baseline, ``hover``, ``random`` (seeded by
 ``seed``), ``greedy``, ``planner`` or ``random_options``. The actor is the numpy actor
 ``uav-wet evaluate`` runs (no torch in this process), bit for bit its row of the in-process
@@ -33,15 +33,19 @@ import numpy as np
 from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray, Int64, UInt8MultiArray
 
+from uav_wet.act.weights import MAX_BYTES
 from uav_wet.errors import UserError
 from uav_wet.fileio import write_json
-from uav_wet.marl.weights import MAX_BYTES
 from uav_wet.params import Params
 from uav_wet.sim.model import ObsLayout
-from uav_wet_ros import interface as itf
+from uav_wet_ros import node
 from uav_wet_ros import parameters as prm
-from uav_wet_ros.origin import AVAILABLE as ORIGIN_AVAILABLE
-from uav_wet_ros.origin import NOT_AVAILABLE, subscribe_trusted, tagged_bound
+from uav_wet_ros.wire import arrays
+from uav_wet_ros.wire import topics as itf
+from uav_wet_ros.wire.decode import tagged_bound
+from uav_wet_ros.wire.subscriptions import AVAILABLE as ORIGIN_AVAILABLE
+from uav_wet_ros.wire.subscriptions import NOT_AVAILABLE
+from uav_wet_ros.wire.trust import subscribe_trusted
 
 AGENT_BASELINES = ('hover', 'random', 'greedy', 'planner', 'random_options')  # all of evaluate's
 TEAM_BASELINES = ('greedy', 'planner')  # these read the team's positions and batteries
@@ -53,7 +57,7 @@ class ActorDecider:
     """A trained actor: UAV ``k``'s action from its state, the device map, the slot and (for
     the choice actor) the team's positions.
 
-    The numpy actor of ``uav-wet evaluate`` (:func:`uav_wet.marl.policy.deployed_actor`: the
+    The numpy actor of ``uav-wet evaluate`` (:func:`uav_wet.act.policy_files.deployed_actor`: the
     paper's mlp ``NumpyActor`` or the device-choice ``ChoiceActor``; this process never imports
     torch), acting for this UAV alone: in evaluation mode the deterministic action, the same
     bits as row k of the in-process (1, U) batch of one episode; in training mode a sample of
@@ -73,7 +77,7 @@ class ActorDecider:
         self.max_step = max_step
         self.rng = np.random.default_rng([seed, k])
         if path:
-            from uav_wet.marl.policy import load_policy
+            from uav_wet.act.policy_files import load_policy
             self.actor = load_policy(path, params).actor  # UserError on another scenario
 
     @property
@@ -86,12 +90,12 @@ class ActorDecider:
         return hasattr(self.actor, 'choose')
 
     def set_weights(self, data: bytes) -> int:
-        """Take a broadcast (:mod:`uav_wet.marl.weights`); returns its version. Refuses
+        """Take a broadcast (:mod:`uav_wet.act.weights`); returns its version. Refuses
         (UserError) a malformed one, weights for another scenario, and a version more than
         ``max_step`` ahead of the one of the same training run in use; ignores (returns the
         current version) an older version of that run."""
-        from uav_wet.marl.policy import deployed_actor, scenario_mismatch
-        from uav_wet.marl.weights import decode_weights
+        from uav_wet.act.policy_files import deployed_actor, scenario_mismatch
+        from uav_wet.act.weights import decode_weights
 
         w = decode_weights(data)
         try:
@@ -126,7 +130,7 @@ class ActorDecider:
 
     def _choose(self, obs_u: np.ndarray, device_xy: np.ndarray, t: int,
                 team: np.ndarray) -> np.ndarray:
-        from uav_wet.marl.options import n_options, option_env_action
+        from uav_wet.act.options import n_options, option_env_action
 
         if not self.explore:
             return self.actor.act_one(self.k, obs_u, team, device_xy, t)
@@ -139,7 +143,7 @@ class ActorDecider:
 
 
 class BaselineDecider:
-    """A baseline of ``uav_wet.marl.baselines`` (hover, random, greedy, planner), asked for all
+    """A baseline of ``uav_wet.act.baselines`` (hover, random, greedy, planner), asked for all
     U UAVs of one environment built from what this agent receives (its s_u, the device map, the
     team's positions and batteries, the slot): the inputs ``uav-wet evaluate`` hands the
     baseline, so row k is the same action bit for bit (the random stream and greedy's and the
@@ -148,7 +152,7 @@ class BaselineDecider:
     ready = True  # acts from the start (the actor decider waits for its first weights)
 
     def __init__(self, name: str, params: Params, k: int, seed: int):
-        from uav_wet.marl.baselines import make_baseline
+        from uav_wet.act.baselines import make_baseline
         self.policy = make_baseline(name, params, seed)
         self.needs_team = name in TEAM_BASELINES
         self.k, self.n_uavs, self.n_devices = k, params.scenario.n_uavs, params.scenario.n_devices
@@ -223,10 +227,10 @@ class UavAgent(Node):
         self.pending: tuple[tuple[int, int, int], np.ndarray] | None = None
         self.last: tuple[int, int, int] | None = None
         self.episode_key: tuple[int, int] | None = None
-        self.decision_s = itf.Durations(100_000)  # the latest decisions
+        self.decision_s = node.Durations(100_000)  # the latest decisions
         self.decisions = 0
         self.first_command_wall: float | None = None
-        self.started_wall = itf.process_start_wall()
+        self.started_wall = node.process_start_wall()
 
         self.pub_command = self.create_publisher(Float64MultiArray, itf.COMMAND,
                                                  itf.qos_latched())
@@ -298,7 +302,7 @@ class UavAgent(Node):
                                   f'#{sum(counts.values())})', throttle_duration_sec=5.0)
 
     def _on_devices(self, msg: Float64MultiArray) -> None:
-        parsed = itf.untag(msg, 2 * self.n_devices)
+        parsed = arrays.untag(msg, 2 * self.n_devices)
         if parsed is None:
             self.get_logger().warning('malformed device_positions message ignored',
                                       throttle_duration_sec=5.0)
@@ -311,7 +315,7 @@ class UavAgent(Node):
         self._act_pending()
 
     def _on_team(self, msg: Float64MultiArray) -> None:
-        parsed = itf.untag(msg, 3 * self.n_uavs)
+        parsed = arrays.untag(msg, 3 * self.n_uavs)
         if parsed is None or not np.isfinite(parsed[1]).all():
             self.get_logger().warning('malformed team_state message ignored',
                                       throttle_duration_sec=5.0)
@@ -324,7 +328,7 @@ class UavAgent(Node):
         self._act_pending()
 
     def _on_observation(self, msg: Float64MultiArray) -> None:
-        parsed = itf.untag(msg, self.obs_dim)
+        parsed = arrays.untag(msg, self.obs_dim)
         if parsed is None:
             self.get_logger().warning('malformed observation ignored', throttle_duration_sec=5.0)
             return
@@ -354,7 +358,7 @@ class UavAgent(Node):
         action = self.decide(obs_u, self.devices[tag[:2]], tag[2], self.teams.get(tag))
         self.decision_s.append(time.perf_counter() - t0)
         self.decisions += 1
-        self.pub_command.publish(itf.packed(action, ('action',), tag))
+        self.pub_command.publish(arrays.packed(action, ('action',), tag))
         self.last = tag
         if self.first_command_wall is None:
             self.first_command_wall = time.time()
@@ -368,7 +372,7 @@ class UavAgent(Node):
                 'policy_version': getattr(self.decide, 'version', 0),
                 'weights_refused': self.weights_refused,
                 **{why: dict(counts) for why, counts in self.refused.items()},
-                'decision_time': itf.percentiles_ms(self.decision_s),
+                'decision_time': node.percentiles_ms(self.decision_s),
                 'process_start_wall': self.started_wall,
                 'first_command_wall': self.first_command_wall,
                 'torch_imported': 'torch' in sys.modules}  # never: the numpy actor
@@ -382,7 +386,7 @@ class UavAgent(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    return itf.run_node('uav_agent', UavAgent, args)
+    return node.run_node('uav_agent', UavAgent, args)
 
 
 if __name__ == '__main__':

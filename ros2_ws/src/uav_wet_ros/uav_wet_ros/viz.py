@@ -4,7 +4,7 @@ Started in the world's namespace (root for ``uav-wet up --view``, ``/sim0`` for 
 --view``, ``view:=true`` in the launch files) with the world's parameter file. It reads three
 topics that the world publishes every slot anyway, ``global/observation`` (every UAV's local
 state: positions, batteries, HoE), ``global/action`` (the applied actions: heading, WET) and the
-latched ``iot/positions``, and hands each slot to :class:`~uav_wet_ros.live_view.LiveView`: a
+latched ``iot/positions``, and hands each slot to :class:`~uav_wet_ros.view.live_view.LiveView`: a
 Foxglove WebSocket on ``host:port`` (default 127.0.0.1:8765) with the 3-D scene ``/view/scene``,
 the page's state ``/view/state`` and these raw topics as DDS carried them, and the browser page
 on ``host:page_port`` (default 8766).
@@ -26,11 +26,13 @@ from std_msgs.msg import Float64MultiArray
 
 from uav_wet.errors import UserError
 from uav_wet.sim.model import ObsLayout
-from uav_wet_ros import interface as itf
+from uav_wet_ros import node
 from uav_wet_ros import parameters as prm
-from uav_wet_ros.graph import VIEW
-from uav_wet_ros.live_view import LiveView
-from uav_wet_ros.origin import decode_bounded, tagged_bound
+from uav_wet_ros.view.live_view import LiveView
+from uav_wet_ros.wire import arrays
+from uav_wet_ros.wire import topics as itf
+from uav_wet_ros.wire.decode import decode_bounded, tagged_bound
+from uav_wet_ros.wire.topics import VIEW
 
 ARRAY = 'std_msgs/msg/Float64MultiArray'
 
@@ -91,7 +93,7 @@ class Viz(Node):
         throttled): bytes over its size bound are not deserialized (origin.decode_bounded)."""
         msg, why = decode_bounded(data, Float64MultiArray, tagged_bound(size))
         try:
-            got = None if msg is None else itf.untag(msg, size)
+            got = None if msg is None else arrays.untag(msg, size)
         except Exception:  # noqa: BLE001 - a Float64MultiArray of another layout
             got = None
         if got is None:
@@ -148,7 +150,7 @@ class Viz(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    return itf.run_node(VIEW, Viz, args)
+    return node.run_node(VIEW, Viz, args)
 
 
 if __name__ == '__main__':

@@ -1,6 +1,6 @@
 """``world_sim``: owns one environment of the core model and runs it slot by slot over ROS 2.
 
-Per slot t it publishes the state at the start of the slot (see :mod:`uav_wet_ros.interface`
+Per slot t it publishes the state at the start of the slot (see :mod:`uav_wet_ros.wire.topics`
 for the topics), waits for every UAV's command tagged with slot t, then steps
 :class:`uav_wet.sim.model.Model` once. Timing modes (parameter ``mode``):
 
@@ -15,14 +15,14 @@ are *clamped* (speed to [0, V_max], heading wrapped into [-pi, pi], wet_raw to [
 counted; the model then keeps the UAV inside the area (``rules.boundary``). Commands for an
 earlier slot are *late*, a second one for a slot a *duplicate*, one without a valid tag
 *malformed*, one from another publisher than the UAV's agent *foreign*: all counted, none stops
-the world (the rules: :class:`uav_wet_ros.inbox.CommandInbox`, tested without DDS).
+the world (the rules: :class:`uav_wet_ros.world.commands.CommandInbox`, tested without DDS).
 
 The world publishes its parameters' digest (``Params.digest``) on ``world/params_digest``
 (latched): a training controller refuses experience made under another reward or scenario.
 The episode's initial condition is that of ``uav-wet evaluate`` episode ``seed`` + e
 (:func:`uav_wet.sim.model.initial_condition`). With ``record_path`` the finished episode is
-written in the OUT.npz layout of ``uav-wet replay`` (:class:`uav_wet.replay.Recorder`), and next
-to it ``<name>.inputs.npz``: the initial condition and the applied actions (INIT.npz and
+written in the OUT.npz layout of ``uav-wet replay`` (:class:`uav_wet.sim.replay.Recorder`), and
+next to it ``<name>.inputs.npz``: the initial condition and the applied actions (INIT.npz and
 ACTIONS.npz of ``uav-wet replay`` in one file) plus the per-slot fault flags.
 """
 from __future__ import annotations
@@ -45,17 +45,18 @@ from visualization_msgs.msg import MarkerArray
 
 from uav_wet.fileio import write_json
 from uav_wet.params import dump_params
-from uav_wet.replay import Recorder, save_npz_atomic
 from uav_wet.sim.model import initial_condition, InitialCondition, Model
-from uav_wet_ros import interface as itf
+from uav_wet.sim.replay import Recorder, save_npz_atomic
+from uav_wet_ros import node
 from uav_wet_ros import parameters as prm
-from uav_wet_ros.command_readers import CommandReaders
-from uav_wet_ros.display import Display
-from uav_wet_ros.graph import OBSERVERS, RECORDER_READER
-from uav_wet_ros.inbox import CommandInbox
-from uav_wet_ros.origin import Origin
 from uav_wet_ros.recorder import own_publishers, reads_every_topic
-from uav_wet_ros.slot_gate import MODES, SlotGate
+from uav_wet_ros.wire import arrays
+from uav_wet_ros.wire import topics as itf
+from uav_wet_ros.wire.topics import OBSERVERS, RECORDER_READER
+from uav_wet_ros.wire.trust import Origin
+from uav_wet_ros.world.commands import CommandInbox, CommandReaders
+from uav_wet_ros.world.display import Display
+from uav_wet_ros.world.slot_gate import MODES, SlotGate
 
 STOP_FLUSH_S = 8.0  # s a stopped world waits for acknowledgements (up: SIGTERM 10 s after SIGINT)
 
@@ -225,7 +226,7 @@ class WorldSim(Node):
         self.last_wet = None
         self.heading = np.zeros(self.n_uavs)
         self.t = 0
-        positions = itf.packed(ic.device_xy, ('device', 'xy'), self._tag())
+        positions = arrays.packed(ic.device_xy, ('device', 'xy'), self._tag())
         self.pub_positions.publish(positions)
         for pub in self.pub_uav_devices:
             pub.publish(positions)
@@ -240,12 +241,12 @@ class WorldSim(Node):
         self.inbox.open_slot(self.episode, self.t)
         obs = self.model.observation(self.state)[0]
         # Before the observations: an agent that needs the team's state has it when s_u comes.
-        team = itf.packed(np.column_stack([self.state.uav_xy[0], self.state.uav_battery[0]]),
+        team = arrays.packed(np.column_stack([self.state.uav_xy[0], self.state.uav_battery[0]]),
                           ('uav', 'xy_battery'), self._tag())
         for k in range(self.n_uavs):
             self.pub_team[k].publish(team)
         for k in range(self.n_uavs):
-            self.pub_obs[k].publish(itf.packed(obs[k], ('state',), self._tag()))
+            self.pub_obs[k].publish(arrays.packed(obs[k], ('state',), self._tag()))
         self._publish_state(obs)
         if self.mode == 'lockstep':
             self.deadline.reset()
@@ -263,9 +264,9 @@ class WorldSim(Node):
         # final state t = T and the next episode's t = 0 are two states, one slot apart).
         stamp = itf.sim_time(self.clock_slots * self.params.scenario.slot_length)
         self.clock_slots += 1
-        self.pub_global_obs.publish(itf.packed(obs, ('uav', 'state'), self._tag()))
-        self.pub_hoe.publish(itf.packed(st.hoe[0], ('device',)))
-        self.pub_dev_battery.publish(itf.packed(st.device_battery[0], ('device',)))
+        self.pub_global_obs.publish(arrays.packed(obs, ('uav', 'state'), self._tag()))
+        self.pub_hoe.publish(arrays.packed(st.hoe[0], ('device',)))
+        self.pub_dev_battery.publish(arrays.packed(st.device_battery[0], ('device',)))
         self.pub_clock.publish(Clock(clock=stamp))
         self.display.publish(stamp, st.uav_xy[0], st.uav_battery[0], self.heading,
                              st.device_xy[0], st.device_battery[0], st.hoe[0], self.last_wet)
@@ -319,9 +320,9 @@ class WorldSim(Node):
             self.ep[f].append(flags[f])
         tag = self._tag()
         substituted = (missing | flags['refused'])[:, None]
-        self.pub_global_action.publish(itf.packed(np.hstack([action, substituted]),
+        self.pub_global_action.publish(arrays.packed(np.hstack([action, substituted]),
                                                   ('uav', 'action'), tag))
-        self.pub_global_reward.publish(itf.packed(res.reward[0], ('uav',), tag))
+        self.pub_global_reward.publish(arrays.packed(res.reward[0], ('uav',), tag))
         moved = res.speed[0] > 0
         self.heading = np.where(moved, action[:, 1], self.heading)
         self.last_wet = res.wet[0]
@@ -393,7 +394,7 @@ class WorldSim(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    return itf.run_node('world_sim', WorldSim, args)
+    return node.run_node('world_sim', WorldSim, args)
 
 
 if __name__ == '__main__':

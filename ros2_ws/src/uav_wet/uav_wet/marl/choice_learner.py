@@ -1,5 +1,5 @@
 """MAGRL for the device-choice actor (``actor: choice``): the update of Algorithm 1 with a
-discrete policy over the options of :mod:`uav_wet.marl.options`.
+discrete policy over the options of :mod:`uav_wet.act.options`.
 
 The structure is the paper's: per UAV an actor, twin local Q-networks, a local V-network and its
 slow copy, a temperature; at the central controller Q_G, V_G0 and V_G1 with the similarity-
@@ -16,7 +16,7 @@ Christodoulou 2019) is that the expectations over a' ~ pi are exact sums over th
 
 Q_G's tokens are each UAV's pooled device embedding, its context and its action as the
 normalised velocity (v / V_max cos phi, v / V_max sin phi) and WET +-1. The local networks are
-shared by all UAVs (set inputs, see :mod:`uav_wet.marl.choice`); each UAV's transition is a
+shared by all UAVs (set inputs, see :mod:`uav_wet.act.choice_actor`); each UAV's transition is a
 sample. Optional, each a setting: demonstrations in the batch (``demo`` rows, RLPD), a
 behaviour-cloning term on them (``bc_weight``), LayerNorm in the critics (``critic_norm``).
 All losses are summed and minimised with one backward pass, as :class:`uav_wet.marl.magrl.Magrl`.
@@ -31,17 +31,17 @@ import numpy as np
 import torch
 from torch import nn
 
-from uav_wet.marl.buffer import Batch
-from uav_wet.marl.choice import (
+from uav_wet.act.choice_actor import (
     choice_features,
     ChoiceConfig,
     CONTEXT_FEATURES,
     decode,
 )
+from uav_wet.act.options import all_option_actions, n_options, option_env_action
+from uav_wet.marl.buffer import Batch
 from uav_wet.marl.choice_nets import ChoiceNet
 from uav_wet.marl.magrl import global_losses, gradient_step
 from uav_wet.marl.networks import ZAttention
-from uav_wet.marl.options import all_option_actions, n_options, option_env_action
 
 
 def velocity_action(env: np.ndarray, max_speed: float) -> np.ndarray:

@@ -1,5 +1,5 @@
 """Torch modules of the device-choice actor and its critics (training only; deployment runs
-:class:`uav_wet.marl.choice.ChoiceActor` in numpy on the same weights)."""
+:class:`uav_wet.act.choice_actor.ChoiceActor` in numpy on the same weights)."""
 from __future__ import annotations
 
 import math
@@ -9,11 +9,11 @@ import numpy as np
 import torch
 from torch import nn
 
-from uav_wet.marl.choice import forward, network_shapes
+from uav_wet.act.choice_actor import forward, network_shapes
 
 
 class ChoiceNet(nn.Module):
-    """One choice network (:func:`uav_wet.marl.choice.forward` on torch tensors).
+    """One choice network (:func:`uav_wet.act.choice_actor.forward` on torch tensors).
 
     ``out_per_token`` 2 gives the actor's option logits and the critics' per-option values
     (WET off, on per target); 1 gives one value per target (the V-networks take their

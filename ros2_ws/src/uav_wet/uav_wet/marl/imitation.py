@@ -21,22 +21,22 @@ from typing import Any
 
 import numpy as np
 
-from uav_wet.marl.learner import device_counts, Learner
+from uav_wet.marl.learner import Learner
 
 # Share of states kept once every device is satisfied (they only teach "loiter").
 _KEEP_DONE = 0.05
 
 
 def demonstrator_policy(name: str, params: Any) -> Any:
-    from uav_wet.marl.baselines import make_baseline
+    from uav_wet.act.baselines import make_baseline
     return make_baseline(name, params)
 
 
 def collect_demonstrations(lr: Learner, batch: int = 32) -> int:
     """Fill ``lr.demo_buffer`` with ``demo_episodes`` demonstrator episodes; returns the number
     of transitions stored."""
+    from uav_wet.act.mlp_actor import normalised_action
     from uav_wet.marl.choice_learner import velocity_action
-    from uav_wet.marl.inference import normalised_action
     from uav_wet.sim import VecEnv
 
     a = lr.args
@@ -85,7 +85,7 @@ class Dagger:
         self.lr = lr
         a = lr.args
         base = lr.params
-        self.sizes = [base.scenario.n_devices] + [c for c in device_counts(a)
+        self.sizes = [base.scenario.n_devices] + [c for c in a.extra_device_counts()
                                                   if c != base.scenario.n_devices]
         self.rounds_done = 0
         self.data: dict[int, dict[str, list[np.ndarray]]] = {i: {'obs': [], 'dev': [], 't': [],
@@ -110,8 +110,8 @@ class Dagger:
         """One round: roll out, label, train. Returns the round's figures."""
         import torch
 
-        from uav_wet.marl.options import option_env_action
-        from uav_wet.marl.planner import PlannerPolicy
+        from uav_wet.act.options import option_env_action
+        from uav_wet.act.planner import PlannerPolicy
         from uav_wet.sim import VecEnv
 
         lr, a = self.lr, self.lr.args

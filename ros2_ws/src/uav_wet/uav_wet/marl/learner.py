@@ -1,13 +1,13 @@
 """The learner of a training run, shared by ``uav-wet train`` and the ROS 2 central controller.
 
-:func:`build_learner` checks an :class:`~uav_wet.marl.config.Args` and builds, in one fixed
+:func:`build_learner` checks an :class:`~uav_wet.marl.settings.Args` and builds, in one fixed
 order (so a seed gives the same networks everywhere), the scenario parameters (the evaluation
 ones and the training-reward ones), the actor's agent (:class:`~uav_wet.marl.magrl.Magrl` for
 the paper's mlp actor, :class:`~uav_wet.marl.choice_learner.ChoiceMagrl` for the choice
 actor) with its update, the replay buffer, the exploration generator and, with
 ``demo_episodes``, a buffer of the demonstrator's episodes (RLPD). Both collectors (VecEnv in
 :func:`uav_wet.marl.train.train`, the ROS 2 experience stream in
-:mod:`uav_wet.marl.distributed`) then run the same arithmetic through
+:mod:`uav_wet.marl.stream`) then run the same arithmetic through
 :class:`uav_wet.marl.run.TrainingRun`.
 """
 from __future__ import annotations
@@ -20,94 +20,13 @@ from typing import Any, TYPE_CHECKING
 import numpy as np
 
 from uav_wet.errors import UserError
-from uav_wet.marl.config import RESUMABLE
+from uav_wet.marl.settings import RESUMABLE
 from uav_wet.sim.model import ObsLayout
 
 if TYPE_CHECKING:
     from uav_wet.marl.buffer import Batch, ReplayBuffer
-    from uav_wet.marl.config import Args
-    from uav_wet.marl.magrl import Method
+    from uav_wet.marl.settings import Args, Method
     from uav_wet.params import Params
-
-ACTORS = ('mlp', 'choice')
-DEMONSTRATORS = ('planner', 'greedy')
-
-
-def check_args(args: Args) -> None:
-    """Every check of the settings that needs no file (a :class:`UserError` naming the flag)."""
-    from uav_wet.marl.magrl import METHODS
-    from uav_wet.marl.networks import OBS_MODES, SPEED_MAPS
-
-    if args.method not in METHODS:
-        raise UserError(f'unknown method {args.method!r}; allowed: {", ".join(METHODS)}')
-    if args.obs_mode not in OBS_MODES:
-        raise UserError(f'unknown obs_mode {args.obs_mode!r}; allowed: {", ".join(OBS_MODES)}')
-    if args.actor not in ACTORS:
-        raise UserError(f'unknown actor {args.actor!r}; allowed: {", ".join(ACTORS)}')
-    from uav_wet.marl.choice import DECODES
-    if args.choice_decode not in DECODES:
-        raise UserError(f'unknown choice_decode {args.choice_decode!r}; allowed: '
-                        f'{", ".join(DECODES)}')
-    if args.demonstrator not in DEMONSTRATORS:
-        raise UserError(f'unknown demonstrator {args.demonstrator!r}; allowed: '
-                        f'{", ".join(DEMONSTRATORS)}')
-    if args.actor == 'choice' and args.demonstrator != 'planner' and \
-            (args.dagger_iterations > 0 or args.demo_episodes > 0):
-        raise UserError("the choice actor learns from the planner's options: --demonstrator "
-                        "planner (greedy's actions are not options)")
-    if args.actor == 'mlp' and args.dagger_iterations > 0:
-        raise UserError('--dagger-iterations needs --actor choice (DAgger labels options)')
-    if args.shaping_k < 0 or args.shaping_charge < 0:
-        raise UserError(f'--shaping-k and --shaping-charge must be >= 0, got {args.shaping_k} and '
-                        f'{args.shaping_charge}')
-    if not (args.shaping_gamma == -1.0 or 0.0 <= args.shaping_gamma <= 1.0):
-        raise UserError(f'--shaping-gamma must be -1 (use --gamma) or in [0, 1], got '
-                        f'{args.shaping_gamma}')
-    if args.speed_map not in SPEED_MAPS:
-        raise UserError(f'unknown speed_map {args.speed_map!r}; allowed: '
-                        f'{", ".join(SPEED_MAPS)}')
-    for name in ('episodes', 'n_envs', 'batch_size', 'buffer_size', 'width', 'depth',
-                 'att_dim', 'global_hidden', 'eval_episodes', 'choice_hidden', 'critic_hidden',
-                 'dagger_envs',
-                 'dagger_batch'):
-        if getattr(args, name) < 1:
-            raise UserError(f'--{name.replace("_", "-")} must be >= 1, got '
-                            f'{getattr(args, name)}')
-    for name in ('demo_episodes', 'dagger_iterations', 'dagger_updates', 'actor_warmup'):
-        if getattr(args, name) < 0:
-            raise UserError(f'--{name.replace("_", "-")} must be >= 0, got '
-                            f'{getattr(args, name)}')
-    if not 0.0 < args.epsilon <= 1.0:
-        raise UserError(f'--epsilon must be in (0, 1], got {args.epsilon}')
-    if not 0.0 <= args.tau < 1.0:
-        raise UserError(f'--tau must be in [0, 1), got {args.tau}')
-    if not 0.0 <= args.demo_ratio < 1.0:
-        raise UserError(f'--demo-ratio must be in [0, 1), got {args.demo_ratio}')
-    if not 0.0 <= args.choice_entropy < 1.0:
-        raise UserError(f'--choice-entropy must be in [0, 1), got {args.choice_entropy}')
-    if args.bc_weight < 0 or not math.isfinite(args.bc_weight):
-        raise UserError(f'--bc-weight must be a number >= 0, got {args.bc_weight}')
-    if args.updates_per_step < 0 or not math.isfinite(args.updates_per_step):
-        raise UserError(f'--updates-per-step must be a number >= 0, got {args.updates_per_step}')
-    device_counts(args)
-
-
-def device_counts(args: Args) -> list[int]:
-    """The extra device counts of ``--device-counts`` (checked)."""
-    if not args.device_counts.strip():
-        return []
-    try:
-        counts = [int(v) for v in args.device_counts.split(',') if v.strip()]
-    except ValueError:
-        raise UserError(f'--device-counts must be comma-separated integers, got '
-                        f'{args.device_counts!r}') from None
-    if any(c < 1 for c in counts):
-        raise UserError(f'--device-counts must be >= 1 each, got {args.device_counts!r}')
-    if counts and args.actor != 'choice':
-        raise UserError('--device-counts needs --actor choice (only it serves any number of '
-                        'devices)')
-    return counts
-
 
 def training_params(params: Params, args: Args, method: Method) -> Params:
     """The parameters of the training reward: the method's (``use_hoe``) and the re-weighting
@@ -230,7 +149,7 @@ class Learner:
         if self.args.actor == 'choice':
             from uav_wet.marl.choice_learner import nearest_option
             return nearest_option(env_action, obs, device_xy, self.obs_config)
-        from uav_wet.marl.inference import normalised_action
+        from uav_wet.act.mlp_actor import normalised_action
         a = self.agent.actor
         return normalised_action(env_action, a.max_speed, a.heading_scale, a.speed_map), None
 
@@ -242,15 +161,15 @@ class Learner:
     # -- evaluation and policy files -------------------------------------------------------------
     def deployed_policy(self) -> Any:
         """The current actor as ``uav-wet evaluate`` and the ROS 2 agents run it (numpy)."""
-        from uav_wet.marl.policy import agent_policy_config, deployed_actor, MagrlPolicy
+        from uav_wet.act.policy_files import agent_policy_config, deployed_actor, MagrlPolicy
 
         config = agent_policy_config(self.agent, self.params, self.policy_info())
         return MagrlPolicy(deployed_actor(config, self.agent.policy_arrays(), 'learner'))
 
     def evaluate(self) -> dict[str, float]:
         """Deterministic evaluation of the deployed actor on the run's evaluation seeds, by
-        :func:`uav_wet.evaluate.evaluate` (the one evaluator)."""
-        from uav_wet.evaluate import evaluate
+        :func:`uav_wet.act.evaluate.evaluate` (the one evaluator)."""
+        from uav_wet.act.evaluate import evaluate
 
         summary = evaluate(self.eval_params, self.deployed_policy(), len(self.eval_seeds),
                            self.eval_seeds[0], returns=True)['summary']
@@ -266,7 +185,7 @@ class Learner:
 
     def write_policy(self, folder: Path, iteration: int, episodes: int, updates: int,
                      train_s: float, ev: dict[str, float] | None) -> None:
-        from uav_wet.marl.policy import save_agent_policy
+        from uav_wet.marl.export import save_agent_policy
         save_agent_policy(folder, self.agent, self.params,
                           {**self.policy_info(), 'iterations': iteration, 'episodes': episodes,
                            'updates': updates, 'training_time_s': round(train_s, 1), 'eval': ev,
@@ -275,7 +194,7 @@ class Learner:
     def actor_message_parts(self, updates: int) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
         """The policy config (recording ``updates``) and the actor's arrays, as a broadcast
         carries them."""
-        from uav_wet.marl.policy import agent_policy_config
+        from uav_wet.act.policy_files import agent_policy_config
         info = {**self.policy_info(), 'updates': updates}
         return agent_policy_config(self.agent, self.params, info), self.agent.policy_arrays()
 
@@ -294,16 +213,16 @@ def build_learner(args: Args, command: str | None = None,
     import torch
 
     from uav_wet.marl.buffer import ReplayBuffer
-    from uav_wet.marl.magrl import Magrl, METHODS
+    from uav_wet.marl.magrl import Magrl
     from uav_wet.marl.networks import ObsConfig
     from uav_wet.params import load_params
 
-    check_args(args)
+    args.check()
     if args.device.startswith('cuda') and not torch.cuda.is_available():
         raise UserError(f'--device {args.device}: CUDA is not available here')
     if args.threads > 0:
         torch.set_num_threads(args.threads)
-    method = METHODS[args.method]
+    method = args.method_spec
     params = load_params(args.params) if params is None else params
     env_params = training_params(params, args, method)
     eval_params = params if method.use_hoe else params.replace(reward={'use_hoe': False})
@@ -312,7 +231,7 @@ def build_learner(args: Args, command: str | None = None,
     seeds = np.random.SeedSequence(args.seed).spawn(4)
     torch.manual_seed(args.seed)
     if args.actor == 'choice':
-        from uav_wet.marl.choice import ChoiceConfig
+        from uav_wet.act.choice_actor import ChoiceConfig
         from uav_wet.marl.choice_learner import ChoiceMagrl
         obs_cfg: Any = replace(ChoiceConfig.from_params(params), decode=args.choice_decode)
         agent: Any = ChoiceMagrl(obs_cfg, args, method.global_training, args.device)
@@ -339,8 +258,7 @@ def build_learner(args: Args, command: str | None = None,
 
 def init_actor(lr: Learner, path: str) -> None:
     """Load the actor of the policy at ``path`` into the learner (same kind and sizes)."""
-    from uav_wet.marl.inference import read_policy
-    from uav_wet.marl.policy import actor_kind
+    from uav_wet.act.policy_files import actor_kind, read_policy
 
     config, arrays, _ = read_policy(path)
     if actor_kind(config) != lr.args.actor:
@@ -355,5 +273,5 @@ def init_actor(lr: Learner, path: str) -> None:
     lr.agent.load_actor_arrays(arrays)
 
 
-__all__ = ['ACTORS', 'DEMONSTRATORS', 'EVAL_KEYS', 'Learner', 'build_learner', 'check_args',
-           'device_counts', 'init_actor', 'shaping_potential', 'training_params']
+__all__ = ['EVAL_KEYS', 'Learner', 'build_learner', 'init_actor', 'shaping_potential',
+           'training_params']

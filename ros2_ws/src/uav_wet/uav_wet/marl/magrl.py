@@ -18,7 +18,7 @@ Central controller:
   V_G1 <- tau V_G1 + (1 - tau) V_G0
 
 Choices where the paper is silent (the settings are those of
-:class:`uav_wet.marl.config.Args`): Q_G in (15) is evaluated
+:class:`uav_wet.marl.settings.Args`): Q_G in (15) is evaluated
 at the stored joint action (o_k, a_k) of the same sample; the expectations over a' use one
 reparameterised sample of every actor; the targets bootstrap through truncation (the time limit)
 and stop only at termination (never, in this model). All losses of one step are formed from the
@@ -29,9 +29,7 @@ differs only in that the actor and the V target then see the Q-networks one step
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
 import math
-import time
 from typing import Any
 
 import numpy as np
@@ -48,23 +46,6 @@ from uav_wet.marl.networks import (
     TwinQ,
     VNet,
 )
-
-
-@dataclass(frozen=True)
-class Method:
-    """A learning method of the paper's Sec. V-A."""
-
-    name: str
-    use_hoe: bool  # reward eq. (10) with HoE (false: eq. (19)'s re-expressed reward)
-    global_training: bool  # train Q_G / V_G and mix Q_G into the local targets (false: eps = 1)
-
-
-METHODS = {
-    'magrl': Method('magrl', True, True),
-    'magrl-hoe': Method('magrl-hoe', False, True),
-    'magrl-g': Method('magrl-g', True, False),
-    'magrl-hoe-g': Method('magrl-hoe-g', False, False),
-}
 
 
 class LocalNets(nn.Module):
@@ -133,7 +114,7 @@ class Magrl(nn.Module):
     def __init__(self, obs_config: ObsConfig, config: Any, max_speed: float,
                  device: str | torch.device = 'cpu', batched: bool = True,
                  global_training: bool = True):
-        """``config``: the training settings (:class:`uav_wet.marl.config.Args`: gamma,
+        """``config``: the training settings (:class:`uav_wet.marl.settings.Args`: gamma,
         epsilon, tau, the learning rates, init_alpha, target_entropy, width, depth, att_dim,
         global_hidden, heading_scale, speed_map, bc_weight); ``global_training`` false for the -g
         methods."""
@@ -284,7 +265,7 @@ class Magrl(nn.Module):
         return v_loss + q_loss + actor_loss + alpha_loss, a_pi.detach(), stats
 
     def policy_arrays(self) -> dict[str, np.ndarray]:
-        from uav_wet.marl.policy import actor_arrays
+        from uav_wet.marl.export import actor_arrays
         return actor_arrays(self.actor)
 
     def policy_parts(self) -> dict[str, Any]:
@@ -304,69 +285,4 @@ class Magrl(nn.Module):
         self.optimizer.load_state_dict(state['optimizer'])
 
 
-def bench_train(device: str = 'cpu', seconds: float = 3.0, n_uavs: int = 4, n_devices: int = 6,
-                batch_size: int = 128, width: int = 256, depth: int = 4) -> dict[str, Any]:
-    """Updates per second of the full MAGRL update, batched over agents vs a per-agent Python
-    loop over the same networks, measured in the same run (for ``uav-wet bench train``).
-
-    Both learners do identical work per update (U local network sets, the global critic, one
-    backward, Adam and the soft updates) on the same random batch of the training scenario's
-    shapes (4 UAVs, 6 devices, 400 m, paper network sizes by default).
-    """
-    from uav_wet.marl.buffer import ReplayBuffer
-    from uav_wet.marl.config import Args
-    from uav_wet.params import Params
-
-    params = Params().replace(scenario={'n_uavs': n_uavs, 'n_devices': n_devices,
-                                        'area': [400.0, 400.0]})
-    obs_cfg = ObsConfig.from_params(params)
-    cfg = Args(width=width, depth=depth)
-    rng = np.random.default_rng(0)
-    buf = ReplayBuffer(4 * batch_size, n_uavs, n_devices, seed=0)
-    n = 4 * batch_size
-    m = params.obs_dim
-    obs = rng.uniform(0, 1, (n, n_uavs, m)).astype(np.float32) * 50
-    z = rng.uniform(0, 1, (n, n_uavs, n_uavs)).astype(np.float32)
-    buf.add(obs, rng.uniform(-1, 1, (n, n_uavs, 3)), rng.normal(0, 1, (n, n_uavs)), obs[::-1],
-            z, z[::-1], np.zeros(n), np.zeros(n), rng.uniform(0, 400, (n, n_devices, 2)))
-    batch = buf.sample(batch_size)
-
-    def rate(batched: bool) -> float:
-        torch.manual_seed(0)
-        learner = Magrl(obs_cfg, cfg, params.scenario.max_speed, device, batched=batched)
-        for _ in range(3):  # warm-up (allocator, kernels)
-            learner.update(batch)
-        sync()
-        k, t0 = 0, time.perf_counter()
-        while True:
-            learner.update(batch)
-            k += 1
-            if k % 5 == 0:
-                sync()
-                if time.perf_counter() - t0 >= seconds:
-                    break
-        return k / (time.perf_counter() - t0)
-
-    def sync() -> None:
-        if torch.device(device).type == 'cuda':
-            torch.cuda.synchronize()
-
-    batched = rate(True)
-    loop = rate(False)
-    return {'benchmark': 'train', 'n_uavs': n_uavs, 'n_devices': n_devices,
-            'batch_size': batch_size, 'hidden': list(hidden_sizes(width, depth)),
-            'device': str(device), 'threads': torch.get_num_threads(),
-            'batched_updates_per_s': round(batched, 2), 'loop_updates_per_s': round(loop, 2),
-            'speedup': round(batched / loop, 3)}
-
-
-def bench_train_cli(args: Any) -> dict[str, Any]:
-    """``uav-wet bench train``: :func:`bench_train` with the bench command's ``--seconds``, on one
-    torch thread (two threads on a loaded 2-core machine run the update ~25x slower)."""
-    torch.set_num_threads(1)
-    return bench_train(seconds=float(getattr(args, 'seconds', 3.0)))
-
-
-__all__ = ['METHODS', 'Magrl', 'Method', 'bench_train', 'bench_train_cli', 'global_losses',
-           'gradient_step',
-           'polyak_update']
+__all__ = ['Magrl', 'global_losses', 'gradient_step', 'polyak_update']

@@ -11,7 +11,7 @@ tokens weighted by the similarity matrix Z, eq. (13), followed by 2 fully connec
 ``Q_G`` (tokens carry each UAV's action too), ``V_G0`` and ``V_G1``.
 
 Deployed actors (``uav-wet evaluate``, the ROS 2 agent node) run without torch, in
-:mod:`uav_wet.marl.inference`, which also defines :class:`ObsConfig`, the feature building
+:mod:`uav_wet.act.mlp_actor`, which also defines :class:`ObsConfig`, the feature building
 (:func:`actor_input` here is that function on torch tensors) and the action map
 (:meth:`Actor.to_env` likewise); this module is for training.
 
@@ -33,7 +33,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from uav_wet.marl.inference import (
+from uav_wet.act.mlp_actor import (
     ACTION_DIM,
     env_action,
     features,
@@ -49,7 +49,7 @@ from uav_wet.marl.inference import (
 def actor_input(obs: np.ndarray | torch.Tensor, device_xy: np.ndarray | torch.Tensor,
                 config: ObsConfig, device: torch.device | str | None = None) -> torch.Tensor:
     """Features (n, U, F) float32 on ``device`` from raw local states ``obs`` (n, U, 2I+3) and
-    device positions ``device_xy`` (n, I, 2) m: :func:`uav_wet.marl.inference.features` (the
+    device positions ``device_xy`` (n, I, 2) m: :func:`uav_wet.act.mlp_actor.features` (the
     one definition, shared with the deployed numpy actor) on torch tensors."""
     obs_t = torch.as_tensor(obs, dtype=torch.float32, device=device)
     dev = torch.as_tensor(device_xy, dtype=torch.float32, device=obs_t.device)
@@ -175,7 +175,7 @@ class Actor(nn.Module):
 
     def to_env(self, a: torch.Tensor) -> torch.Tensor:
         """Environment action [speed m/s, heading rad, wet_raw] from a normalised one (..., 3):
-        :func:`uav_wet.marl.inference.env_action` (shared with the deployed numpy actor) on
+        :func:`uav_wet.act.mlp_actor.env_action` (shared with the deployed numpy actor) on
         torch tensors, differentiable where the maps are."""
         return env_action(a, self.max_speed, self.heading_scale, self.speed_map, torch)
 

@@ -2,7 +2,7 @@
 
 Both collectors feed one :class:`TrainingRun`: :func:`uav_wet.marl.train.train` (a VecEnv, one
 *iteration* = one episode of each of its ``n_envs`` environments) and
-:class:`uav_wet.marl.distributed.StreamTrainer` (the ROS 2 experience stream). The run holds the
+:class:`uav_wet.marl.stream.StreamTrainer` (the ROS 2 experience stream). The run holds the
 :class:`~uav_wet.marl.learner.Learner` (networks, replay buffer, generators) and everything
 around it:
 
@@ -32,10 +32,10 @@ from typing import Any
 
 import numpy as np
 
+from uav_wet.act.checksum import check_file_digest, write_with_digest
 from uav_wet.errors import UserError
-from uav_wet.marl.checksum import check_file_digest, write_with_digest
-from uav_wet.marl.config import Args, RESUMABLE
 from uav_wet.marl.learner import build_learner, EVAL_KEYS
+from uav_wet.marl.settings import Args, RESUMABLE
 
 CHECKPOINT = 'checkpoint.pt'
 PROGRESS = 'progress.csv'

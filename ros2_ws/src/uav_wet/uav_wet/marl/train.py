@@ -15,31 +15,14 @@ random generators included), progress rows, evaluation, ``best/`` and ``policy/`
 """
 from __future__ import annotations
 
-import argparse
 from collections.abc import Callable
-import json
 from pathlib import Path
-import shlex
 import sys
 from typing import Any
 
 import numpy as np
 
-from uav_wet.marl.config import add_arguments as _config_arguments
-from uav_wet.marl.config import Args, args_from
-
-HELP = 'Train MAGRL or an ablation (magrl-hoe, magrl-g, magrl-hoe-g) on a scenario.'
-
-
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    _config_arguments(parser)
-
-
-def run(ns: argparse.Namespace) -> int:
-    args = args_from(ns)
-    summary = train(args, command=shlex.join(['uav-wet', *sys.argv[1:]]))
-    print(json.dumps(summary, indent=2))
-    return 0
+from uav_wet.marl.settings import Args
 
 
 def episode_stats(info: dict[str, Any], n_slots: int) -> list[dict[str, float]]:
@@ -138,4 +121,4 @@ def train(args: Args, command: str | None = None,
     return run.summary()
 
 
-__all__ = ['Args', 'add_arguments', 'episode_stats', 'run', 'train']
+__all__ = ['episode_stats', 'train']

@@ -191,13 +191,12 @@ class Model:
         # Harvesting, eqs. (1), (4), (5): received power summed over radiating UAVs.
         tx_xy = state.uav_xy if rules.wet_position == 'before_move' else new_xy
         gain = ph.channel_gain(tx_xy, state.device_xy, s.altitude, ch)  # (n, U, I)
-        p_rx = (ch.tx_power * wet)[:, :, None] * gain  # (n, U, I) W
-        to_mws = s.slot_length * ph.MW_PER_W
-        harvested = self.curve(ph.sum_over_uavs(p_rx)) * to_mws  # (n, I) mW*s
-        individual = self.curve(p_rx) * to_mws  # (n, U, I), for N_u only
+        p_rx = ph.received_power(gain, wet, ch.tx_power)  # (n, U, I) W
+        harvested = ph.harvested(self.curve, ph.sum_over_uavs(p_rx), s.slot_length)  # (n, I)
+        individual = ph.harvested(self.curve, p_rx, s.slot_length)  # (n, U, I), for N_u only
 
         # Batteries, eqs. (3) and (6).
-        used = (ph.propulsion_power(flown, p.propulsion) + wet * ch.tx_power) * s.slot_length
+        used = ph.slot_energy(flown, wet, p.propulsion, ch.tx_power, s.slot_length)
         uav_battery = np.maximum(state.uav_battery - used, 0.0)
         device_battery = np.minimum(state.device_battery + harvested, e.device_battery_max)
 

@@ -50,6 +50,13 @@ def propulsion_power(speed: np.ndarray, prop: Propulsion) -> np.ndarray:
     return blade + parasite + induced
 
 
+def slot_energy(speed: np.ndarray, wet: np.ndarray, prop: Propulsion, tx_power: float,
+                slot_length: float) -> np.ndarray:
+    """UAV energy [W*s] of one slot flown at ``speed`` [m/s] with WET ``wet`` (0/1), same
+    shape: (P_pro(V) + C_u P_u) theta. Eq. (3)."""
+    return (propulsion_power(speed, prop) + wet * tx_power) * slot_length
+
+
 def _inv_pow(inv_d2: np.ndarray, inv_d: np.ndarray, alpha: float) -> np.ndarray:
     """d^-alpha from 1/d^2 and 1/d: products for the usual integer path-loss exponents
     (1..8), exp/log otherwise."""
@@ -90,6 +97,18 @@ def channel_gain(uav_xy: np.ndarray, device_xy: np.ndarray, altitude: float,
     out += g_nlos
     out *= g0
     return out.astype(uav_xy.dtype, copy=False)
+
+
+def received_power(gain: np.ndarray, wet: np.ndarray, tx_power: float) -> np.ndarray:
+    """Power [W] (n, U, I) each UAV delivers to each device: P_u C_u G_i^u, from ``gain``
+    (n, U, I) and WET ``wet`` (n, U) 0/1. Eq. (5)'s summand."""
+    return (tx_power * wet)[:, :, None] * gain
+
+
+def harvested(curve: HarvesterCurve, power: np.ndarray, slot_length: float) -> np.ndarray:
+    """Energy [mW*s] a device harvests in one slot from received ``power`` [W] (any shape):
+    F(p) theta, stored in mW*s. Eqs. (4), (5)."""
+    return curve(power) * (slot_length * MW_PER_W)
 
 
 def los_probability(distance: np.ndarray, altitude: float, ch: Channel) -> np.ndarray:

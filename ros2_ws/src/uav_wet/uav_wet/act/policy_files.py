@@ -1,0 +1,210 @@
+"""Policy files: a trained actor of every UAV that loads without unpickling anything.
+
+A policy is a folder holding ``actor.safetensors`` (the actor's weights; its metadata repeats the
+JSON config, so the file alone suffices) and ``policy.json``, which records the scenario it was
+trained for (U, I, area, T and the parameter file's digest), the actor (``actor.kind``: ``mlp``,
+the paper's stacked ``Actor_L`` with its input ``obs``, or ``choice``, the device-choice actor of
+:mod:`uav_wet.act.choice_actor` with its constants under ``choice``), the network sizes, the
+method, recipe, seed, command and training time.
+
+* :func:`load_policy` (``uav-wet evaluate`` and the ROS 2 agent node): the policy interface
+  ``reset(n_envs)`` / ``act(obs, device_xy, t) -> action`` over the numpy actor
+  (:func:`deployed_actor`: :class:`~uav_wet.act.mlp_actor.NumpyActor`, deterministic actions
+  tanh(mean), or :class:`~uav_wet.act.choice_actor.ChoiceActor`, the best option); a scenario that
+  differs from the recorded one is a :class:`~uav_wet.errors.UserError` naming what differs
+  (a choice actor serves any number of devices).
+* :func:`read_policy`: a policy's config and checked weights; :func:`write_policy_files`
+  writes them (training's side, from the torch networks: :mod:`uav_wet.marl.export`).
+
+Numpy only, like everything in :mod:`uav_wet.act`: an agent process never imports torch.
+"""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from safetensors import safe_open, SafetensorError
+from safetensors.numpy import load_file, save_file
+
+from uav_wet.act.checksum import check_tensors, CHECKSUM, tensors_digest
+from uav_wet.act.mlp_actor import NumpyActor
+from uav_wet.errors import UserError
+from uav_wet.fileio import atomic_write
+
+FORMAT = 'uav-wet-policy'
+VERSION = 1
+WEIGHTS = 'actor.safetensors'
+CONFIG = 'policy.json'
+
+
+def write_policy_files(folder: str | Path, config: dict[str, Any],
+                       arrays: dict[str, np.ndarray]) -> Path:
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    config = {**config, CHECKSUM: tensors_digest(arrays)}  # verified by read_policy
+    text = json.dumps(config, indent=2, sort_keys=False) + '\n'
+    _atomic(folder / WEIGHTS, lambda p: save_file(arrays, p, metadata={'config': text}))
+    _atomic(folder / CONFIG, lambda p: Path(p).write_text(text))
+    return folder
+
+
+def config_of(parts: dict[str, Any], scenario: dict[str, Any],
+            info: dict[str, Any]) -> dict[str, Any]:
+    return {'format': FORMAT, 'version': VERSION, 'weights': WEIGHTS,
+            'scenario': {**scenario, 'params_digest': info['params_digest']}, **parts,
+            **{k: v for k, v in info.items() if k != 'params_digest'}}
+
+
+def agent_policy_config(agent: Any, params: Any, info: dict[str, Any]) -> dict[str, Any]:
+    """The JSON config of a learner's actor for the scenario ``params``."""
+    s = params.scenario
+    return config_of(agent.policy_parts(),
+                   {'n_uavs': s.n_uavs, 'n_devices': s.n_devices,
+                    'area': [float(v) for v in s.area], 'n_slots': s.n_slots}, info)
+
+
+def _atomic(path: Path, write: Any) -> None:
+    atomic_write(path, write, 0o644)  # mkstemp's 0600 would hide shipped policies from others
+
+
+def actor_kind(config: dict[str, Any]) -> str:
+    """``mlp`` (the paper's Actor_L) or ``choice`` (the device-choice actor)."""
+    actor = config.get('actor')
+    return str(actor.get('kind', 'mlp')) if isinstance(actor, dict) else 'mlp'
+
+
+def deployed_actor(config: dict[str, Any], arrays: dict[str, np.ndarray],
+                   where: str = 'policy') -> Any:
+    """The numpy actor of a policy config and its arrays: :class:`NumpyActor` or
+    :class:`~uav_wet.act.choice_actor.ChoiceActor` (no torch)."""
+    kind = actor_kind(config)
+    if kind == 'choice':
+        from uav_wet.act.choice_actor import ChoiceActor
+        return ChoiceActor.from_arrays(config, arrays, where)
+    if kind != 'mlp':
+        raise UserError(f'policy {where!r} has an unknown actor kind {kind!r} (mlp, choice)')
+    return NumpyActor.from_arrays(config, arrays, where)
+
+
+class MagrlPolicy:
+    """The policy interface of ``uav-wet evaluate`` over a deployed (numpy) actor, stateless."""
+
+    def __init__(self, actor: Any):
+        self.actor = actor
+        self.config = actor.config
+        self.kind = 'choice' if hasattr(actor, 'choose') else 'mlp'
+
+    def reset(self, n_envs: int) -> None:
+        """Start ``n_envs`` episodes (the actor keeps no per-episode state)."""
+
+    def act(self, obs: np.ndarray, device_xy: np.ndarray, t: np.ndarray) -> np.ndarray:
+        """Actions (n, U, 3) for observations (n, U, 2I+3), the device map ``device_xy``
+        (n, I, 2) and the slot ``t`` (n,) (read by the choice actor)."""
+        if self.kind == 'choice':
+            return self.actor.act(obs, device_xy, t)
+        return self.actor.act(obs, device_xy)
+
+
+def scenario_mismatch(config: dict[str, Any], params: Any) -> list[str]:
+    """What differs between a policy's recorded scenario and ``params``, one phrase per item.
+
+    A choice actor serves any number of devices: for it the device count is not compared, and
+    the digest is that of ``params`` with the recorded device count."""
+    rec = config['scenario']
+    s = params.scenario
+    choice = actor_kind(config) == 'choice'
+    out = []
+    for key, mine in (('n_uavs', s.n_uavs), ('n_devices', s.n_devices)):
+        if key == 'n_devices' and choice:
+            continue
+        if int(rec[key]) != mine:
+            out.append(f'{key} {rec[key]} (policy) vs {mine} (parameters)')
+    if [float(v) for v in rec['area']] != [float(v) for v in s.area]:
+        out.append(f'area {list(rec["area"])} (policy) vs {list(s.area)} (parameters)')
+    digest = params.digest()
+    if choice and int(rec['n_devices']) != s.n_devices:
+        digest = params.replace(scenario={'n_devices': int(rec['n_devices'])}).digest()
+    if rec['params_digest'] != digest:
+        out.append(f'params digest {rec["params_digest"]} (policy) vs {digest} (parameters)')
+    return out
+
+
+def load_policy(path: str | Path, params: Any, strict: bool = True) -> MagrlPolicy:
+    """A policy for ``params``'s scenario. Refuses (``UserError``) one trained for other U, I
+    (except a choice actor, which serves any I) or area; with ``strict`` (the default) also one
+    whose parameter digest differs."""
+    config, arrays, w_path = read_policy(path)
+    diff = scenario_mismatch(config, params)
+    if not strict:
+        diff = [d for d in diff if not d.startswith('params digest')]
+    if diff:
+        raise UserError(f'policy {str(path)!r} was trained for a different scenario: '
+                        f'{"; ".join(diff)}')
+    return MagrlPolicy(deployed_actor(config, arrays, str(w_path)))
+
+
+# -- policy files -------------------------------------------------------------------------------
+def read_policy(path: str | Path) -> tuple[dict[str, Any], dict[str, np.ndarray], Path]:
+    """Config, weights (numpy arrays by state_dict name) and the weights' path of a policy folder
+    (``policy.json`` + ``actor.safetensors``), its ``policy.json`` or its safetensors file alone
+    (whose metadata repeats the config). Anything unreadable, weights that are not finite or not
+those of the config's ``tensors_sha256``, is a :class:`UserError`."""
+    path = Path(path)
+    if path.is_dir():
+        cfg_path, w_path = path / CONFIG, path / WEIGHTS
+    elif path.suffix == '.json':
+        cfg_path, w_path = path, None
+    elif path.suffix == '.safetensors':
+        cfg_path, w_path = None, path
+    else:
+        raise UserError(f'policy {str(path)!r} is neither a policy folder nor a policy.json or '
+                        f'.safetensors file')
+    config = None
+    if cfg_path is not None:
+        try:
+            config = json.loads(cfg_path.read_text())
+        except OSError as exc:
+            raise UserError(f'cannot read policy config {str(cfg_path)!r}: '
+                            f'{exc.strerror}') from None
+        except json.JSONDecodeError as exc:
+            raise UserError(f'policy config {str(cfg_path)!r} is not valid JSON: {exc.msg} '
+                            f'at line {exc.lineno}') from None
+        if not isinstance(config, dict):
+            raise UserError(f'{str(path)!r} is not a uav-wet policy (format {FORMAT!r} '
+                            'expected)')
+        if w_path is None:
+            w_path = cfg_path.parent / str(config.get('weights', WEIGHTS))
+    try:
+        arrays = load_file(w_path)
+        if config is None:
+            with safe_open(w_path, 'np') as f:
+                meta = f.metadata() or {}
+            if 'config' not in meta:
+                raise UserError(f'policy weights {str(w_path)!r} carry no config; pass the '
+                                f'policy folder or its {CONFIG}')
+            config = json.loads(meta['config'])
+    except FileNotFoundError:
+        raise UserError(f'policy weights {str(w_path)!r} do not exist') from None
+    except (SafetensorError, OSError) as exc:
+        raise UserError(f'cannot read policy weights {str(w_path)!r}: {exc}') from None
+    if not isinstance(config, dict) or config.get('format') != FORMAT:
+        raise UserError(f'{str(path)!r} is not a uav-wet policy (format {FORMAT!r} expected)')
+    if config.get('version') != VERSION:
+        raise UserError(f'policy {str(path)!r} has format version {config.get("version")}; '
+                        f'this uav-wet reads version {VERSION}')
+    check_tensors(config, arrays, str(w_path))
+    return config, arrays, w_path
+
+
+def load_numpy_actor(path: str | Path) -> NumpyActor:
+    """The actor of a policy folder or file, with its recorded config (no scenario check; see
+    :func:`uav_wet.act.policy_files.load_policy` for that)."""
+    config, arrays, w_path = read_policy(path)
+    return NumpyActor.from_arrays(config, arrays, str(w_path))
+
+
+__all__ = ['CONFIG', 'FORMAT', 'MagrlPolicy', 'VERSION', 'WEIGHTS', 'actor_kind',
+           'agent_policy_config', 'config_of', 'deployed_actor', 'load_numpy_actor', 'load_policy',
+           'read_policy', 'scenario_mismatch', 'write_policy_files']

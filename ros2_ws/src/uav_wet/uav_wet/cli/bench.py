@@ -1,0 +1,75 @@
+"""``uav-wet bench <target> [--json]``: speed benchmarks that print their figures (run by hand).
+
+Targets are registered in :data:`TARGETS` as ``'module:function'`` (the core's in
+:mod:`uav_wet.bench`, the ROS 2 system's in :mod:`uav_wet_ros.bench`); each function takes the
+parsed arguments and returns a JSON-serialisable dict.
+"""
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+import signal
+
+from uav_wet.cli.common import POLICY_HELP
+from uav_wet.errors import UserError
+from uav_wet.paths import REPO
+
+HELP = 'Speed benchmarks (prints figures; JSON with --json).'
+
+TARGETS = {
+    'sim': 'uav_wet.bench.sim:bench_sim',
+    'train': 'uav_wet.bench.train:bench_train_cli',
+    'choice': 'uav_wet.bench.choice:bench_choice',
+    'ros': 'uav_wet_ros.bench.system:bench_ros',
+    'distributed': 'uav_wet_ros.bench.system:bench_distributed',
+    'floor': 'uav_wet_ros.bench.floor:bench_floor',
+    'record': 'uav_wet_ros.bench.record:bench_record',
+    'view': 'uav_wet_ros.bench.record:bench_view',
+    'soak': 'uav_wet_ros.bench.soak:bench_soak',
+    'sweep': 'uav_wet.bench.sweep:bench_sweep',
+}
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument('target', choices=sorted(TARGETS), help='what to measure')
+    p.add_argument('--json', action='store_true', help='print the figures as JSON only')
+    p.add_argument('--params', default=str(REPO / 'params' / 'paper_train.yaml'),
+                   help='scenario (default: the training scenario)')
+    p.add_argument('--seed', type=int, default=0, help='seed of the initial conditions/actions')
+    p.add_argument('--seconds', type=float, default=2.0, help='minimum timing per figure')
+    p.add_argument('--n-envs', type=int, nargs='+', default=[1, 64, 1024, 4096],
+                   help='batch sizes of the sim benchmark')
+    p.add_argument('--loop-envs', type=int, default=16,
+                   help='environments stepped one at a time in the loop baseline')
+    p.add_argument('--episodes', type=int, default=96,
+                   help='sweep: training episodes of each of the 4 trials')
+    p.add_argument('--minutes', type=float, default=30.0,
+                   help='soak: how long uav-wet up runs (default 30)')
+    p.add_argument('--policy', default=None,
+                   help=f"ros: the agents' policy, {POLICY_HELP} (default an untrained mlp "
+                        'actor of the paper size)')
+
+
+def _interrupt(signum, frame) -> None:
+    raise KeyboardInterrupt
+
+
+def run(args: argparse.Namespace) -> int:
+    if args.seconds <= 0:
+        raise UserError(f'--seconds must be > 0, got {args.seconds}')
+    if any(n < 1 for n in args.n_envs) or args.loop_envs < 1:
+        raise UserError('--n-envs and --loop-envs must be >= 1')
+    module, func = TARGETS[args.target].split(':')
+    # SIGTERM as Ctrl-C, so that a bench that starts nodes stops them (its finally blocks)
+    before = signal.signal(signal.SIGTERM, _interrupt)
+    try:
+        result = getattr(importlib.import_module(module), func)(args)
+    finally:
+        signal.signal(signal.SIGTERM, before)
+    if args.json:
+        print(json.dumps(result, indent=2))
+    else:
+        for key, value in result.items():
+            print(f'{key}: {value}')
+    return 0

@@ -1,0 +1,269 @@
+"""The uav-wet ROS 2 graph as data: which nodes run, in which namespaces, with which parameters.
+
+One description for every way of starting the system: ``system.launch.py`` and
+``train.launch.py`` turn each :class:`NodeSpec` into a ``launch_ros`` ``Node``, ``uav-wet up``
+(:mod:`uav_wet_ros.system.up`) into a command line of the installed executable. The seed formulas,
+the namespaces and the fixed parameters live here only. Plain Python (no rclpy, no launch), so that
+both callers and the tests can read it.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+import json
+from pathlib import Path
+from typing import Any
+
+from uav_wet.errors import UserError
+from uav_wet_ros.wire.topics import AGENT, CONTROLLER, RECORDER, VIEW, WORLD
+
+PACKAGE = 'uav_wet_ros'
+VIEW_PORT, PAGE_PORT = 8765, 8766  # the live view's Foxglove WebSocket and its browser page
+DEFAULT_ENCLAVE_ROOT = '/uav_wet'  # SROS2 (uav_wet_ros.system.sros2)
+
+
+@dataclass(frozen=True)
+class NodeSpec:
+    """One process of the graph."""
+
+    key: str  # unique short name: world, uav0.., controller; world0.., sim0_uav0.. in training
+    executable: str  # of package uav_wet_ros; also the node's name
+    namespace: str  # relative, as launch_ros takes it: '' (root), 'uav0', 'sim0/uav0'
+    params_files: tuple[str, ...]  # --params-file, in order
+    parameters: dict[str, Any] = field(default_factory=dict)  # typed overrides after the files
+    ends_system: bool = False  # the system stops when this node exits
+
+    @property
+    def name(self) -> str:
+        return self.executable
+
+
+def world_seed(sim: int, seed: int) -> int:
+    """Training world ``sim``'s first episode seed: far from the evaluation seeds 0.. and
+    1000000.., one block of ten million episodes per simulator."""
+    return 10_000_000 * (sim + 1) + seed
+
+
+def agent_seed(sim: int, seed: int) -> int:
+    """The exploration seed of the agents of training world ``sim``."""
+    return 1000 * seed + sim
+
+
+def scenario_uavs(params_file: str) -> int:
+    """``scenario.n_uavs`` of a parameter file (a bad file fails here, before anything starts)."""
+    from uav_wet.params import load_params
+    return load_params(params_file).scenario.n_uavs
+
+
+def system_nodes(params_file: str, policy: str, *, n_agents: int | None = None, seed: int = 0,
+                 mode: str = 'lockstep', record_path: str = '', exit_after_episode: bool = False,
+                 episodes: int = 1, experience_path: str = 'experience.uwx',
+                 stats_dir: str = '', world_parameters: dict[str, Any] | None = None,
+                 bag: str = '', view: bool = False, view_port: int = VIEW_PORT,
+                 page_port: int = PAGE_PORT) -> list[NodeSpec]:
+    """Evaluation: ``world_sim`` in the root namespace, one ``uav_agent`` per UAV in /uav<k>
+    (``n_agents``, default scenario.n_uavs; fewer leave the others hovering with WET off), and
+    the ``central_controller`` recording experience unless ``experience_path`` is ''; the
+    observers of :func:`observer_nodes` (``bag``, ``view``) in front."""
+    u = scenario_uavs(params_file)
+    n = u if n_agents is None else n_agents
+    if not 1 <= n <= u:
+        raise UserError(f'--n-uavs {n} is not allowed: the scenario has {u} UAVs (1..{u}; fewer '
+                        'leave the others hovering with WET off)')
+    files = (params_file,)
+    world = {'seed': seed, 'mode': mode, 'record_path': record_path,
+             'exit_after_episode': exit_after_episode, 'episodes': episodes,
+             'wait_for_controller': bool(experience_path)}
+    if stats_dir:
+        world['stats_path'] = str(Path(stats_dir) / 'world.json')
+    if bag:
+        world['wait_for_recorder'] = True
+    world.update(world_parameters or {})
+    out = observer_nodes(params_file, bag=bag, view=view, view_port=view_port,
+                         page_port=page_port)
+    out.append(NodeSpec('world', WORLD, '', files, world, ends_system=True))
+    for k in range(n):
+        agent = {'policy': policy, 'seed': seed}
+        if stats_dir:
+            agent['stats_path'] = str(Path(stats_dir) / f'uav{k}.json')
+        out.append(NodeSpec(f'uav{k}', AGENT, f'uav{k}', files, agent))
+    if experience_path:
+        out.append(NodeSpec('controller', CONTROLLER, '', files,
+                            {'experience_path': experience_path}))
+    return out
+
+
+def training_nodes(params_file: str, *, sims: int = 1, n_uavs: int | None = None, seed: int = 0,
+                   out: str = 'runs/distributed', stats_dir: str = '',
+                   world_files: tuple[str, ...] = (),
+                   world_parameters: dict[str, Any] | None = None,
+                   train_files: tuple[str, ...] = (),
+                   controller_parameters: dict[str, Any] | None = None, bag: str = '',
+                   view: bool = False, view_port: int = VIEW_PORT,
+                   page_port: int = PAGE_PORT) -> list[NodeSpec]:
+    """Distributed training: ``sims`` lockstep worlds in /sim<j>, their exploring agents in
+    /sim<j>/uav<k> (``n_uavs``, default scenario.n_uavs: every UAV needs its agent here), and
+    one training controller that ends the system. ``world_files``/``world_parameters`` carry
+    more world parameters (the worlds run the scenario file's reward whatever the run trains
+    on), ``train_files`` and
+    ``controller_parameters`` the controller's ``train.*`` settings (see
+    :mod:`uav_wet_ros.central_controller`); the observers (``bag``: every simulator's topics,
+    ``view``: simulator /sim0) in front."""
+    if sims < 1:
+        raise UserError(f'--sims {sims} is not allowed: at least 1 simulator')
+    u = scenario_uavs(params_file)
+    if n_uavs is not None and n_uavs != u:
+        raise UserError(f'n_uavs {n_uavs} is not allowed: training needs an agent for each of '
+                        f"the scenario's {u} UAVs")
+    nodes = observer_nodes(params_file, bag=bag, view=view, view_namespace='sim0',
+                           view_port=view_port, page_port=page_port)
+    for j in range(sims):
+        world = {'seed': world_seed(j, seed), 'mode': 'lockstep', 'wait_for_controller': True,
+                 'markers': False}
+        if stats_dir:
+            world['stats_path'] = str(Path(stats_dir) / f'world{j}.json')
+        if bag:
+            world['wait_for_recorder'] = True
+        world.update(world_parameters or {})
+        nodes.append(NodeSpec(f'world{j}', WORLD, f'sim{j}', (params_file, *world_files), world))
+        for k in range(u):
+            agent = {'mode': 'train', 'policy': 'controller', 'seed': agent_seed(j, seed)}
+            if stats_dir:
+                agent['stats_path'] = str(Path(stats_dir) / f'sim{j}_uav{k}.json')
+            nodes.append(NodeSpec(f'sim{j}_uav{k}', AGENT, f'sim{j}/uav{k}', (params_file,),
+                                  agent))
+    ctrl = {'mode': 'train', 'sims': [f'/sim{j}' for j in range(sims)], 'out': out,
+            'train.params': params_file}
+    if stats_dir:
+        ctrl['stats_path'] = str(Path(stats_dir) / 'controller.json')
+    ctrl.update(controller_parameters or {})
+    nodes.append(NodeSpec('controller', CONTROLLER, '', (params_file, *train_files), ctrl,
+                          ends_system=True))
+    return nodes
+
+
+def observer_nodes(params_file: str, *, bag: str = '', view: bool = False,
+                   view_namespace: str = '', view_port: int = VIEW_PORT,
+                   page_port: int = PAGE_PORT) -> list[NodeSpec]:
+    """The nodes that only watch: the ``recorder`` (a rosbag2 directory ``bag`` of every topic,
+    root namespace) and the live view ``viz`` (Foxglove WebSocket on 127.0.0.1:``view_port``,
+    the browser page on ``page_port``) of the simulator in ``view_namespace``. They start
+    before the world, so that they match its topics from its first message."""
+    out = []
+    if bag:
+        out.append(NodeSpec(RECORDER, RECORDER, '', (), {'bag_path': bag}))
+    if view:
+        out.append(NodeSpec(VIEW, VIEW, view_namespace, (params_file,),
+                            {'port': view_port, 'page_port': page_port}))
+    return out
+
+
+# -- parameter values on a command line --------------------------------------------------------
+def ros_literal(value: object) -> str:
+    """``value`` as a ``-p name:=value`` literal that ROS 2 reads back with the same type (YAML
+    1.1 reads ``1e-06`` as a string, so floats always carry a decimal point; strings are quoted,
+    so that ``policy:=1`` stays a string)."""
+    if isinstance(value, bool):
+        return json.dumps(value)
+    if isinstance(value, float):
+        text = repr(value)
+        mant, _, exp = text.partition('e')
+        if '.' not in mant and mant not in ('inf', '-inf', 'nan'):
+            mant += '.0'
+        return mant + ('e' + exp if exp else '')
+    if isinstance(value, (list, tuple)):
+        return '[' + ', '.join(ros_literal(v) for v in value) + ']'
+    if isinstance(value, str):
+        return json.dumps(value)
+    if isinstance(value, int):
+        return str(value)
+    raise UserError(f'{value!r} is not a ROS 2 parameter value (bool, int, float, str or a '
+                    'list of one of them)')
+
+
+def parse_assignment(item: str, flag: str) -> tuple[str, Any]:
+    """``NAME:=VALUE`` (``--world-param``, ``--controller-param``) as rcl reads ``-p``: the value
+    is YAML; a clear error for anything that is no ROS 2 parameter value."""
+    import yaml
+
+    name, sep, text = item.partition(':=')
+    name = name.strip()
+    if not sep or not name:
+        raise UserError(f'{flag} {item!r}: expected NAME:=VALUE, e.g. slot_timeout:=0.5')
+    try:
+        value = yaml.safe_load(text)
+    except yaml.YAMLError as e:
+        raise UserError(f'{flag} {item!r}: {text!r} is not a value ({e})') from None
+    if isinstance(value, (list, tuple)):
+        ok = all(isinstance(v, (bool, int, float, str)) for v in value)
+    else:
+        ok = isinstance(value, (bool, int, float, str))
+    if not ok:
+        raise UserError(f'{flag} {item!r}: {text!r} is not a ROS 2 parameter value (bool, int, '
+                        'float, string or a list of one of them)')
+    return name, value
+
+
+# -- launch files -------------------------------------------------------------------------------
+def launch_int(text: str, name: str, default: int | None = None) -> int | None:
+    """A launch argument as an integer ('' = ``default``); a clear error otherwise."""
+    if text.strip() == '':
+        return default
+    try:
+        return int(text)
+    except ValueError:
+        raise UserError(f'launch argument {name}:={text!r} is not an integer') from None
+
+
+def launch_bool(text: str, name: str) -> bool:
+    """A launch argument as a boolean (true/false, as ROS 2 writes them)."""
+    value = text.strip().lower()
+    if value not in ('true', 'false'):
+        raise UserError(f'launch argument {name}:={text!r}: expected true or false')
+    return value == 'true'
+
+
+def enclave(spec: NodeSpec, root: str = DEFAULT_ENCLAVE_ROOT) -> str:
+    """The SROS2 enclave of ``spec``'s process: ``<root>/<key>``."""
+    return f'{root.rstrip("/")}/{spec.key}'
+
+
+def launch_nodes(specs: list[NodeSpec], enclave_root: str = '') -> list:
+    """``launch_ros`` ``Node`` actions for ``specs`` (screen output; the system shuts down when a
+    node with ``ends_system`` exits; each in its SROS2 enclave under ``enclave_root`` if given).
+    Imports the ROS 2 launch tools, only here."""
+    from launch.actions import Shutdown
+    from launch_ros.actions import Node
+
+    return [Node(package=PACKAGE, executable=s.executable, name=s.name,
+                 namespace=s.namespace or None, output='screen',
+                 parameters=[*s.params_files, *([s.parameters] if s.parameters else [])],
+                 ros_arguments=['--enclave', enclave(s, enclave_root)] if enclave_root else None,
+                 on_exit=Shutdown(reason=f'{s.key} exited') if s.ends_system else None)
+            for s in specs]
+
+
+def observer_launch_arguments() -> list:
+    """The launch arguments of the observers (both launch files)."""
+    from launch.actions import DeclareLaunchArgument
+    return [
+        DeclareLaunchArgument('record', default_value='',
+                              description='record every topic to this rosbag2 directory (MCAP; '
+                              "it must not exist); '': no recorder"),
+        DeclareLaunchArgument('view', default_value='false',
+                              description='the live view: Foxglove WebSocket and browser page'),
+        DeclareLaunchArgument('view_port', default_value=str(VIEW_PORT),
+                              description='the Foxglove WebSocket port on 127.0.0.1'),
+        DeclareLaunchArgument('page_port', default_value=str(PAGE_PORT),
+                              description='the browser page port on 127.0.0.1'),
+        DeclareLaunchArgument('enclave_root', default_value='',
+                              description='SROS2: start each node in enclave '
+                              "<enclave_root>/<node key> (docs/interfaces.md); '': none"),
+    ]
+
+
+def observer_launch_values(arg) -> dict[str, Any]:
+    """The observer keywords of :func:`system_nodes`/:func:`training_nodes` from the launch
+    arguments (``arg(name)`` gives a launch argument's text)."""
+    return {'bag': arg('record'), 'view': launch_bool(arg('view'), 'view'),
+            'view_port': launch_int(arg('view_port'), 'view_port', VIEW_PORT),
+            'page_port': launch_int(arg('page_port'), 'page_port', PAGE_PORT)}
