@@ -1,14 +1,14 @@
 # Distributed MAGRL training with one container per node: two simulators (/sim0, /sim1), two
-# exploring UAV agents in each, and the training central controller (issue 5). From the
-# repository root:
+# exploring UAV agents in each, and the training central controller. From the repository root:
 #   docker compose -f docker/compose.train.yaml up --build --abort-on-container-exit
 # The controller stops when the run has its episodes (train.episodes); run folder runs/docker-train/
 # (checkpoint.pt, progress.csv, policy/, best/, experience.uwx). A container restarted with the
 # same command continues the run from its checkpoint. The settings below are the shipped
-# test-scenario recipe (policies/paper_test/README.md); the worlds get the training reward's
-# reward.xi2 (uav-wet up --train derives these overrides itself; the controller refuses
-# experience from a world whose parameter digest differs). Same processes as
-#   uav-wet up --train --sims 2 --params-file params/paper_test.yaml ...
+# test-scenario recipe (policies/paper_test/README.md). The worlds run the parameter file as it
+# is: the controller derives its re-weighted training reward (train.train_xi2) from each slot
+# itself, and refuses experience from a world whose parameter digest differs from its file's.
+# Same processes as
+#   uav-wet up --train --sims 2 --params params/paper_test.yaml ...
 # Not run on the development machines (no Docker engine there).
 name: uav-wet-train
 
@@ -45,14 +45,14 @@ services:
     command: >-
       ros2 run uav_wet_ros world_sim --ros-args -r __ns:=/sim0 --params-file /uav-wet/params/paper_test.yaml
       -p seed:=10000000 -p mode:=lockstep -p wait_for_controller:=true
-      -p markers:=false -p reward.xi2:=1.0e-06
+      -p markers:=false
 
   world1:
     <<: *node
     command: >-
       ros2 run uav_wet_ros world_sim --ros-args -r __ns:=/sim1 --params-file /uav-wet/params/paper_test.yaml
       -p seed:=20000000 -p mode:=lockstep -p wait_for_controller:=true
-      -p markers:=false -p reward.xi2:=1.0e-06
+      -p markers:=false
 
   sim0_uav0:
     <<: *node

@@ -144,7 +144,7 @@ def test_stream_trainer_update_ratio_rows_and_broadcasts(tmp_path):
 
 
 def test_a_diverged_learner_is_put_back_and_not_broadcast(tmp_path):
-    """#12: NaN in the learner's weights (a diverging update) is found before the next
+    """NaN in the learner's weights (a diverging update) is found before the next
     broadcast or checkpoint: the state of the last broadcast comes back, nothing is sent, the
     roll-back is counted; the next broadcast is finite and the learner goes on."""
     from safetensors.numpy import load
@@ -179,7 +179,7 @@ def test_a_diverged_learner_is_put_back_and_not_broadcast(tmp_path):
 
 
 def test_a_damaged_checkpoint_is_a_one_line_error(tmp_path):
-    """#12: a checkpoint with a zeroed 4 KB block is refused by the SHA-256 recorded beside it
+    """A checkpoint with a zeroed 4 KB block is refused by the SHA-256 recorded beside it
     (it used to resume and train); one cut short with no record is refused as unreadable; both
     name the file; an intact one resumes."""
     from uav_wet.act.checksum import digest_path
@@ -245,7 +245,7 @@ def test_restart_replays_committed_experience_and_versions_grow(tmp_path):
 
 
 def test_restart_reads_rotated_experience_and_names_what_retention_deleted(tmp_path):
-    """#12, part 5: the experience file rotated into segments; a resume takes in the records
+    """The experience file rotated into segments; a resume takes in the records
     after the checkpoint's from the segments and PATH, and where retention deleted some of them
     first it says how many were lost instead of failing."""
     out = tmp_path / 'run'

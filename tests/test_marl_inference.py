@@ -158,7 +158,7 @@ def test_weights_that_do_not_fit_the_config_are_refused(tmp_path):
 
 
 def test_corrupted_or_non_finite_policy_weights_are_refused(tmp_path):
-    """#12: a policy whose weight bytes were changed (one byte of the data) is refused by its
+    """A policy whose weight bytes were changed (one byte of the data) is refused by its
     checksum; one with NaN weights (checksum and all, as a diverged training writes it) is
     refused as non-finite; both name the file."""
     from uav_wet.act.policy_files import write_policy_files

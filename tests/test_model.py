@@ -121,7 +121,7 @@ def test_wet_position_after_move_radiates_from_the_new_point():
 
 
 def test_check_transition_takes_the_models_slots_and_refuses_forged_ones():
-    """#12: what the controller asks of every recorded slot. Each slot of a float64 episode
+    """What the controller asks of every recorded slot. Each slot of a float64 episode
     (random actions, training scenario) passes; a forged reward, a NaN, a next state from
     another slot or UAV rows that disagree on the devices do not."""
     from pathlib import Path

@@ -70,6 +70,15 @@ def test_docker_image_builds_for_either_distribution():
         node = compose['x-node']
         assert node['build']['args']['ROS_DISTRO'] == '${UAV_WET_ROS_DISTRO:-kilted}'
         assert node['image'] == 'uav-wet:${UAV_WET_ROS_DISTRO:-kilted}'
-        # Exposure (#12, part 6): their own internal network, a domain other than 0.
+        # Exposure: their own internal network, a domain other than 0.
         assert node['networks'] == ['uav-wet'] and compose['networks']['uav-wet']['internal']
         assert node['environment']['ROS_DOMAIN_ID'] == '${ROS_DOMAIN_ID:-73}'
+
+
+def test_compose_training_worlds_run_the_parameter_file():
+    """The controller refuses experience from a world whose parameters differ from its file's:
+    the compose worlds take no reward.* override (the training reward is the learner's)."""
+    compose = yaml.safe_load((REPO / 'docker' / 'compose.train.yaml').read_text())
+    worlds = [s['command'] for name, s in compose['services'].items() if name.startswith('world')]
+    assert len(worlds) == 2 and not any('reward.' in c for c in worlds)
+    assert 'train.train_xi2' in compose['services']['controller']['command']

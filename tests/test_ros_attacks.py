@@ -1,6 +1,6 @@
-"""Attacks from a process on the same DDS domain (issue 12, the parts built so far), against
-real nodes on loopback: forged actor broadcasts to an agent, forged and non-finite episodes on
-``/global/*`` to the controller, forged commands and observations during a lockstep episode,
+"""Attacks from a process on the same DDS domain, against real nodes on loopback: forged actor
+broadcasts to an agent, forged and non-finite episodes on ``/global/*`` to the controller,
+forged commands and observations during a lockstep episode,
 true-looking records and weights from a second publisher. Each attack must leave the node
 running and take nothing forged in."""
 from __future__ import annotations
@@ -14,8 +14,7 @@ import pytest
 
 pytest.importorskip('rclpy')
 
-from test_ros_system import domain, probe, procs, spin_until, TEST  # noqa: E402,F401
-from test_ros_units import _broadcast, _forged  # noqa: E402
+from support import broadcast, forged, make_actor, Puppet, spin_until, TEST  # noqa: E402
 
 from uav_wet.params import load_params  # noqa: E402
 from uav_wet.records.experience import read_experience  # noqa: E402
@@ -34,10 +33,10 @@ def _spin_for(ex, seconds: float) -> None:
 
 
 @pytest.mark.parametrize('executor', ['python', 'events'])
-def test_rcl_take_gives_each_sample_with_its_publisher_gid(probe, monkeypatch,  # noqa: F811
+def test_rcl_take_gives_each_sample_with_its_publisher_gid(probe, monkeypatch,
                                                            executor):
-    """#12, part 2, where rclpy's own info has no publisher gid (rclpy 7, Jazzy; forced here on
-    any rclpy): InfoSubscription takes each sample through rcl's C API, under the Python and
+    """Where rclpy's own info has no publisher gid (rclpy 7, Jazzy; forced here on any
+    rclpy): InfoSubscription takes each sample through rcl's C API, under the Python and
     the events executor, with its bytes as DDS carried them, its writer's GUID as the graph
     shows it and its sequence number; a sample of 3 MiB leaves no buffer of that size behind."""
     import rclpy
@@ -77,7 +76,7 @@ def test_rcl_take_gives_each_sample_with_its_publisher_gid(probe, monkeypatch,  
             node.destroy_node()
 
 
-def test_forged_actor_broadcasts_neither_stop_nor_steer_an_agent(procs, probe, tmp_path):  # noqa: F811
+def test_forged_actor_broadcasts_neither_stop_nor_steer_an_agent(procs, probe, tmp_path):
     """A bad config, a malformed scenario, NaN weights, bytes that are no safetensors, and a far
     version of the run in use: each refused and counted; the agent keeps running and takes the
     controller's next real versions."""
@@ -101,33 +100,33 @@ def test_forged_actor_broadcasts_neither_stop_nor_steer_an_agent(procs, probe, t
     pub = node.create_publisher(UInt8MultiArray, itf.TRAINING_ACTOR, itf.qos_latched())
     spin_until(ex, lambda: pub.get_subscription_count() > 0 and 'ready' in procs.log(agent),
                60, 'the agent')
-    config = decode_weights(_broadcast(params, 1)).config
+    config = decode_weights(broadcast(params, 1)).config
     two = copy.deepcopy(config)
     two['scenario']['n_uavs'] = 'two'
-    nan = dict(load(_broadcast(params, 1)))
+    nan = dict(load(broadcast(params, 1)))
     next(iter(nan.values())).flat[0] = np.nan
 
     def send(data: bytes, wait: float = 0.6) -> None:
         pub.publish(UInt8MultiArray(data=data))
         _spin_for(ex, wait)
 
-    forged = [_forged(params, 2, config={}), _forged(params, 2, config=two),
-              _forged(params, 2, arrays=nan), b'\x07' * 64]
-    send(_broadcast(params, 1), 0.0)  # the controller's first version (and a warm agent)
+    bad = [forged(params, 2, config={}), forged(params, 2, config=two),
+           forged(params, 2, arrays=nan), b'\x07' * 64]
+    send(broadcast(params, 1), 0.0)  # the controller's first version (and a warm agent)
     spin_until(ex, lambda: versions and versions[-1] == 1, 30, 'version 1 taken')
-    for data in forged:
+    for data in bad:
         send(data)
-    send(_broadcast(params, 10**15))  # the run in use, far ahead: refused
-    send(_broadcast(params, 2, seed=1), 0.0)
+    send(broadcast(params, 10**15))  # the run in use, far ahead: refused
+    send(broadcast(params, 2, seed=1), 0.0)
     spin_until(ex, lambda: versions[-1] == 2, 30, 'version 2 taken after the forgeries')
     assert agent.poll() is None, procs.log(agent)
     assert procs.stop(agent) == 0  # its stats are written at exit
-    assert json.loads(stats.read_text())['weights_refused'] == len(forged) + 1
+    assert json.loads(stats.read_text())['weights_refused'] == len(bad) + 1
     log = procs.log(agent)
     assert 'Traceback' not in log and 'bad scenario' in log
 
 
-def test_forged_and_non_finite_episodes_never_reach_the_file(procs, probe, tmp_path):  # noqa: F811
+def test_forged_and_non_finite_episodes_never_reach_the_file(procs, probe, tmp_path):
     """A process publishing whole episodes on /global/* and iot/positions: one with a reward of
     1e6 in every slot, one with a NaN observation and a changed reward (its other slots are true
     transitions), one true: the controller records no slot that is not what the model does
@@ -252,13 +251,12 @@ class Forger:
 
 
 @by_origin
-def test_forged_commands_and_observations_steer_nothing(domain, procs, probe,  # noqa: F811
+def test_forged_commands_and_observations_steer_nothing(domain, procs, probe,
                                                         tmp_path):
     """UAV 1 is played by a pinned publisher that answers 20 ms after each observation
     (hovering); a forger answers at once and feeds UAV 0's agent (an actor: its command depends
     on its observation) forged observations ahead of the world's. The episode, applied actions
     included, is the one without the forger bit for bit, and every forgery is counted."""
-    from test_ros_system import make_actor, Puppet
 
     node, ex = probe
     params = load_params(TEST)
@@ -327,7 +325,7 @@ def itf_tagged(tag, action):
 
 
 @by_origin
-def test_true_looking_records_and_weights_from_a_second_publisher(procs, probe,  # noqa: F811
+def test_true_looking_records_and_weights_from_a_second_publisher(procs, probe,
                                                                   tmp_path):
     """A second publisher beside the one a node took a topic from first: its episode, true to
     the model but of another run, never reaches the experience file; its actor broadcast, valid
@@ -375,7 +373,7 @@ def test_true_looking_records_and_weights_from_a_second_publisher(procs, probe, 
         _spin_for(ex, 1.0)
 
     episode(real, 21, 1)  # the first publisher heard from: taken
-    weights.publish(UInt8MultiArray(data=_broadcast(params, 1)))
+    weights.publish(UInt8MultiArray(data=broadcast(params, 1)))
     spin_until(ex, lambda: versions and versions[-1] == 1, 30, 'version 1 taken')
     spin_until(ex, lambda: stats.exists() and json.loads(stats.read_text())['records']
                >= s.n_slots, 30, 'the first episode recorded')
@@ -388,10 +386,10 @@ def test_true_looking_records_and_weights_from_a_second_publisher(procs, probe, 
     spin_until(ex, lambda: forged_weights.get_subscription_count() > 0
                and all(p.get_subscription_count() > 0 for p in forger.values()), 30, 'matching')
     episode(forger, 22, 2)
-    forged_weights.publish(UInt8MultiArray(data=_broadcast(params, 5, run=99)))
+    forged_weights.publish(UInt8MultiArray(data=broadcast(params, 5, run=99)))
     _spin_for(ex, 1.0)
     episode(real, 23, 3)
-    weights.publish(UInt8MultiArray(data=_broadcast(params, 2, seed=1)))
+    weights.publish(UInt8MultiArray(data=broadcast(params, 2, seed=1)))
     spin_until(ex, lambda: versions[-1] == 2, 30, 'version 2 taken')
     spin_until(ex, lambda: json.loads(stats.read_text())['records'] >= 2 * s.n_slots, 30,
                'the second true episode recorded')
@@ -447,10 +445,10 @@ def _descendants(pid: int) -> list[int]:
     return out
 
 
-def test_up_binds_loopback_only_and_is_found_from_localhost(domain, probe, tmp_path):  # noqa: F811
+def test_up_binds_loopback_only_and_is_found_from_localhost(domain, probe, tmp_path):
     """``uav-wet up`` with the default discovery (this host): every socket of every process of
-    the system is bound to 127.0.0.1 (#12, part 6; rmw_fastrtps's own LOCALHOST mode left UDP
-    sockets on 0.0.0.0 and the machine's address), and a node in LOCALHOST mode (this test's
+    the system is bound to 127.0.0.1 (rmw_fastrtps's own LOCALHOST mode leaves UDP sockets on
+    0.0.0.0 and the machine's address), and a node in LOCALHOST mode (this test's
     rclpy) still finds it and reads its topics."""
     import ipaddress
     import signal
@@ -484,7 +482,7 @@ def test_up_binds_loopback_only_and_is_found_from_localhost(domain, probe, tmp_p
     assert up.returncode == 0, err.decode()
 
 
-def test_a_bench_stopped_by_sigterm_stops_the_nodes_it_started(domain, tmp_path):  # noqa: F811
+def test_a_bench_stopped_by_sigterm_stops_the_nodes_it_started(domain, tmp_path):
     """``uav-wet bench soak`` (like every bench that starts a system) ended with SIGTERM stops
     its nodes: they were left running, orphaned, on the DDS domain."""
     import signal
@@ -517,7 +515,8 @@ def test_a_bench_stopped_by_sigterm_stops_the_nodes_it_started(domain, tmp_path)
     assert alive == [], f'nodes left running: {alive}'
 
 
-def test_sros2_policy_allows_what_each_node_does(domain, probe, tmp_path):  # noqa: F811
+@pytest.mark.slow
+def test_sros2_policy_allows_what_each_node_does(domain, probe, tmp_path):
     """The SROS2 policy of the graph (``uav-wet up --sros2-policy``) against the running graph,
     started with one enclave per node (``--enclave-root``; security is off here: the PyPI Fast
     DDS has no security plugins): every topic each node publishes or subscribes, and every

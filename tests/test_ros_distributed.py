@@ -14,6 +14,7 @@ import time
 
 import numpy as np
 import pytest
+from support import read_json, wait_for
 
 from uav_wet.records.experience import read_experience
 from uav_wet_ros.system.supervisor import ros_env, stop_process, System
@@ -28,31 +29,7 @@ SMALL = ['width:=16', 'depth:=2', 'global_hidden:=16', 'att_dim:=8', 'learning_s
          'speed_map:=cartesian', 'train_xi2:=1e-6']
 
 
-@pytest.fixture
-def domain(monkeypatch) -> int:
-    d = (os.getpid() + 53) % 100 + 1
-    monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-    monkeypatch.setenv('ROS_DOMAIN_ID', str(d))
-    return d
-
-
-def read_json(path: Path) -> dict:
-    try:
-        return json.loads(path.read_text())
-    except (OSError, ValueError):
-        return {}
-
-
-def wait_for(cond, timeout: float, what: str, poll: float = 0.2):
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        value = cond()
-        if value:
-            return value
-        time.sleep(poll)
-    raise AssertionError(f'timed out after {timeout} s waiting for {what}')
-
-
+@pytest.mark.slow
 def test_up_train_two_sims(domain, tmp_path):
     out, stats = tmp_path / 'run', tmp_path / 'stats'
     cmd = [sys.executable, '-m', 'uav_wet.cli', 'up', '--train', '--sims', '2', '--params-file',
@@ -80,8 +57,9 @@ def test_up_train_two_sims(domain, tmp_path):
         assert (out / name / 'actor.safetensors').exists()
 
 
+@pytest.mark.slow
 def test_controller_down_10_s_loses_no_slot(domain, tmp_path):
-    """#12: the controller SIGKILLed for 10 s while the world trains on, then restarted: every
+    """The controller SIGKILLed for 10 s while the world trains on, then restarted: every
     slot the world produced (its complete episodes) is in the experience file exactly once (the
     world keeps the latest itf.OUTAGE_SLOTS global/* slots, latched; the restarted controller
     takes the backlog and drops what it already had)."""
@@ -151,6 +129,7 @@ def test_controller_down_10_s_loses_no_slot(domain, tmp_path):
     assert produced >= 300, produced  # the world did train on while the controller was down
 
 
+@pytest.mark.slow
 def test_controller_killed_and_restarted_resumes(domain, tmp_path):
     out, stats = tmp_path / 'run', tmp_path / 'stats'
     cfg = Config(params_file=TEST, policy='', experience='', train=True, sims=1, out=str(out),
@@ -207,6 +186,7 @@ def test_controller_killed_and_restarted_resumes(domain, tmp_path):
     assert 'resumed run' in text
 
 
+@pytest.mark.slow
 def test_world_with_another_reward_is_refused(domain, tmp_path):
     out, stats = tmp_path / 'run', tmp_path / 'stats'
     cmds = commands(Config(params_file=TEST, policy='', experience='', train=True, sims=1,
@@ -226,6 +206,7 @@ def test_world_with_another_reward_is_refused(domain, tmp_path):
     assert 'experience is refused' in (tmp_path / 'logs' / 'controller.log').read_text()
 
 
+@pytest.mark.slow
 def test_up_train_with_a_recipe_trains_the_choice_actor(domain, tmp_path):
     """`uav-wet up --train --recipe smoke`: the controller imitates the planner (a DAgger round)
     and fills its demonstration buffer before the first broadcast, then learns from the stream;

@@ -13,6 +13,7 @@ from uav_wet_ros.bench import floor as floor_bench
 pytestmark = pytest.mark.ros
 
 
+@pytest.mark.slow
 def test_floor_measures_each_variant_and_derives_its_bounds(monkeypatch):
     monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     monkeypatch.setenv('ROS_DOMAIN_ID', str((os.getpid() + 71) % 100 + 1))

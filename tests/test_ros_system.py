@@ -1,12 +1,12 @@
 """The ROS 2 system with real rclpy and Fast DDS on loopback: graph, lockstep equivalence with the
 in-process roll-out, faults and bad input.
 
-Every node is its colcon-installed executable, started in its own session with SIGINT-stop; every
-test uses its own ROS_DOMAIN_ID and ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST (ROS2_FROM_PIP.md).
+Every node is its colcon-installed executable, started in its own session with SIGINT-stop;
+every test uses its own ROS_DOMAIN_ID and ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
+(docs/ros2_from_pip.md).
 """
 from __future__ import annotations
 
-import itertools
 import json
 import math
 import os
@@ -18,131 +18,19 @@ import time
 
 import numpy as np
 import pytest
+from support import make_actor, make_choice_actor, Puppet, spin_until, TEST, TRAIN
 
 from uav_wet.act.evaluate import episode_record, evaluate, resolve_policy
 from uav_wet.params import load_params
 from uav_wet.sim.model import initial_condition
 from uav_wet.sim.replay import replay
-from uav_wet_ros.system.supervisor import executable, ros_env, stop_process, System
+from uav_wet_ros.system.supervisor import ros_env, System
 from uav_wet_ros.system.up import commands, Config
 from uav_wet_ros.wire import arrays
 
 pytestmark = pytest.mark.ros
 
 REPO = Path(__file__).resolve().parents[1]
-TEST = str(REPO / 'params' / 'paper_test.yaml')
-TRAIN = str(REPO / 'params' / 'paper_train.yaml')
-_domains = itertools.count()
-
-
-@pytest.fixture
-def domain(monkeypatch) -> int:
-    """A ROS domain of this test alone, for its nodes and for rclpy in this process."""
-    d = (os.getpid() + 7 * next(_domains)) % 100 + 1
-    monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-    monkeypatch.setenv('ROS_DOMAIN_ID', str(d))
-    return d
-
-
-class Procs:
-    """Node processes of one test; whatever is still running at the end gets SIGINT."""
-
-    def __init__(self, domain: int, log_dir: Path):
-        self.env = ros_env(domain)
-        self.log_dir = log_dir
-        self.procs: list[subprocess.Popen] = []
-
-    def start(self, exe: str, *ros_args: str, log: str | None = None) -> subprocess.Popen:
-        out = open(self.log_dir / f'{log or exe}-{len(self.procs)}.log', 'w')
-        proc = subprocess.Popen([str(executable(exe)), '--ros-args', *ros_args], env=self.env,
-                                stdout=out, stderr=subprocess.STDOUT, start_new_session=True)
-        proc.log_path = out.name
-        out.close()
-        self.procs.append(proc)
-        return proc
-
-    def log(self, proc: subprocess.Popen) -> str:
-        return Path(proc.log_path).read_text()
-
-    def stop(self, proc: subprocess.Popen, timeout: float = 15.0) -> int | None:
-        """SIGINT and wait (``uav_wet_ros.system.supervisor.System.stop`` says why one at a
-        time)."""
-        code = stop_process(proc, Path(proc.args[0]).name, timeout)
-        time.sleep(0.3)
-        return code
-
-    def close(self) -> None:
-        for proc in self.procs:
-            if proc.poll() is None:
-                self.stop(proc)
-
-
-@pytest.fixture
-def procs(domain, tmp_path):
-    p = Procs(domain, tmp_path)
-    yield p
-    p.close()
-
-
-@pytest.fixture
-def probe(domain):
-    """An rclpy node in this test's domain, with its own context and executor."""
-    import rclpy
-    from rclpy.executors import SingleThreadedExecutor
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx, domain_id=domain)
-    node = rclpy.create_node('test_probe', context=ctx)
-    ex = SingleThreadedExecutor(context=ctx)
-    ex.add_node(node)
-    yield node, ex
-    ex.shutdown()
-    node.destroy_node()
-    rclpy.shutdown(context=ctx)
-
-
-def spin_until(ex, cond, timeout: float, what: str) -> None:
-    end = time.monotonic() + timeout
-    while not cond():
-        assert time.monotonic() < end, f'timed out after {timeout} s waiting for {what}'
-        ex.spin_once(timeout_sec=0.02)
-
-
-def make_choice_actor(params, folder: Path, seed: int = 0, decode: str = 'independent') -> str:
-    """An untrained device-choice actor (random weights choose varied devices)."""
-    import torch
-
-    from uav_wet.act.choice_actor import ChoiceConfig
-    from uav_wet.act.policy_files import write_policy_files
-    from uav_wet.marl.choice_nets import ChoiceNet
-    torch.manual_seed(seed)
-    net = ChoiceNet(32, 2)
-    with torch.no_grad():
-        for name, p in net.weights().items():
-            if name.startswith(('head2', 'loit2')):
-                p.normal_(0.0, 1.0)  # not near-uniform: the choices must differ
-    s = params.scenario
-    config = {'format': 'uav-wet-policy', 'version': 1, 'weights': 'actor.safetensors',
-              'scenario': {'n_uavs': s.n_uavs, 'n_devices': s.n_devices,
-                           'area': list(s.area), 'n_slots': s.n_slots,
-                           'params_digest': params.digest()},
-              'actor': {'kind': 'choice', 'hidden': 32, 'n_agents': s.n_uavs},
-              'choice': {**ChoiceConfig.from_params(params).to_dict(), 'decode': decode},
-              'method': 'test'}
-    write_policy_files(folder, config, net.arrays())
-    return str(folder)
-
-
-def make_actor(params, folder: Path, seed: int = 0) -> str:
-    """An untrained actor of the shipped size (equivalence does not need a good one)."""
-    import torch
-
-    from uav_wet.marl.export import save_policy
-    from uav_wet.marl.networks import Actor, hidden_sizes, ObsConfig
-    torch.manual_seed(seed)
-    obs = ObsConfig.from_params(params)
-    actor = Actor(params.scenario.n_uavs, obs.dim, hidden_sizes(256, 4), params.scenario.max_speed)
-    save_policy(folder, actor, obs, {'params_digest': params.digest(), 'method': 'test'})
-    return str(folder)
 
 
 # -- graph, realtime mode, SIGINT --------------------------------------------------------------
@@ -338,38 +226,11 @@ def test_agents_follow_a_restarted_world(procs, tmp_path):
             np.testing.assert_array_equal(f[key], ref[key], err_msg=key)
 
 
-# -- faults --------------------------------------------------------------------------------------
-class Puppet:
-    """UAV ``k`` played by this test: ``respond(tag, obs)`` returns the messages to send."""
-
-    def __init__(self, node, k: int, respond):
-        from std_msgs.msg import Float64MultiArray
-
-        from uav_wet_ros.wire import topics as itf
-        self.respond = respond
-        self.slots: list[int] = []
-        self.tags: list[tuple[int, int, int]] = []
-        # Depth 10: a burst of several commands must not overwrite unacknowledged ones.
-        self.pub = node.create_publisher(Float64MultiArray, f'/uav{k}/command',
-                                         itf.qos_latched(10))
-        node.create_subscription(Float64MultiArray, f'/uav{k}/observation', self._on,
-                                 itf.qos_latched())
-        self.dim = load_params(TEST).obs_dim
-
-    def _on(self, msg) -> None:
-        tag, obs = arrays.untag(msg, self.dim)
-        if self.tags and tag[0] == self.tags[-1][0] and tag[1:] <= self.tags[-1][1:]:
-            return  # answered (a new run, another world, starts again at slot 0)
-        self.tags.append(tag)
-        self.slots.append(tag[2])
-        for out in self.respond(tag, obs):
-            self.pub.publish(out)
-
-
 def hover(tag, obs):
     return [arrays.tagged_array(tag, np.array([0.0, 0.0, 1.0]), ('action',))]
 
 
+@pytest.mark.slow
 def test_agent_killed_mid_episode_rejoins(procs, probe, tmp_path):
     """SIGINT to UAV 1 mid-episode: the episode completes, its missing slots are counted (safe
     action applied), and a restarted uav_agent is waited for again."""

@@ -17,6 +17,7 @@ from sensor_msgs.msg import BatteryState  # noqa: E402
 from visualization_msgs.msg import MarkerArray  # noqa: E402
 
 from uav_wet.params import load_params  # noqa: E402
+from uav_wet_ros.wire import arrays  # noqa: E402
 from uav_wet_ros.wire.cdr_template import CdrTemplate  # noqa: E402
 from uav_wet_ros.world.display import (  # noqa: E402
     BATTERY_FIELDS,
@@ -61,7 +62,7 @@ def test_lockstep_gate_waits_for_answerable_uavs_and_times_slots():
 
 
 def test_durations_ring_keeps_the_latest_in_fixed_memory():
-    """#12: slot and decision times are kept in a ring allocated once (the soak's flat RSS);
+    """Slot and decision times are kept in a ring allocated once (the soak's flat RSS);
     the statistics are those of the latest ``keep`` durations."""
     from uav_wet_ros.node import Durations, percentiles_ms
 
@@ -167,3 +168,119 @@ def test_pose_and_battery_messages():
     assert pose.pose.orientation.z == pytest.approx(1.0) and abs(pose.pose.orientation.w) < 1e-12
     bat = battery_message(Time(), 3, 50.0, 200.0)
     assert bat.percentage == pytest.approx(0.25) and math.isnan(bat.voltage)
+
+
+def test_enforce_bounds():
+    from uav_wet_ros.world.commands import enforce_bounds
+    inside = np.array([12.5, -math.pi, 0.0])
+    clean, changed = enforce_bounds(inside, 20.0)
+    assert not changed and clean.tobytes() == inside.tobytes()  # bit for bit
+    for bad, want in (([-1.0, 0.5, 0.2], [0.0, 0.5, 0.2]), ([25.0, 0.5, 0.2], [20.0, 0.5, 0.2]),
+                      ([5.0, 3 * math.pi / 2, 0.2], [5.0, -math.pi / 2, 0.2]),
+                      ([5.0, 0.5, -7.0], [5.0, 0.5, -1.0]), ([1e300, -1e3, 1e300],
+                                                             [20.0, math.remainder(-1e3,
+                                                                                   2 * math.pi),
+                                                              1.0])):
+        clean, changed = enforce_bounds(np.array(bad), 20.0)
+        assert changed
+        np.testing.assert_allclose(clean, want, rtol=0, atol=1e-12)
+        assert -math.pi <= clean[1] <= math.pi
+
+
+def test_command_inbox_checks_counts_and_throttles_without_dds():
+    """Every rule of the world's command inbox, fed plain messages (no DDS): the first valid
+    command wins, clamped/refused/late/duplicate/malformed/missing counted per UAV, echoes of one
+    sample through two readers taken once, warnings throttled per (fault, UAV)."""
+    from std_msgs.msg import Float64MultiArray
+
+    from uav_wet_ros.world.commands import CommandInbox
+    now = [0.0]
+    warned = []
+    box = CommandInbox(2, 20.0, run=7, warn=warned.append, log_every_s=5.0,
+                       clock=lambda: now[0])
+
+    def cmd(ep, slot, *a, run=7):
+        return arrays.tagged_array((run, ep, slot), np.array(a, dtype=float), ('action',))
+    box.open_slot(0, 3)
+    assert box.waiting() == [0, 1]
+    info = {'source_timestamp': 1, 'publication_sequence_number': 1}
+    assert box.receive(0, cmd(0, 3, 5.0, 0.5, 1.0), info)
+    assert not box.receive(0, cmd(0, 3, 5.0, 0.5, 1.0), info)  # the other reader's copy
+    assert not box.receive(0, cmd(0, 3, 6.0, 0.5, 1.0))  # duplicate: the first wins
+    assert not box.receive(1, cmd(0, 2, 1.0, 0.0, 0.0))  # late
+    assert not box.receive(1, cmd(0, 4, 1.0, 0.0, 0.0))  # not started: malformed
+    assert not box.receive(1, Float64MultiArray(data=[1.0, 2.0]))  # malformed
+    assert not box.receive(1, cmd(0, 3, 1.0, 0.0, 0.0, run=6))  # an earlier world: silent
+    assert box.receive(1, cmd(0, 3, 99.0, 7.0, -3.0))  # clamped
+    action, missing = box.close_slot(0.01)
+    np.testing.assert_array_equal(action, [[5.0, 0.5, 1.0],
+                                           [20.0, math.remainder(7.0, 2 * math.pi), -1.0]])
+    assert missing.tolist() == [0, 0] and box.flags['clamped'].tolist() == [0, 1]
+    assert {f: c for f, c in box.faults.items() if any(c)} == {
+        'clamped': [0, 1], 'late': [0, 1], 'duplicate': [1, 0], 'malformed': [0, 2]}
+
+    box.open_slot(0, 4)
+    assert box.receive(0, cmd(0, 4, math.nan, 0.0, 1.0))  # refused: the safe action
+    for t in range(5, 9):  # UAV 1 missing every slot, 1 s apart
+        action, missing = box.close_slot(0.5)
+        now[0] += 1.0
+        box.open_slot(0, t)
+    assert box.flags['refused'].tolist() == [0, 0]  # a new slot, new flags
+    assert box.faults['missing'] == [3, 4] and box.faults['refused'] == [1, 0]
+    missing_lines = [w for w in warned if 'uav1: no command' in w]
+    assert len(missing_lines) == 1  # the first; the next three within 5 s held back
+    now[0] += 5.0
+    box.close_slot(0.5)
+    assert 'more since the last message' in [w for w in warned if 'uav1: no command' in w][-1]
+    box.shut()
+    assert not box.receive(1, cmd(0, 8, 1.0, 0.0, 0.0))  # nothing open: malformed, counted
+
+
+def test_inbox_bounds_serialized_commands_before_decoding():
+    """The world takes commands as bytes; more than MAX_COMMAND_BYTES, or bytes
+    that do not deserialize, are malformed (counted), never raised; true ones are taken."""
+    from rclpy.serialization import serialize_message
+
+    from uav_wet_ros.world.commands import CommandInbox, MAX_COMMAND_BYTES
+
+    box = CommandInbox(1, 20.0, run=7, warn=lambda text: None)
+    box.open_slot(0, 0)
+    big = arrays.tagged_array((7, 0, 0), np.zeros(10_000), ('action',))
+    assert len(serialize_message(big)) > MAX_COMMAND_BYTES
+    assert not box.receive(0, serialize_message(big))
+    assert not box.receive(0, b'\x00\x01\x02')
+    assert box.faults['malformed'] == [2]
+    good = arrays.tagged_array((7, 0, 0), np.array([3.0, 0.5, 1.0]), ('action',))
+    assert len(serialize_message(good)) <= MAX_COMMAND_BYTES
+    assert box.receive(0, serialize_message(good))
+    assert box.close_slot(0.01)[0].tolist() == [[3.0, 0.5, 1.0]]
+
+
+def test_inbox_counts_commands_from_another_publisher_as_foreign():
+    from std_msgs.msg import Float64MultiArray  # noqa: F401 (the inbox takes its messages)
+
+    from uav_wet_ros.world.commands import CommandInbox
+
+    class Only:
+        def __init__(self, gid):
+            self.gid = gid
+
+        def allows(self, gid):
+            return gid is None or gid == self.gid
+
+    box = CommandInbox(2, 20.0, run=7, warn=lambda text: None,
+                       origins=[Only(b'a0'), Only(b'a1')])
+    box.open_slot(0, 0)
+
+    def cmd(v):
+        return arrays.tagged_array((7, 0, 0), np.array([v, 0.0, 1.0]), ('action',))
+
+    def info(gid, seq):
+        return {'publisher_gid': {'data': gid}, 'source_timestamp': seq,
+                'publication_sequence_number': seq}
+    assert not box.receive(1, cmd(20.0), info(b'forger', 1))  # first, but not UAV 1's agent
+    assert box.receive(1, cmd(3.0), info(b'a1', 2))
+    assert box.receive(0, cmd(4.0), info(b'a0', 3))
+    action, missing = box.close_slot(0.01)
+    assert action[:, 0].tolist() == [4.0, 3.0] and missing.tolist() == [0, 0]
+    assert box.faults['foreign'] == [0, 1]

@@ -3,7 +3,7 @@ on/off, then flies by the option of :mod:`uav_wet.act.options`. A documented dev
 paper, whose ``Actor_L`` regresses [V, phi, C] from s_u (``actor: mlp``, still the default of
 ``recipes/paper.yaml``).
 
-Why (LEARNING_NOTES.md): an MLP over concatenated device features averages between candidate
+Why (docs/learning.md): an MLP over concatenated device features averages between candidate
 devices and misses the 6.6 m charging disc by tens of metres; here precision comes from the
 geometry (the option flies exactly to the chosen device) and the network only scores devices.
 

@@ -3,8 +3,8 @@
 Local networks (one set per UAV, Fig. 2 left): the actor ``Actor_L``, the twin Q-networks
 ``Q_L0`` / ``Q_L1``, the V-network ``V_L0`` and its slowly tracking copy ``V_L1``, and a learned
 temperature per UAV. The U agents' weights are stacked into tensors (U, in, out) and applied with
-one ``torch.baddbmm`` per layer, so a U-agent forward costs about one agent's kernel launches
-(STYLE.md); agent-first activations (U, B, features) flow through them.
+one ``torch.baddbmm`` per layer, so a U-agent forward costs about one agent's kernel launches;
+agent-first activations (U, B, features) flow through them.
 
 Global networks of the central controller (Fig. 2 right): a self-attention block over the U UAV
 tokens weighted by the similarity matrix Z, eq. (13), followed by 2 fully connected layers, for

@@ -1,4 +1,4 @@
-"""``uav-wet bench soak`` (issue 12, part 5): ``uav-wet up`` in lockstep for ``--minutes``
+"""``uav-wet bench soak``: ``uav-wet up`` in lockstep for ``--minutes``
 (default 30) on the training scenario, an untrained actor per UAV and the recording controller
 with experience rotation and retention; every process's resident memory once a minute and the
 experience files' total size. Targets: every RSS within +5 % of its value after the first

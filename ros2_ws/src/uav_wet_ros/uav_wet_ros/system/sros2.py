@@ -1,4 +1,4 @@
-"""SROS2 access control for the graph (issue 12, part 6): one enclave per process
+"""SROS2 access control for the graph: one enclave per process
 (``<root>/<key>``: ``/uav_wet/world``, ``/uav_wet/uav0``, ..., ``/uav_wet/controller``) and a
 policy saying what each may publish and subscribe, generated from the node descriptions of
 :mod:`uav_wet_ros.system.graph` (``uav-wet up ... --sros2-policy FILE``). A UAV's agent may publish

@@ -3,7 +3,7 @@
 :func:`tagged_array` and :func:`plain_array` build the message objects, :func:`untag` reads one.
 Building a Float64MultiArray in Python and publishing it costs ~45 us (rclpy converts the object
 field by field to C, then serializes), deserializing one and reading it ~50 us: ~1.5 ms of a
-slot summed over the world, the agents and the controller (issue 13). :func:`packed` and
+slot summed over the world, the agents and the controller. :func:`packed` and
 :class:`Unpacker` do the same on the serialized bytes in ~2 and ~6 us:
 
 * a layout (labels, shape, tagged or not) is serialized once by rclpy, with its numbers last
@@ -11,7 +11,7 @@ slot summed over the world, the agents and the controller (issue 13). :func:`pac
   a message of it is the prefix plus its numbers' bytes;
 * a received message whose bytes, all but its last 8 n, equal a prefix already seen (learned
   from a message rclpy deserialized, whose numbers were exactly those last bytes) is that
-  layout with those numbers; any other message goes through rclpy's deserializer, as before.
+  layout with those numbers; any other message goes through rclpy's deserializer.
 
 Nothing here encodes CDR by hand, and a message's meaning never depends on the fast path: the
 tests compare both paths on the same bytes.

@@ -75,14 +75,7 @@ def subscribe_trusted(node: Any, msg_type: Any, topic: str, callback: Callable[[
     ``foreign``, ``oversized``, ``undecodable``. Returns the Origin, or None where rclpy gives
     no publisher gid (then every publisher is taken, within the size bound).
 
-    The reader is :func:`info_subscription` (rclpy's own subscription on rclpy 9). The
-    controller's readers of the world's experience topics were InfoSubscriptions for a while:
-    with rclpy's own subscription a controller restarted under ``up --train`` was still
-    thousands of slots behind when the down test stopped the world, whose 2 s wait for
-    acknowledgements at exit then lost the last ones (9 of 10 runs). The world waits up to 8 s
-    now (world_sim.STOP_FLUSH_S): 4 of 4 runs complete with rclpy's subscription, and the
-    controller uses ~0.08 ms less CPU per slot than with the InfoSubscription (no task per
-    sample under the events executor)."""
+    The reader is :func:`info_subscription` (rclpy's own subscription on rclpy 9)."""
     name = topic
 
     def plain(data: bytes) -> None:

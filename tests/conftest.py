@@ -1,0 +1,44 @@
+"""Fixtures shared by the test modules: a ROS domain of each test's own (loopback discovery),
+the node processes a test starts (stopped with SIGINT at its end), and an rclpy probe node in
+that domain. Helpers that are not fixtures: tests/support.py."""
+from __future__ import annotations
+
+import itertools
+import os
+
+import pytest
+from support import Procs
+
+_domains = itertools.count()
+
+
+@pytest.fixture
+def domain(monkeypatch) -> int:
+    """A ROS domain of this test alone, for its nodes and for rclpy in this process."""
+    d = (os.getpid() + 7 * next(_domains)) % 100 + 1  # 1..100; the ros2 CLI tests use 101..
+    monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    monkeypatch.setenv('ROS_DOMAIN_ID', str(d))
+    return d
+
+
+@pytest.fixture
+def procs(domain, tmp_path):
+    p = Procs(domain, tmp_path)
+    yield p
+    p.close()
+
+
+@pytest.fixture
+def probe(domain):
+    """An rclpy node in this test's domain, with its own context and executor."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, domain_id=domain)
+    node = rclpy.create_node('test_probe', context=ctx)
+    ex = SingleThreadedExecutor(context=ctx)
+    ex.add_node(node)
+    yield node, ex
+    ex.shutdown()
+    node.destroy_node()
+    rclpy.shutdown(context=ctx)

@@ -1,0 +1,167 @@
+"""Helpers the ROS 2 tests share (not tests, not fixtures: those are in tests/conftest.py):
+node processes, spinning until a condition, untrained actors as policy files, a UAV played by a
+test (Puppet), actor broadcasts (true and forged), and waiting on JSON statistics."""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+import subprocess
+import time
+
+from uav_wet.params import load_params
+from uav_wet_ros.system.supervisor import executable, ros_env, stop_process
+from uav_wet_ros.wire import arrays
+
+REPO = Path(__file__).resolve().parents[1]
+TEST = str(REPO / 'params' / 'paper_test.yaml')
+TRAIN = str(REPO / 'params' / 'paper_train.yaml')
+
+
+def broadcast(params, version: int, run: int = 1, explore: str = 'actor', seed: int = 0):
+    """A true actor broadcast (an untrained mlp actor of 2 x 8) of ``version`` in run ``run``."""
+    import torch
+
+    from uav_wet.act.weights import encode_weights
+    from uav_wet.marl.export import actor_arrays, policy_config
+    from uav_wet.marl.networks import Actor, ObsConfig
+
+    torch.manual_seed(seed)
+    obs = ObsConfig.from_params(params)
+    actor = Actor(params.scenario.n_uavs, obs.dim, (8, 8), params.scenario.max_speed)
+    config = policy_config(actor, obs, {'params_digest': params.digest()})
+    return encode_weights(config, actor_arrays(actor), version, run, explore)
+
+
+def forged(params, version: int = 1, run: int = 1, config=None, arrays=None):
+    """A broadcast with the given config and/or arrays in place of the real ones."""
+    from safetensors.numpy import load
+
+    from uav_wet.act.weights import decode_weights, encode_weights
+
+    real = decode_weights(broadcast(params, version, run))
+    return encode_weights(real.config if config is None else config,
+                          dict(load(broadcast(params, version, run))) if arrays is None
+                          else arrays, version, run)
+
+
+class Procs:
+    """Node processes of one test; whatever is still running at the end gets SIGINT."""
+
+    def __init__(self, domain: int, log_dir: Path):
+        self.env = ros_env(domain)
+        self.log_dir = log_dir
+        self.procs: list[subprocess.Popen] = []
+
+    def start(self, exe: str, *ros_args: str, log: str | None = None) -> subprocess.Popen:
+        out = open(self.log_dir / f'{log or exe}-{len(self.procs)}.log', 'w')
+        proc = subprocess.Popen([str(executable(exe)), '--ros-args', *ros_args], env=self.env,
+                                stdout=out, stderr=subprocess.STDOUT, start_new_session=True)
+        proc.log_path = out.name
+        out.close()
+        self.procs.append(proc)
+        return proc
+
+    def log(self, proc: subprocess.Popen) -> str:
+        return Path(proc.log_path).read_text()
+
+    def stop(self, proc: subprocess.Popen, timeout: float = 15.0) -> int | None:
+        """SIGINT and wait (``uav_wet_ros.system.supervisor.System.stop`` says why one at a
+        time)."""
+        code = stop_process(proc, Path(proc.args[0]).name, timeout)
+        time.sleep(0.3)
+        return code
+
+    def close(self) -> None:
+        for proc in self.procs:
+            if proc.poll() is None:
+                self.stop(proc)
+
+
+def spin_until(ex, cond, timeout: float, what: str) -> None:
+    end = time.monotonic() + timeout
+    while not cond():
+        assert time.monotonic() < end, f'timed out after {timeout} s waiting for {what}'
+        ex.spin_once(timeout_sec=0.02)
+
+
+def make_choice_actor(params, folder: Path, seed: int = 0, decode: str = 'independent') -> str:
+    """An untrained device-choice actor (random weights choose varied devices)."""
+    import torch
+
+    from uav_wet.act.choice_actor import ChoiceConfig
+    from uav_wet.act.policy_files import write_policy_files
+    from uav_wet.marl.choice_nets import ChoiceNet
+    torch.manual_seed(seed)
+    net = ChoiceNet(32, 2)
+    with torch.no_grad():
+        for name, p in net.weights().items():
+            if name.startswith(('head2', 'loit2')):
+                p.normal_(0.0, 1.0)  # not near-uniform: the choices must differ
+    s = params.scenario
+    config = {'format': 'uav-wet-policy', 'version': 1, 'weights': 'actor.safetensors',
+              'scenario': {'n_uavs': s.n_uavs, 'n_devices': s.n_devices,
+                           'area': list(s.area), 'n_slots': s.n_slots,
+                           'params_digest': params.digest()},
+              'actor': {'kind': 'choice', 'hidden': 32, 'n_agents': s.n_uavs},
+              'choice': {**ChoiceConfig.from_params(params).to_dict(), 'decode': decode},
+              'method': 'test'}
+    write_policy_files(folder, config, net.arrays())
+    return str(folder)
+
+
+def make_actor(params, folder: Path, seed: int = 0) -> str:
+    """An untrained actor of the shipped size (equivalence does not need a good one)."""
+    import torch
+
+    from uav_wet.marl.export import save_policy
+    from uav_wet.marl.networks import Actor, hidden_sizes, ObsConfig
+    torch.manual_seed(seed)
+    obs = ObsConfig.from_params(params)
+    actor = Actor(params.scenario.n_uavs, obs.dim, hidden_sizes(256, 4), params.scenario.max_speed)
+    save_policy(folder, actor, obs, {'params_digest': params.digest(), 'method': 'test'})
+    return str(folder)
+
+
+# -- faults --------------------------------------------------------------------------------------
+class Puppet:
+    """UAV ``k`` played by this test: ``respond(tag, obs)`` returns the messages to send."""
+
+    def __init__(self, node, k: int, respond):
+        from std_msgs.msg import Float64MultiArray
+
+        from uav_wet_ros.wire import topics as itf
+        self.respond = respond
+        self.slots: list[int] = []
+        self.tags: list[tuple[int, int, int]] = []
+        # Depth 10: a burst of several commands must not overwrite unacknowledged ones.
+        self.pub = node.create_publisher(Float64MultiArray, f'/uav{k}/command',
+                                         itf.qos_latched(10))
+        node.create_subscription(Float64MultiArray, f'/uav{k}/observation', self._on,
+                                 itf.qos_latched())
+        self.dim = load_params(TEST).obs_dim
+
+    def _on(self, msg) -> None:
+        tag, obs = arrays.untag(msg, self.dim)
+        if self.tags and tag[0] == self.tags[-1][0] and tag[1:] <= self.tags[-1][1:]:
+            return  # answered (a new run, another world, starts again at slot 0)
+        self.tags.append(tag)
+        self.slots.append(tag[2])
+        for out in self.respond(tag, obs):
+            self.pub.publish(out)
+
+
+def read_json(path: Path) -> dict:
+    try:
+        return json.loads(path.read_text())
+    except (OSError, ValueError):
+        return {}
+
+
+def wait_for(cond, timeout: float, what: str, poll: float = 0.2):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        value = cond()
+        if value:
+            return value
+        time.sleep(poll)
+    raise AssertionError(f'timed out after {timeout} s waiting for {what}')

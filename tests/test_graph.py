@@ -1,0 +1,156 @@
+"""The graph as data (uav_wet_ros.system): the processes and parameters `uav-wet up` starts, with
+and without --train, the launch files built from the same description, the ROS domain picked,
+and the shipped SROS2 policies."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from uav_wet.errors import UserError
+from uav_wet_ros.system.up import commands, Config
+
+REPO = Path(__file__).resolve().parents[1]
+TEST_PARAMS = str(REPO / 'params' / 'paper_test.yaml')
+
+
+def test_up_commands_start_the_graph(tmp_path):
+    cfg = Config(params_file=str(REPO / 'params' / 'paper_test.yaml'), policy='hover', seed=3,
+                 record=str(tmp_path / 'ep.npz'), experience=str(tmp_path / 'x.uwx'))
+    cmds = commands(cfg)
+    assert list(cmds) == ['world', 'uav0', 'uav1', 'controller']
+    assert cmds['uav1'][1:6] == ['--ros-args', '-r', '__node:=uav_agent', '-r', '__ns:=/uav1']
+    assert 'policy:="hover"' in cmds['uav0'] and 'seed:=3' in cmds['world']
+    assert all(Path(c[0]).name in ('world_sim', 'uav_agent', 'central_controller')
+               for c in cmds.values())
+    with pytest.raises(UserError, match='--n-uavs 3'):
+        commands(Config(params_file=cfg.params_file, policy='hover', n_uavs=3))
+    assert list(commands(Config(params_file=cfg.params_file, policy='hover',
+                                experience=''))) == ['world', 'uav0', 'uav1']
+
+
+def test_up_train_commands(tmp_path):
+    from uav_wet_ros.system.graph import ros_literal
+    from uav_wet_ros.system.up import parse_train_params
+
+    cmds = commands(Config(params_file=str(REPO / 'params' / 'paper_test.yaml'), policy='',
+                           train=True, sims=2, out=str(tmp_path / 'r'),
+                           train_params=['width:=64', 'train-xi2:=1e-6', 'method:=magrl-hoe']))
+    assert sorted(cmds) == ['controller', 'sim0_uav0', 'sim0_uav1', 'sim1_uav0', 'sim1_uav1',
+                            'world0', 'world1']
+    assert '__ns:=/sim1/uav0' in cmds['sim1_uav0'] and 'mode:="train"' in cmds['sim1_uav0']
+    w1 = cmds['world1']
+    # The worlds run the scenario file's reward; the controller learns from its training one.
+    assert not any(a.startswith('reward.') for a in w1)
+    assert '__ns:=/sim1' in w1
+    ctrl = ' '.join(cmds['controller'])
+    assert "sims:=['/sim0', '/sim1']" in ctrl.replace('"', "'")
+    assert 'train.width:=64' in ctrl and 'train.method:="magrl-hoe"' in ctrl
+    assert ros_literal(1e-6) == '1.0e-06' and ros_literal(2.0) == '2.0' and ros_literal(3) == '3'
+    seeded = commands(Config(params_file=str(REPO / 'params' / 'paper_test.yaml'), policy='',
+                             train=True, sims=1, seed=3))
+    assert 'seed:=10000003' in seeded['world0'] and 'seed:=3000' in seeded['sim0_uav1']
+    assert 'train.seed:=3' in seeded['controller']  # one seed for the whole run
+    recipe = commands(Config(params_file=str(REPO / 'params' / 'paper_test.yaml'), policy='',
+                             train=True, sims=1, recipe='smoke', train_params=['width:=24']))
+    ctrl = ' '.join(recipe['controller'])
+    assert 'train.actor:="choice"' in ctrl and 'train.choice_hidden:=16' in ctrl
+    assert 'train.width:=24' in ctrl and 'train.recipe:="smoke"' in ctrl
+    with pytest.raises(UserError, match="unknown setting 'widht' .did you mean width"):
+        parse_train_params(['widht:=3'])
+    with pytest.raises(UserError, match='NAME:=VALUE'):
+        parse_train_params(['width=3'])
+    with pytest.raises(UserError, match='width must be int'):
+        parse_train_params(['width:=wide'])
+    with pytest.raises(UserError, match='set by the controller'):
+        parse_train_params(['out:=elsewhere'])
+    with pytest.raises(UserError, match='at least 1'):
+        commands(Config(params_file=str(REPO / 'params' / 'paper_test.yaml'), policy='',
+                        train=True, sims=0))
+
+
+def test_launch_files_compile_and_build_their_nodes_from_the_graph():
+    """Without the launch tools (not on PyPI; test_ros_cli compares the evaluated launch files
+    with uav-wet up): each launch file compiles and takes its nodes from
+    uav_wet_ros.system.graph."""
+    launch = REPO / 'ros2_ws' / 'src' / 'uav_wet_bringup' / 'launch'
+    for name, fn in (('system.launch.py', 'system_nodes'), ('train.launch.py', 'training_nodes')):
+        text = (launch / name).read_text()
+        compile(text, name, 'exec')
+        assert f'graph.launch_nodes(graph.{fn}(' in text, name
+
+
+def test_graph_describes_the_system_and_training_nodes(tmp_path):
+    from uav_wet_ros.system import graph
+    specs = graph.system_nodes(TEST_PARAMS, 'hover', seed=4, experience_path='x.uwx')
+    assert [(s.key, s.executable, s.namespace) for s in specs] == [
+        ('world', 'world_sim', ''), ('uav0', 'uav_agent', 'uav0'), ('uav1', 'uav_agent', 'uav1'),
+        ('controller', 'central_controller', '')]
+    assert [s.key for s in specs if s.ends_system] == ['world']
+    assert specs[0].parameters['wait_for_controller'] is True
+    assert specs[2].parameters == {'policy': 'hover', 'seed': 4}
+    with pytest.raises(UserError, match='--n-uavs 0'):
+        graph.system_nodes(TEST_PARAMS, 'hover', n_agents=0)
+    train = graph.training_nodes(TEST_PARAMS, sims=2, seed=5, world_parameters={'x': 1})
+    assert [s.key for s in train if s.ends_system] == ['controller']
+    assert [s.parameters['seed'] for s in train if s.executable == 'world_sim'] == [
+        graph.world_seed(0, 5), graph.world_seed(1, 5)] == [10_000_005, 20_000_005]
+    assert train[-1].parameters['sims'] == ['/sim0', '/sim1'] and train[1].namespace == 'sim0/uav0'
+    assert all(s.parameters['x'] == 1 for s in train if s.executable == 'world_sim')
+    with pytest.raises(UserError, match='every|each'):
+        graph.training_nodes(TEST_PARAMS, n_uavs=1)
+    assert graph.parse_assignment('slot_timeout:=0.5', '--world-param') == ('slot_timeout', 0.5)
+    assert graph.parse_assignment("sims:=['/a']", '-p') == ('sims', ['/a'])
+    for bad in ('slot_timeout', 'x:={a: 1}', 'x:=[1, [2]]', ':=3'):
+        with pytest.raises(UserError, match='--world-param'):
+            graph.parse_assignment(bad, '--world-param')
+    assert graph.launch_bool('True', 'x') is True and graph.launch_int('', 'n') is None
+    with pytest.raises(UserError, match='n_uavs'):
+        graph.launch_int('two', 'n_uavs')
+
+
+def test_up_picks_a_free_domain_unless_given():
+    """``uav-wet up`` without ROS_DOMAIN_ID or --domain-id takes a random domain of 1..101 that
+    no participant of this host holds; a given one is checked."""
+    import socket
+
+    from uav_wet.errors import UserError
+    from uav_wet_ros.system.supervisor import domain_in_use, pick_domain
+
+    assert pick_domain('7') == (7, False) and pick_domain('0') == (0, False)
+    for bad in ('x', '233', '-1', '1.5'):
+        with pytest.raises(UserError, match='0..232'):
+            pick_domain(bad)
+    held = []
+    for d in range(1, 102):  # every domain but one held, as a participant 0 would hold it
+        s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            s.bind(('127.0.0.1', 7410 + 250 * d))
+        except OSError:
+            s.close()
+            continue
+        held.append((d, s))
+    try:
+        assert held and all(domain_in_use(d) for d, _ in held)
+        with pytest.raises(UserError, match='every domain id 1..101 is in use'):
+            pick_domain(None)
+        d, sock = held.pop()  # the only free one now: picked
+        sock.close()
+        assert not domain_in_use(d) and pick_domain(None) == (d, True)
+        assert pick_domain('') == (d, True)
+    finally:
+        for _, s in held:
+            s.close()
+
+
+@pytest.mark.parametrize('name, args', [
+    ('policy_test.xml', ['--policy', 'hover']),
+    ('policy_train_2sims.xml', ['--train', '--sims', '2'])])
+def test_shipped_sros2_policies_are_the_generated_ones(tmp_path, name, args):
+    """docs/sros2/*.xml are what ``uav-wet up ... --sros2-policy`` writes for their graphs (the
+    test scenario's evaluation graph; training with two simulators), so they stay current."""
+    from uav_wet.cli import main
+
+    out = tmp_path / name
+    assert main(['up', *args, '--sros2-policy', str(out)]) == 0
+    assert out.read_text() == (REPO / 'docs' / 'sros2' / name).read_text()
