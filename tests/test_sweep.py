@@ -146,10 +146,17 @@ def test_sweep_interrupted_resumes_and_reports(tmp_path):
     first_done = {n: (out / n / 'trial.json').stat().st_mtime_ns for n in names
                   if (out / n / 'trial.json').exists()}
     assert len(first_done) < len(names)
+    first = (tmp_path / 'first.log').read_text()
+    assert 'Tuner.restore' not in first and 'run the same command again' in first, first[-2000:]
 
     again = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300)
     assert again.returncode == 0, again.stdout[-3000:] + again.stderr[-3000:]
     assert f'{len(first_done)} finished' in again.stdout
+    assert 'uav-wet sweep: 4 of 4 trials finished' in again.stdout
+    finished = [line for line in again.stdout.splitlines()
+                if line.startswith('uav-wet sweep: trial ') and ' finished (' in line]
+    assert [line.rsplit('(', 1)[1] for line in finished] == \
+        [f'{k} of 4)' for k in range(len(first_done) + 1, 5)], again.stdout
     for n in names:
         assert json.loads((out / n / 'trial.json').read_text())['status'] == 'done'
         rows = _rows(out / n / 'progress.csv')
@@ -158,6 +165,7 @@ def test_sweep_interrupted_resumes_and_reports(tmp_path):
         assert (out / n / 'trial.json').stat().st_mtime_ns == stamp
     third = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=120)
     assert third.returncode == 0 and '4 finished, 0 to resume, 0 to start' in third.stdout
+    assert 'uav-wet sweep: 4 of 4 trials finished' in third.stdout
 
     # a resumed trial's progress.csv equals an uninterrupted uav-wet train run's
     from uav_wet.marl.settings import args_with
@@ -174,6 +182,11 @@ def test_sweep_interrupted_resumes_and_reports(tmp_path):
                              '--episodes', '3'], capture_output=True, text=True, timeout=300)
     assert report.returncode == 0, report.stderr[-2000:]
     assert '| magrl | 2 |' in report.stdout and '| magrl-g | 2 |' in report.stdout
+    shares = [line.split(' | ')[2] for line in report.stdout.splitlines()
+              if line.startswith('| magrl')]
+    for cell in shares:  # a share over seeds: mean [lo, hi] inside [0, 1]
+        lo, hi = (float(v) for v in cell.split('[')[1].rstrip(']').split(','))
+        assert 0.0 <= lo <= hi <= 1.0, cell
     plots = subprocess.run([sys.executable, '-m', 'uav_wet.cli', 'plot', 'curves', '--sweep',
                             str(out), '--out', str(tmp_path / 'fig'), '--window', '1'],
                            capture_output=True, text=True, timeout=300)

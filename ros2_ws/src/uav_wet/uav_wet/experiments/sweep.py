@@ -29,6 +29,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 import itertools
 import json
+import logging
 import os
 from pathlib import Path
 import time
@@ -305,6 +306,15 @@ def run_sweep(sw: Sweep, out: str | Path, *, address: str = '', cpus: int = 0,
     return 1 if failed or left else 0
 
 
+class _SweepHints(logging.Filter):
+    """Ray Tune's own hints on an interrupted run name its Python API (``Tuner.restore``); a
+    sweep continues with its own command, which :func:`run_sweep` prints instead."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        text = record.getMessage()
+        return 'Tuner.restore' not in text and 'Stop signal received' not in text
+
+
 def fit(sw: Sweep, todo: list[Trial], out: Path, address: str, cpus: int, gpus: float,
         command: str, done: int, total: int) -> dict[str, str]:
     """Run ``todo`` on Ray Tune; the error of each trial that failed ('' for the others). A
@@ -312,6 +322,8 @@ def fit(sw: Sweep, todo: list[Trial], out: Path, address: str, cpus: int, gpus: 
     start_ray(address, cpus or None)
     import ray
     from ray import tune
+
+    logging.getLogger('ray.tune.tune').addFilter(_SweepHints())
 
     from uav_wet.fileio import write_json
 
