@@ -1,52 +1,14 @@
-"""What the uav-wet nodes share: topic names, QoS, the slot-tagged array layout, and the
-``main()`` wrapper that turns bad input into one-line errors (the nodes' parameters:
-:mod:`uav_wet_ros.parameters`).
+"""What the uav-wet nodes share on the wire: topic and node names, QoS profiles and depths, the
+slot-tagged array layout and the simulator namespaces (every node's ``main()`` wrapper:
+:mod:`uav_wet_ros.node`; the nodes' parameters: :mod:`uav_wet_ros.parameters`).
 
-Topic/type/field mapping (the README's table, every name relative to the node's namespace):
-
-============================ ======================================== ============================
-topic                        type                                     data
-============================ ======================================== ============================
-``iot/hoe``                  std_msgs/Float64MultiArray               H_1..H_I (length I)
-``iot/battery``              std_msgs/Float64MultiArray               B_1..B_I mW*s (length I)
-``iot/positions``            std_msgs/Float64MultiArray (latched)     tag + x_1, y_1, .. (I x 2)
-``uav<k>/device_positions``  std_msgs/Float64MultiArray (latched)     the same, for agent k
-``uav<k>/observation``       std_msgs/Float64MultiArray (latched)     tag + s_u (M = 2I + 3)
-``uav<k>/team_state``        std_msgs/Float64MultiArray (latched)     tag + every UAV's x, y, B_u
-                                                                      (U x 3), for agent k
-``uav<k>/command``           std_msgs/Float64MultiArray (latched)     tag + speed m/s, heading rad,
-                                                                      wet_raw (WET on iff >= 0)
-``uav<k>/pose``              geometry_msgs/PoseStamped, frame world   x, y, altitude; yaw = heading
-``uav<k>/battery``           sensor_msgs/BatteryState                 percentage = B_u / B_u^max
-``global/observation``       std_msgs/Float64MultiArray (latched)     tag + o (U x M), t = 0..T
-``global/action``            std_msgs/Float64MultiArray (latched)     tag + (U x 4): applied a,
-                                                                      substituted 0/1
-``global/reward``            std_msgs/Float64MultiArray (latched)     tag + r (U)
-``/clock``                   rosgraph_msgs/Clock                      sim time: slot_length per
-                                                                      state published, over the
-                                                                      world's life (never
-                                                                      decreases)
-``markers``                  visualization_msgs/MarkerArray           devices, UAVs, WET discs
-``world/params_digest``      std_msgs/String (latched)                the world's Params.digest()
-``world/params``             std_msgs/String (latched)                the world's parameters (a
-                                                                      parameter-file YAML): a
-                                                                      recorded bag carries its
-                                                                      scenario
-``/training/actor``          std_msgs/UInt8MultiArray (latched)       controller -> agents: actor
-                                                                      weights, safetensors bytes
-                                                                      (uav_wet.act.weights)
-``/training/version``        std_msgs/Int64 (latched)                 that broadcast's version
-``uav<k>/policy_version``    std_msgs/Int64 (latched)                 the version agent k acts
-                                                                      with (0: a policy file)
-============================ ======================================== ============================
-
-Pose, battery and markers are for displays and are built only while someone subscribes.
-*Tagged* arrays start with the three numbers ``[run, episode, slot]`` and say so with
-``layout.data_offset = 3``; ``layout.dim`` describes the payload after them. ``run`` is a random
-id the world draws when it starts, so nothing from an earlier world process (latched samples
-survive in the other nodes) is ever taken for the current one. *Latched* means reliable +
-transient-local: a node that joins late, or restarts, still receives the last sample(s), which
-is the start-up handshake (early volatile messages are lost).
+The topic table (names, types, data) is in docs/ros2.md, "Topics"; every name is relative to
+the node's namespace unless it starts with ``/``. *Tagged* arrays start with the three numbers
+``[run, episode, slot]`` and say so with ``layout.data_offset = 3``; ``layout.dim`` describes the
+payload after them. ``run`` is a random id the world draws when it starts, so nothing from an
+earlier world process (latched samples survive in the other nodes) is ever taken for the current
+one. *Latched* means reliable + transient-local: a node that joins late, or restarts, still
+receives the last sample(s), which is the start-up handshake (early volatile messages are lost).
 """
 from __future__ import annotations
 
