@@ -3,12 +3,12 @@
 #   docker compose -f docker/compose.train.yaml up --build --abort-on-container-exit
 # The controller stops when the run has its episodes (train.episodes); run folder runs/docker-train/
 # (checkpoint.pt, progress.csv, policy/, best/, experience.uwx). A container restarted with the
-# same command continues the run from its checkpoint. The settings below are the shipped
-# test-scenario recipe (policies/paper_test/README.md). The worlds run the parameter file as it
+# same command continues the run from its checkpoint. The settings below are the recipe
+# mlp_shaped (recipes/mlp_shaped.yaml) with 4000 episodes. The worlds run the parameter file as it
 # is: the controller derives its re-weighted training reward (train.train_xi2) from each slot
 # itself, and refuses experience from a world whose parameter digest differs from its file's.
 # Same processes as
-#   uav-wet up --train --sims 2 --params params/paper_test.yaml ...
+#   uav-wet up --train --sims 2 --recipe mlp_shaped --params params/paper_test.yaml --train-param episodes:=4000
 # Not run on the development machines (no Docker engine there).
 name: uav-wet-train
 

@@ -1,5 +1,5 @@
 # Paper training stage (Sec. V-A, Fig. 2): 4 UAVs charge 6 IoT devices in 400 m x 400 m, preset A.
-# Every key of shared/spec/MODEL.md, each default with its source. Units: m, m/s, rad, W,
+# Every key of docs/model.md, each default with its source. Units: m, m/s, rad, W,
 # UAV energy W*s, device energy mW*s. ROS 2 parameter-file format: the same file serves
 # `--ros-args --params-file` and `uav_wet.params.load_params`.
 /**:
@@ -10,11 +10,11 @@
       n_slots: 100               # T (paper gives T only for the test stage; same here)
       area: [400.0, 400.0]       # [W_max, L_max] m (paper, training stage)
       altitude: 5.0              # h_fix m (paper Table I)
-      slot_length: 7.0           # theta s (inferred from the reported end energies, MODEL.md)
+      slot_length: 7.0           # theta s (inferred from the reported end energies, docs/model.md)
       max_speed: 20.0            # V_max m/s (assumed: just above the 18.3 m/s max-range speed)
     channel:
       tx_power: 1.0              # P_u W (paper Table I)
-      ref_gain_db: -10.0         # G_0 dB at 1 m (assumed, MODEL.md: -30 dB never reaches P_sen)
+      ref_gain_db: -10.0         # G_0 dB at 1 m (assumed, docs/model.md: -30 dB never reaches P_sen)
       pathloss_exp_los: 3.0      # alpha_L (paper Table I)
       pathloss_exp_nlos: 5.0     # alpha_N (paper Table I)
       los_a: 12.08               # a (paper Table I, Al-Hourani dense urban)
@@ -52,7 +52,7 @@
       xi1: 1.0                   # paper Table I
       xi2: 1.0e-5                # paper Table I
       use_hoe: true              # false = the MAGRL-HoE benchmark reward (paper eq. 19)
-    rules:                       # MODEL.md switches where the paper is ambiguous
+    rules:                       # docs/model.md switches where the paper is ambiguous
       unsatisfied_set: end_of_slot   # I_l[t] = {B_i[t] + E_i^har[t] < B^thr} (paper); start_of_slot
       penalty: team              # r_u1 sums every UAV's flags, as printed; self
       boundary: clip             # a move out of the area is clipped onto the border; stay

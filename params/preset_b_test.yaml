@@ -1,7 +1,7 @@
-# Paper test stage (2 UAVs, 3 devices, 200 m) under preset B of MODEL.md: a heavier UAV with a
+# Paper test stage (2 UAVs, 3 devices, 200 m) under preset B of docs/model.md: a heavier UAV with a
 # 1 s slot, which also fits the reported end energies. Hovering (1371 W) costs more than flying at
 # the minimum-power speed (936 W) for this UAV.
-# Every key of shared/spec/MODEL.md, each default with its source. Units: m, m/s, rad, W,
+# Every key of docs/model.md, each default with its source. Units: m, m/s, rad, W,
 # UAV energy W*s, device energy mW*s. ROS 2 parameter-file format: the same file serves
 # `--ros-args --params-file` and `uav_wet.params.load_params`.
 /**:
@@ -12,11 +12,11 @@
       n_slots: 100               # T (paper, test stage)
       area: [200.0, 200.0]       # [W_max, L_max] m (paper, test stage)
       altitude: 5.0              # h_fix m (paper Table I)
-      slot_length: 1.0           # theta s (preset B, MODEL.md)
+      slot_length: 1.0           # theta s (preset B, docs/model.md)
       max_speed: 20.0            # V_max m/s (assumed: just above the 18.3 m/s max-range speed)
     channel:
       tx_power: 1.0              # P_u W (paper Table I)
-      ref_gain_db: -3.0          # G_0 dB at 1 m (preset B, MODEL.md)
+      ref_gain_db: -3.0          # G_0 dB at 1 m (preset B, docs/model.md)
       pathloss_exp_los: 3.0      # alpha_L (paper Table I)
       pathloss_exp_nlos: 5.0     # alpha_N (paper Table I)
       los_a: 12.08               # a (paper Table I, Al-Hourani dense urban)
@@ -30,7 +30,7 @@
                   4.0, 5.0, 6.0, 7.0]
       curve_efficiency: [0.0340, 0.1156, 0.2128, 0.3095, 0.3946, 0.4617, 0.5083, 0.5346, 0.5435,
                          0.5395, 0.5280, 0.5147, 0.5049, 0.5027, 0.5103, 0.5275, 0.5506, 0.5722]
-    propulsion:                  # preset B, MODEL.md (a heavier rotary-wing UAV)
+    propulsion:                  # preset B, docs/model.md (a heavier rotary-wing UAV)
       blade_profile_power: 580.65 # P_a W
       induced_power: 790.6715    # P_b W
       tip_speed: 200.0           # V_tip m/s
@@ -54,7 +54,7 @@
       xi1: 1.0                   # paper Table I
       xi2: 1.0e-5                # paper Table I
       use_hoe: true              # false = the MAGRL-HoE benchmark reward (paper eq. 19)
-    rules:                       # MODEL.md switches where the paper is ambiguous
+    rules:                       # docs/model.md switches where the paper is ambiguous
       unsatisfied_set: end_of_slot   # I_l[t] = {B_i[t] + E_i^har[t] < B^thr} (paper); start_of_slot
       penalty: team              # r_u1 sums every UAV's flags, as printed; self
       boundary: clip             # a move out of the area is clipped onto the border; stay

@@ -1,5 +1,5 @@
 description: >-
-  The levers on the hard scenario, one at a time (README, "Levers"; docs/experiments.md): MAGRL
+  The levers on the hard scenario, one at a time (docs/results.md, "The levers, one at a time"; docs/experiments.md): MAGRL
   with the choice recipe and variants of it, 3 seeds, a fixed budget of 12 minutes of training
   on one core per run. uav-wet report --sweep runs/hard gives the table.
 params: params/hard.yaml
