@@ -170,3 +170,104 @@ def test_malformed_experience_headers_are_one_line_errors(tmp_path, case):
         with pytest.raises(UserError, match=r"x\.uwx'") as exc:
             read(path)
         assert '\n' not in str(exc.value)
+
+
+def _same(records: dict, written: list[dict]) -> None:
+    assert len(records['slot']) == len(written)
+    for name in ('slot', 'obs', 'action', 'reward', 'device_xy'):
+        np.testing.assert_array_equal(records[name], np.stack([np.asarray(r[name], float)
+                                                               for r in written]))
+
+
+def test_short_writes_complete_a_record_and_a_failed_one_is_cut_off(tmp_path, monkeypatch):
+    """write(2) may write part of a record: the writer writes on until the record is whole; a
+    write that fails part-way leaves the file as it was before the record, nothing counted."""
+    import errno
+    import os
+
+    from uav_wet.records import experience
+
+    path = tmp_path / 'x.uwx'
+    w = ExperienceWriter(path, P)
+    real = os.write
+    calls = {'n': 0, 'fail_after': None}
+
+    def flaky(fd, data):
+        calls['n'] += 1
+        if calls['fail_after'] is not None and calls['n'] > calls['fail_after']:
+            raise OSError(errno.ENOSPC, 'No space left on device')
+        return real(fd, bytes(data)[:max(1, len(data) // 3)])  # a third at a time
+    monkeypatch.setattr(experience.os, 'write', flaky)
+    written = [record(P, t) for t in range(3)]
+    for r in written:
+        assert w.append(r)
+    calls['n'], calls['fail_after'] = 0, 1  # the next record: one short write, then ENOSPC
+    with pytest.raises(experience.WriteError, match='No space left'):
+        w.append(record(P, 3))
+    assert w.count == 3 and read_experience(path)[1]['slot'].tolist() == [0, 1, 2]
+    calls['fail_after'] = None
+    assert w.append(record(P, 3))  # space again: the slot is written, once
+    written.append(record(P, 3))
+    w.close()
+    _same(read_experience(path)[1], written)
+
+
+def test_a_full_disk_leaves_whole_records_and_writing_resumes(tmp_path):
+    """On a real tmpfs that fills up: every append that fails is one WriteError, the file only
+    ever holds whole records (read back equal to what was written), and once space comes back
+    the writer goes on from there."""
+    import os
+    import subprocess
+
+    disk = tmp_path / 'disk'
+    disk.mkdir()
+    mount = subprocess.run(['mount', '-t', 'tmpfs', '-o', 'size=96k', 'tmpfs', str(disk)],
+                           capture_output=True, text=True)
+    if mount.returncode != 0:
+        pytest.skip(f'no tmpfs to fill here: {mount.stderr.strip()}')
+    try:
+        from uav_wet.records.experience import WriteError
+
+        path = disk / 'x.uwx'
+        w = ExperienceWriter(path, P)
+        free = os.statvfs(disk).f_bavail * os.statvfs(disk).f_frsize
+        (disk / 'filler').write_bytes(b'\0' * (free - 6 * w.width - w.width // 2))
+        written, failed = [], 0
+        for t in range(20):
+            r = record(P, t)
+            try:
+                w.append(r)
+                written.append(r)
+            except WriteError:
+                failed += 1
+        assert 3 <= len(written) < 20 and failed == 20 - len(written)
+        _same(read_experience(path)[1], written)
+        (disk / 'filler').unlink()  # space again
+        for t in range(20, 25):
+            written.append(record(P, t))
+            assert w.append(written[-1])
+        w.close()
+        _same(read_experience(path)[1], written)
+    finally:
+        subprocess.run(['umount', str(disk)], capture_output=True)
+
+
+def test_a_misaligned_file_is_a_one_line_error_and_a_torn_tail_is_named(tmp_path, caplog):
+    path = tmp_path / 'x.uwx'
+    w = ExperienceWriter(path, P)
+    for t in range(3):
+        w.append(record(P, t))
+    w.close()
+    with open(path, 'ab') as f:
+        f.write(b'\x01' * 12)  # a torn record
+    with caplog.at_level('WARNING', logger='uav_wet.records'):
+        assert len(read_experience(path)[1]['slot']) == 3
+    assert 'torn last record (12 bytes)' in caplog.text
+    data = bytearray(path.read_bytes())
+    w2 = ExperienceWriter(tmp_path / 'y.uwx', P)
+    start = len(data) - 12 - 3 * w2.width
+    w2.close()
+    shifted = data[:start] + b'\x00' * 8 + data[start:-12]  # the records 8 bytes off
+    (tmp_path / 'z.uwx').write_bytes(bytes(shifted))
+    with pytest.raises(UserError, match='misaligned from record'):
+        read_experience(tmp_path / 'z.uwx')

@@ -154,3 +154,23 @@ def test_shipped_sros2_policies_are_the_generated_ones(tmp_path, name, args):
     out = tmp_path / name
     assert main(['up', *args, '--sros2-policy', str(out)]) == 0
     assert out.read_text() == (REPO / 'docs' / 'sros2' / name).read_text()
+
+
+def test_the_joiner_counts_and_names_a_gap_in_a_runs_slots():
+    """Slots handed on in order: a jump within an episode or across episodes is counted and
+    logged once with its range; a slot seen again or a run's first slot is no gap."""
+    from types import SimpleNamespace
+
+    from uav_wet_ros.controller.slot_joiner import SlotJoiner
+
+    logged = []
+    node = SimpleNamespace(get_logger=lambda: SimpleNamespace(error=logged.append))
+    j = SimpleNamespace(handed_on={7: (0, 4)}, n_slots=10, lost=0, sim='/sim0', node=node)
+    for tag in [(7, 0, 5), (7, 0, 6), (7, 0, 6), (9, 3, 2), (7, 0, 9), (7, 2, 1), (7, 2, 4)]:
+        SlotJoiner._check_gap(j, tag)
+    # (7, 0, 6) -> (7, 0, 9): slots 7, 8; (7, 0, 9) -> (7, 2, 1): episode 1 and slot 0 of 2;
+    # (7, 2, 1) -> (7, 2, 4): slots 2, 3
+    assert j.lost == 2 + 11 + 2 and len(logged) == 3
+    assert 'episode 0 slot 7 to episode 0 slot 8' in logged[0]
+    assert '11 slots of run 7 never arrived (episode 1 slot 0 to episode 2 slot 0)' in logged[1]
+    assert j.handed_on == {7: (2, 4), 9: (3, 2)}

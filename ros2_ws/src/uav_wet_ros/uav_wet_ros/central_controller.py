@@ -48,13 +48,14 @@ from std_msgs.msg import Int64, MultiArrayDimension, UInt8MultiArray
 
 from uav_wet.errors import UserError
 from uav_wet.fileio import write_json
-from uav_wet.records.experience import ExperienceWriter
+from uav_wet.records.experience import ExperienceWriter, WriteError
 from uav_wet_ros import node
 from uav_wet_ros import parameters as prm
 from uav_wet_ros.controller.slot_joiner import FLUSH_PERIOD, SlotJoiner
 from uav_wet_ros.wire import topics as itf
 
 MODES = ('record', 'train')
+ON_WRITE_ERROR = ('continue', 'stop')
 
 
 def train_args(node: Node, out: str) -> Any:
@@ -76,7 +77,7 @@ def train_args(node: Node, out: str) -> Any:
 
 class CentralController(Node):
     """The controller node; see the module docstring."""
-    EVENTS_EXECUTOR = True  # rclpy's C++ executor: about half the CPU per slot (README)
+    EVENTS_EXECUTOR = True  # rclpy's C++ executor: about half the CPU per callback of Python's
 
     def __init__(self):
         super().__init__('central_controller', **prm.NODE_OPTIONS)
@@ -101,6 +102,15 @@ class CentralController(Node):
         self.trainer = None
         self.verify_records = d('verify_records', True, 'check each slot against the model '
                                 "before it is recorded (o' and r from o and a)")
+        self.on_write_error = d('on_write_error', 'continue',
+                                'a record that cannot be written (a full disk): continue (count '
+                                'it, log it once per log_every_s, record on when there is '
+                                'room) or stop (exit 1, the file whole)',
+                                constraints='continue or stop',
+                                check=lambda v: None if v in ON_WRITE_ERROR else
+                                f'allowed: {", ".join(ON_WRITE_ERROR)}')
+        self.log_every_s = d('log_every_s', 5.0, 's between two log lines of one kind of fault',
+                             bounds=(0.1, 3600.0))
         publish_every = d('publish_every', 10, 'train: updates between actor broadcasts (live)',
                           bounds=(1, prm.INT_MAX), check=lambda v: self._train_only(),
                           apply=partial(self._set_trainer, 'publish_every', int))
@@ -141,7 +151,12 @@ class CentralController(Node):
             self.queue: queue.SimpleQueue = queue.SimpleQueue()
         # After the trainer took in what the file holds: the writer appends from here on.
         self.writer = ExperienceWriter(path, self.params, segment_mb << 20, keep)
-        self.joiners = [SlotJoiner(self, s, self._on_record) for s in sims]
+        self.write_failed = 0
+        self.write_throttle = node.Throttle(self.log_every_s)
+        handed_on: dict[int, tuple[int, int]] = {}  # the file's latest slot of each run
+        for run, episode, slot in self.writer.recent.keys():
+            handed_on[run] = max(handed_on.get(run, (episode, slot)), (episode, slot))
+        self.joiners = [SlotJoiner(self, s, self._on_record, handed_on) for s in sims]
         if self.stats_path:
             # steady: stats every wall second, also when use_sim_time is true
             self.create_timer(1.0, self._write_stats,
@@ -175,7 +190,19 @@ class CentralController(Node):
 
     # -- experience -----------------------------------------------------------------------------
     def _on_record(self, rec: dict) -> None:
-        if self.writer.append(rec) and self.trainer is not None:
+        try:
+            written = self.writer.append(rec)
+        except WriteError as exc:
+            self.write_failed += 1
+            held = self.write_throttle.allow('write', time.monotonic())
+            if held is not None:
+                more = f' ({held} more since the last)' if held else ''
+                self.get_logger().error(f'{exc}{more}')
+            if self.on_write_error == 'stop' and not self.finished.done():
+                self.get_logger().error('on_write_error is stop: stopping')
+                self.finished.set_result(1)
+            return
+        if written and self.trainer is not None:
             self.queue.put(rec)  # committed to the file first: a restart replays it
 
     # -- learning (learner thread) ---------------------------------------------------------------
@@ -218,10 +245,12 @@ class CentralController(Node):
         now = time.time()
         st: dict[str, Any] = {'mode': self.mode, 'wall': now, 'records': self.writer.count,
                               'rotations': self.writer.rotations,
+                              'write_failed': self.write_failed,
                               'refused': {j.sim: j.refused for j in self.joiners},
                               'invalid': {j.sim: j.invalid for j in self.joiners},
                               'foreign': {j.sim: j.foreign for j in self.joiners},
-                              'oversized': {j.sim: j.oversized for j in self.joiners}}
+                              'oversized': {j.sim: j.oversized for j in self.joiners},
+                              'lost': {j.sim: j.lost for j in self.joiners}}
         if self.trainer is not None:
             with self.lock:
                 st.update(self.trainer.stats())

@@ -92,6 +92,7 @@ def run_node(prog: str, make_node: Callable[[], Any], args: list[str] | None = N
     from rclpy.signals import SignalHandlerOptions
     from rclpy.task import Future
 
+
     stops: list[str] = []
 
     def on_stop(signum, frame) -> None:
@@ -110,6 +111,8 @@ def run_node(prog: str, make_node: Callable[[], Any], args: list[str] | None = N
         code = 0
         try:
             node = make_node()
+            if not any(str(s.srv_name).endswith('/set_parameters') for s in node.services):
+                serve_parameters(node)  # the guarded ones (nodes built with NODE_OPTIONS)
             executor = _executor(node, SingleThreadedExecutor)
             executor.add_node(node)
             finished = getattr(node, 'finished', None)
@@ -245,3 +248,91 @@ def percentiles_ms(seconds: Sequence[float] | Durations) -> dict[str, float | No
     a = 1e3 * np.asarray(seconds)
     return {'p50_ms': float(np.percentile(a, 50)), 'p99_ms': float(np.percentile(a, 99)),
             'mean_ms': float(a.mean()), 'max_ms': float(a.max())}
+
+
+# -- the parameter services ----------------------------------------------------------------------
+def serve_parameters(node, log_every_s: float = 5.0) -> Any:
+    """Start ``node``'s parameter services (``ros2 param``), every request taken as untrusted
+    input: a request that rclpy's own services would let raise out of the node (a parameter
+    type that is no parameter type, a value of the wrong kind) or would accept (an empty or
+    undeclared name) is answered with a failed result naming what is wrong, counted in
+    ``node.refused_requests`` and logged once per ``log_every_s`` per kind; nothing a request
+    holds raises out of the node. Returns the service object."""
+    from rcl_interfaces.msg import ParameterType, SetParametersResult
+    from rclpy.parameter import Parameter
+    from rclpy.parameter_service import ParameterService
+
+
+    types = {v for k, v in vars(ParameterType).items() if k.startswith('PARAMETER_')}
+    node.refused_requests = {}
+    throttle = Throttle(log_every_s)
+
+    def refuse(kind: str, why: str) -> SetParametersResult:
+        node.refused_requests[kind] = node.refused_requests.get(kind, 0) + 1
+        held = throttle.allow(kind, time.monotonic())
+        if held is not None:
+            more = f' ({held} more since the last)' if held else ''
+            node.get_logger().warning(f'parameter request refused: {why}{more}')
+        return SetParametersResult(successful=False, reason=why)
+
+    def checked(msg: Any) -> tuple[Any, SetParametersResult | None]:
+        """(Parameter, None) of a request's parameter message, or (None, the failed result)."""
+        name = str(msg.name)
+        if not name:
+            return None, refuse('empty name', 'a parameter without a name')
+        if not node.has_parameter(name):
+            return None, refuse('undeclared', f'{name!r} is not a parameter of this node '
+                                              '(ros2 param list names them)')
+        if msg.value.type not in types or msg.value.type == ParameterType.PARAMETER_NOT_SET:
+            return None, refuse('bad type', f'{name}: {msg.value.type} is not a parameter type '
+                                            'to set (bool, integer, double, string, or arrays)')
+        try:
+            return Parameter.from_parameter_msg(msg), None
+        except Exception as exc:  # noqa: BLE001 (what a request holds must not raise)
+            return None, refuse('malformed', f'{name}: {exc}')
+
+    def attempt(params: list) -> SetParametersResult:
+        try:
+            return node.set_parameters_atomically(params)
+        except Exception as exc:  # noqa: BLE001 (rclpy's own checks raise for some values)
+            return refuse('refused value', f'{", ".join(p.name for p in params)}: '
+                                           f'{str(exc).splitlines()[0] if str(exc) else exc!r}')
+
+    def safe(kind: str, call: Callable[[Any, Any], Any], request: Any, response: Any) -> Any:
+        try:
+            return call(request, response)
+        except Exception as exc:  # noqa: BLE001 (what a request holds must not raise)
+            refuse(kind, f'{kind}: {exc}')
+            return type(response)()
+
+    class Guarded(ParameterService):
+        def _describe_parameters_callback(self, request: Any, response: Any) -> Any:
+            return safe('describe', super()._describe_parameters_callback, request, response)
+
+        def _get_parameters_callback(self, request: Any, response: Any) -> Any:
+            return safe('get', super()._get_parameters_callback, request, response)
+
+        def _get_parameter_types_callback(self, request: Any, response: Any) -> Any:
+            return safe('get types', super()._get_parameter_types_callback, request, response)
+
+        def _list_parameters_callback(self, request: Any, response: Any) -> Any:
+            return safe('list', super()._list_parameters_callback, request, response)
+
+        def _set_parameters_callback(self, request: Any, response: Any) -> Any:
+            for msg in request.parameters:
+                param, failed = checked(msg)
+                response.results.append(failed if failed is not None else attempt([param]))
+            return response
+
+        def _set_parameters_atomically_callback(self, request: Any, response: Any) -> Any:
+            params = []
+            for msg in request.parameters:
+                param, failed = checked(msg)
+                if failed is not None:
+                    response.result = failed
+                    return response
+                params.append(param)
+            response.result = attempt(params)
+            return response
+
+    return Guarded(node)

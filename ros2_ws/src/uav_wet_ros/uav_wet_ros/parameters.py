@@ -29,8 +29,10 @@ def _plain(value: Any) -> Any:
 # How every uav-wet node is built: rclpy declares each override (--params-file, -p) at once, so
 # that the node's parameter list holds the misspelt ones too (rclpy has no public accessor for
 # the overrides it did not declare); the declarations below re-declare each parameter of the
-# node with its default and descriptor, keeping the given value.
-NODE_OPTIONS = {'automatically_declare_parameters_from_overrides': True}
+# node with its default and descriptor, keeping the given value. The parameter services are
+# uav_wet_ros.node.serve_parameters's, not rclpy's own.
+NODE_OPTIONS = {'automatically_declare_parameters_from_overrides': True,
+                'start_parameter_services': False}
 
 
 def _declare(node, name: str, default: Any, desc) -> Any:

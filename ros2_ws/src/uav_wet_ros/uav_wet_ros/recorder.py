@@ -175,7 +175,8 @@ class BagRecorder(Node):
         self.writer.open()
         self.connections: dict[str, object] = {}
         # Polled, never spun; not renamed by the process's --ros-args (-r __node:=...).
-        self.reader = Node(RECORDER_READER, context=self.context, use_global_arguments=False)
+        self.reader = Node(RECORDER_READER, context=self.context, use_global_arguments=False,
+                           start_parameter_services=False)
         self.readers: list[tuple] = []  # (subscription, connection, topic)
         self.skipped: dict[str, str] = {}
         self.counts: dict[str, int] = {}

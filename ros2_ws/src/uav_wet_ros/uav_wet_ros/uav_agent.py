@@ -187,7 +187,7 @@ def uav_index(namespace: str, given: int, n_uavs: int) -> int:
 
 class UavAgent(Node):
     """The agent node; see the module docstring."""
-    EVENTS_EXECUTOR = True  # rclpy's C++ executor: about half the CPU per slot (README)
+    EVENTS_EXECUTOR = True  # rclpy's C++ executor: about half the CPU per callback of Python's
 
     def __init__(self):
         super().__init__('uav_agent', **prm.NODE_OPTIONS)

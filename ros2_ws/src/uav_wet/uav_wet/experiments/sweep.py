@@ -273,8 +273,11 @@ def run_sweep(sw: Sweep, out: str | Path, *, address: str = '', cpus: int = 0,
     out = Path(out).resolve()
     saved = out / SWEEP_FILE
     if saved.exists():
-        before = yaml.safe_load(saved.read_text())
-        if before != sw.to_dict():
+        before = yaml.safe_load(saved.read_text()) or {}
+        mine = sw.to_dict()
+        before.pop('description', None)  # words only: a sweep is what it runs
+        mine.pop('description', None)
+        if before != mine:
             raise UserError(f'{out} holds another sweep ({saved} differs from this one); '
                             'restart it with the same sweep, or choose another --out')
     trials = sw.trials()

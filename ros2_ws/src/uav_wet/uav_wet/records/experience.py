@@ -33,11 +33,19 @@ device_xy       (I, 2)    the episode's device positions, m (the learned actor's
 Version 2 added ``device_xy`` (so that a trainer needs nothing but this file); version-1 files
 are refused by the writer (another header) and read by :func:`read_experience` as they are.
 
-Append-safe: each record is written with one ``write`` on a file opened in append mode, so a
-crash can leave at most one partial record at the end; readers ignore it and the writer cuts it
-off before appending again. A reopened file must have the same header (scenario and fields);
-a slot (run, episode, slot) among the latest :data:`KEYS_KEPT` written is not written twice. A
-malformed header (length, JSON, fields, record size) is a one-line error naming the file.
+Whole records or none: the writer appends each record on a file opened in append mode, writing
+on until every byte of it is written; a write that fails part-way (a full disk) is cut off
+again, so the file holds only whole records, the record is not counted and the writer raises
+:class:`WriteError` (the central controller logs it in one line, counts it and goes on or
+stops, by its parameter ``on_write_error``). Records go to the page cache with each write and
+to the disk (``fsync``) at every rotation and at close: a process that dies loses nothing it
+wrote, a machine that loses power may lose the records of its last seconds. A crash can leave
+at most one partial record at the end: readers ignore it and say so in one line (a warning of
+the ``uav_wet.records`` logger), and the writer cuts it off before appending again. Records
+whose (run, episode, slot) are not whole numbers (a misaligned file) are a one-line error. A
+reopened file must have the same header (scenario and fields); a slot (run, episode, slot)
+among the latest :data:`KEYS_KEPT` written is not written twice. A malformed header (length,
+JSON, fields, record size) is a one-line error naming the file.
 
 Rotation (``segment_bytes``, ``keep_segments`` of :class:`ExperienceWriter`): once the file
 ``PATH`` holds ``segment_bytes`` it is renamed ``PATH.000001`` (then ``.000002``, ...) and a new
@@ -48,7 +56,9 @@ starts once old segments are gone.
 """
 from __future__ import annotations
 
+import errno
 import json
+import logging
 import os
 from pathlib import Path
 import struct
@@ -144,13 +154,34 @@ def segments(path: str | Path) -> list[Path]:
     return [p for _, p in sorted(found)]
 
 
+LOG = logging.getLogger('uav_wet.records')
+
+
+class WriteError(UserError):
+    """A record could not be written (the file holds whole records only; nothing counted)."""
+
+    def __init__(self, message: str, errno_: int | None = None):
+        super().__init__(message)
+        self.errno = errno_
+
+
 def _read_one(path: Path) -> tuple[dict[str, Any], np.ndarray]:
     with open(path, 'rb') as f:
         header, start = _read_header(f, path)
         body = f.read()
     values = header['record_values']
     n = len(body) // (8 * values)
-    return header, np.frombuffer(body[:n * 8 * values], dtype='<f8').reshape(n, values)
+    if len(body) != n * 8 * values:
+        LOG.warning('experience file %s: a torn last record (%d bytes) ignored', path,
+                    len(body) - n * 8 * values)
+    data = np.frombuffer(body[:n * 8 * values], dtype='<f8').reshape(n, values)
+    tags = data[:, :3]  # run, episode, slot: whole numbers in every aligned record
+    bad = np.flatnonzero(~(np.isfinite(tags) & (tags == np.round(tags)) & (tags >= 0)).all(1))
+    if bad.size:
+        raise UserError(f'experience file {str(path)!r} is misaligned from record {bad[0]} on '
+                        f'(its run, episode, slot are {tags[bad[0]].tolist()}): not a file '
+                        'of whole records')
+    return header, data
 
 
 def read_experience(path: str | Path) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
@@ -381,12 +412,36 @@ class ExperienceWriter:
                 raise ValueError(f'experience field {name} has shape {a.shape}, expected {shape}')
             parts.append(a.ravel())
         if self.segment_bytes and self.size >= self.segment_bytes:
-            self._rotate()
-        os.write(self.fd, np.concatenate(parts).tobytes())  # one write: a whole record or none
+            try:
+                self._rotate()
+            except OSError as exc:
+                raise WriteError(f'experience file {str(self.path)!r}: rotation failed '
+                                  f'({exc.strerror or exc})', exc.errno) from None
+        self._write_whole(np.concatenate(parts).tobytes())
         self.size += self.width
         self.recent.add(key)
         self.count += 1
         return True
+
+    def _write_whole(self, data: bytes) -> None:
+        """Append ``data`` whole (write until every byte is written); if a write fails
+        part-way, cut the file back to its size before and raise :class:`WriteError`."""
+        view, done = memoryview(data), 0
+        try:
+            while done < len(data):
+                n = os.write(self.fd, view[done:])
+                if n <= 0:
+                    raise OSError(errno.EIO, 'write wrote nothing')
+                done += n
+        except OSError as exc:
+            if done:
+                try:
+                    os.ftruncate(self.fd, self.size)  # the record's first bytes go again
+                except OSError:
+                    pass
+            raise WriteError(f'experience file {str(self.path)!r}: a record not written '
+                              f'({exc.strerror or exc}); the file holds whole records only',
+                              exc.errno) from None
 
     def close(self) -> None:
         if self.fd >= 0:

@@ -4,6 +4,12 @@ the episode's device map (``iot/positions``), checked against the model
 (:meth:`uav_wet.sim.model.Model.check_transitions`) in batches, then handed on in order. No
 state beyond the slots still joining: a backlog (a controller back from a crash) joins like
 live slots. Used by :mod:`uav_wet_ros.central_controller`.
+
+Slots of a run are handed on in order; one after a gap (slots the world produced while this
+controller was stopped for longer than the world's history covers, ``OUTAGE_SLOTS``) is
+detected from the tags: one log line with the count and the range, counted in ``lost``. The last
+slot of each run recorded before this process started (the experience file's tail) counts as
+handed on, so a restarted controller detects the gap too.
 """
 from __future__ import annotations
 
@@ -28,8 +34,12 @@ CHECK_BATCH, FLUSH_PERIOD = 64, 0.05  # slots checked together; s between two fl
 class SlotJoiner:
     """The slot records of one simulator: o, a, r and o' joined by tag, with the device map."""
 
-    def __init__(self, node: Any, sim: str, emit: Callable[[dict], None]):
+    def __init__(self, node: Any, sim: str, emit: Callable[[dict], None],
+                 handed_on: dict[int, tuple[int, int]] | None = None):
         self.node, self.sim, self.emit = node, sim, emit
+        # run -> (episode, slot) of its latest slot handed on (shared by the joiners of a node)
+        self.handed_on = {} if handed_on is None else handed_on
+        self.lost = 0  # slots of this world's runs that never arrived
         self.params = node.params
         self.n_uavs, self.n_slots = node.params.scenario.n_uavs, node.params.scenario.n_slots
         self.n_devices = node.params.scenario.n_devices
@@ -87,9 +97,9 @@ class SlotJoiner:
         if want is not None and msg.data != want:
             self.node.get_logger().error(
                 f'world {self.sim or "/"} runs parameters with digest {msg.data}, but training '
-                f'needs {want} (the scenario with the training reward of train.*): its '
-                'experience is refused; start it with the same params file and the reward.* '
-                'overrides uav-wet up --train passes')
+                f"needs {want} (this controller's parameter file): its experience is refused; "
+                'start the world with the same parameter file and no reward.* overrides (a '
+                "re-weighted training reward is the controller's own, train.*)")
 
     def _on_devices(self, msg: Float64MultiArray) -> None:
         parsed = arrays.untag(msg, 2 * self.n_devices)
@@ -174,6 +184,7 @@ class SlotJoiner:
                     f'{self.sim or "/"} slot {tag} dropped: {why} ({self.invalid} so far)',
                     throttle_duration_sec=5.0)
                 continue
+            self._check_gap(tag)
             self.emit(rec)
             key = tag[:2]
             self.returns[key] = self.returns.get(key, 0.0) + float(rec['reward'].mean())
@@ -184,6 +195,27 @@ class SlotJoiner:
                     f'{self.node.writer.count} records written so far')
         while len(self.returns) > 16:  # episodes whose last slot never came
             del self.returns[next(iter(self.returns))]
+
+    def _check_gap(self, tag: Tag) -> None:
+        """Count and log the slots of ``tag``'s run between the last one handed on and it."""
+        run, episode, t = tag
+        last = self.handed_on.get(run)
+        if last is None or (episode, t) <= last:  # a run's first slot, or one seen again
+            self.handed_on[run] = max(last or (episode, t), (episode, t))
+            return
+        self.handed_on[run] = (episode, t)
+        e0, t0 = last
+        missing = (episode - e0) * self.n_slots + (t - t0) - 1
+        if missing <= 0:
+            return
+        self.lost += missing
+        first = (e0, t0 + 1) if t0 + 1 < self.n_slots else (e0 + 1, 0)
+        end = (episode, t - 1) if t else (episode - 1, self.n_slots - 1)
+        self.node.get_logger().error(
+            f'{self.sim or "/"}: {missing} slots of run {run} never arrived (episode {first[0]} '
+            f'slot {first[1]} to episode {end[0]} slot {end[1]}): '
+            f'the world keeps its latest {itf.OUTAGE_SLOTS} slots for a controller that is '
+            f'away, and this one was away longer ({self.lost} slots lost so far)')
 
     def _prune(self, run: int, episode: int, t: int) -> None:
         """Forget parts of slots that can no longer complete (older episodes, lost messages)."""

@@ -103,7 +103,7 @@ def pick_domain(given: str | None) -> tuple[int, bool]:
 
 def ros_env(domain_id: int | None = None) -> dict[str, str]:
     """The environment for the nodes: loopback discovery unless the user chose otherwise
-    (README, "Requirements"), and ``domain_id`` when given."""
+    (docs/ros2.md, "Security"), and ``domain_id`` when given."""
     env = dict(os.environ)
     env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     if domain_id is not None:

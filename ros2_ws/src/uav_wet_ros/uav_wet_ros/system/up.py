@@ -185,7 +185,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    'free one of 1..101 at random, printed)')
     p.add_argument('--enclave-root', default='', metavar='ROOT',
                    help='SROS2: start each node in enclave ROOT/<node key>, e.g. /uav_wet '
-                   '(needs a ROS 2 with the DDS security plugins; docs/interfaces.md)')
+                   '(needs a ROS 2 with the DDS security plugins; docs/ros2.md)')
     p.add_argument('--sros2-policy', default='', metavar='FILE',
                    help="write this graph's SROS2 policy (one enclave per node under "
                    '--enclave-root, default /uav_wet) to FILE and exit')

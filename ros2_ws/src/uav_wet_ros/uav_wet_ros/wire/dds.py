@@ -1,6 +1,6 @@
 """The DDS settings of the nodes of this package: which Fast DDS profile file, which
-discovery range (docs/interfaces.md, "Exposure"); ``uav_wet_ros.wire.topics.run_node`` applies
-them before rclpy creates the participant."""
+discovery range (docs/ros2.md, "Security"); ``uav_wet_ros.node.run_node`` applies them before
+rclpy creates the participant."""
 from __future__ import annotations
 
 from pathlib import Path

@@ -16,7 +16,7 @@ import os
 
 SAFE_ACTION = (0.0, 0.0, -1.0)  # hover, WET off (docs/model.md: C_u = 1 iff wet_raw >= 0)
 
-# Relative topic names (docs/interfaces.md, ROS 2 graph); the world adds uav<k>/ in front of
+# Relative topic names (docs/ros2.md, "Topics"); the world adds uav<k>/ in front of
 # the per-UAV ones, an agent started in namespace /uav<k> uses them as they are.
 HOE = 'iot/hoe'
 DEVICE_BATTERY = 'iot/battery'
