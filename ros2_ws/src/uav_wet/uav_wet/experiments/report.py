@@ -15,10 +15,10 @@ import numpy as np
 from uav_wet.experiments.stats import ci95
 
 # What the columns mean, printed under the table.
-LEGEND = ('H_total: eq. (8), the HoE of devices unsatisfied at T summed over t = 1..T; HoE area: '
-          "every device's H_i[t] summed over t = 1..T, satisfied or not; mean +- 95 % CI "
-          '(1.96 s / sqrt(n) over episodes); slots: median slots to all satisfied, T + 1 for an '
-          'episode that never gets there.')
+LEGEND = ('H_total: eq. (8), the HoE of the devices unsatisfied at T summed over t = 1..T.\n'
+          "HoE area: every device's H_i[t] summed over t = 1..T, satisfied or not.\n"
+          'mean +- 95 % CI: 1.96 s / sqrt(n) over the episodes. slots: the median of slots to all '
+          'satisfied,\nT + 1 for an episode that never gets there.')
 COLUMNS = ('policy', 'all satisfied', 'H_total', 'HoE area', 'UAV energy left mean / min [W*s]',
            'B_u >= B_min', 'slots')
 
