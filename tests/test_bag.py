@@ -128,6 +128,30 @@ def test_bag_written_like_the_world_converts_to_the_evaluated_episode(tmp_path, 
         assert np.array_equal(f['hoe'], eps[1]['hoe'])
 
 
+def test_bag_info_names_the_uavs_as_the_plots_do(tmp_path, random_episodes, capsys):
+    """`bag info` names every UAV of each recorded world as the plots and the live page do:
+    ``UAV-1 (/uav0)``, under a simulator's namespace ``UAV-1 (/sim0/uav0)``."""
+    from uav_wet.records.bag import recorded_uavs
+    from uav_wet.viz.plots import uav_label
+    params, eps = random_episodes
+    write_bag(tmp_path / 'bag', params, eps[:1])
+    data = info(tmp_path / 'bag')
+    assert data['uavs'] == [{'sim': '/', 'uav': k, 'namespace': f'/uav{k}'}
+                            for k in range(params.scenario.n_uavs)]
+    assert cli(['bag', 'info', str(tmp_path / 'bag')]) == 0
+    out = capsys.readouterr().out
+    names = ', '.join(uav_label(k) for k in range(params.scenario.n_uavs))
+    assert f'  UAVs of sim /: {names}\n' in out and 'UAV-1 (/uav0), UAV-2 (/uav1)' in names
+    write_bag(tmp_path / 'sim', params, eps[:1], ns='/sim0')
+    assert cli(['bag', 'info', str(tmp_path / 'sim')]) == 0
+    assert '  UAVs of sim /sim0: UAV-1 (/sim0/uav0), UAV-2 (/sim0/uav1)\n' in \
+        capsys.readouterr().out
+    # without the world's parameters: the UAVs its per-UAV topics name
+    assert recorded_uavs(['/clock', '/sim1/uav2/pose', '/sim1/uav2/command', '/uav0/battery'],
+                         {}) == [{'sim': '/', 'uav': 0, 'namespace': '/uav0'},
+                                 {'sim': '/sim1', 'uav': 2, 'namespace': '/sim1/uav2'}]
+
+
 def test_bad_bags_are_one_line_errors(tmp_path, random_episodes, capsys):
     params, eps = random_episodes
     with pytest.raises(UserError, match='no such directory'):

@@ -324,3 +324,79 @@ def test_the_page_shows_the_live_episode_in_a_browser(view, params, tmp_path):
     assert has((26, 204, 51)), 'no satisfied (green) device drawn'
     assert has((255, 0, 0), tol=40) or has((255, 229, 0), tol=40), 'no unsatisfied device'
     assert np.count_nonzero(np.any(a != b, axis=-1)) > 100, 'the UAVs did not move'
+
+
+def test_a_late_client_gets_the_device_map_then_the_latest_slot(view, params):
+    """Nothing is logged before a client subscribes: ``refresh`` (the viz node calls it while
+    the world is idle) gives it the map alone before the first slot (slot -1, no UAVs), then the
+    latest slot, its UAVs named as the plots name them."""
+    from uav_wet.viz.plots import uav_label
+    client = Client(view.port)
+    client.wait_for(lv.STATE_TOPIC, lv.SCENE_TOPIC)
+    client.subscribe((1, lv.STATE_TOPIC), (2, lv.SCENE_TOPIC))
+    assert not view.refresh()  # nothing to show yet: no map, no slot
+    view.devices(device_map(params), run=2, episode=5)
+    got = client.collect(view.refresh, {1, 2})
+    state = json.loads(got[1][1])
+    assert (state['run'], state['episode'], state['slot']) == (2, 5, -1)
+    assert state['uavs'] == [] and state['trails'] == []
+    np.testing.assert_allclose(state['devices'], device_map(params))
+    assert len(got[2][1]) > 50  # the scene: ground and device cylinders
+    st = slot_state(params)
+    view.slot(**st)
+    later = Client(view.port)  # a second page, opened after the slot was logged
+    later.wait_for(lv.STATE_TOPIC)
+    later.subscribe((1, lv.STATE_TOPIC))
+    state = json.loads(later.collect(view.refresh, {1})[1][1])
+    assert (state['episode'], state['slot']) == (5, 3)
+    assert [u['label'] for u in state['uavs']] == [uav_label(k) for k in
+                                                   range(params.scenario.n_uavs)]
+    assert state['uavs'][0]['label'] == 'UAV-1 (/uav0)'
+    view.devices(device_map(params), run=2, episode=6)  # a new episode's map: the map alone
+    state = json.loads(later.collect(view.refresh, {1})[1][1])
+    assert (state['episode'], state['slot'], state['uavs']) == (6, -1, [])
+    client.ws.close()
+    later.ws.close()
+
+
+def test_the_labels_name_the_worlds_namespace(params):
+    view = lv.LiveView(params, port=0, http_port=0, namespace='/sim0')
+    assert view.labels[:2] == ['UAV-1 (/sim0/uav0)', 'UAV-2 (/sim0/uav1)']
+    assert lv.LiveView(params, namespace='/').labels[0] == 'UAV-1 (/uav0)'
+
+
+@pytest.mark.skipif(not CHROMIUM.exists(), reason=f'no browser at {CHROMIUM}')
+def test_the_page_draws_the_devices_before_the_first_slot(view, params):
+    """A page opened before any slot (the world held at slot 0): the area and the devices are
+    drawn, the status is live; then a slot's UAVs carry the plots' labels."""
+    from uav_wet.viz.plots import uav_label
+    view.devices(device_map(params), run=2, episode=5)
+    stop = threading.Event()
+
+    def idle() -> None:  # what the viz node does while no slot comes
+        while not stop.is_set():
+            view.refresh()
+            stop.wait(0.25)
+
+    refresher = threading.Thread(target=idle, daemon=True)
+    refresher.start()
+    try:
+        with browser_page() as page:
+            shown = open_and_time(page, view.url)
+            shot = png(page.locator('canvas').screenshot())
+            last = page.evaluate('window.uavWetView.last')
+            status = page.locator('#status').text_content()
+            info = page.locator('#info').text_content()
+            view.slot(**slot_state(params))
+            page.wait_for_function('window.uavWetView.last.slot === 3', timeout=2000)
+            labels = page.evaluate('window.uavWetView.labels')
+    finally:
+        stop.set()
+        refresher.join()
+    assert shown < 2.0 and status == 'live', (shown, status)
+    assert last['slot'] == -1 and len(last['devices']) == params.scenario.n_devices
+    assert 'waiting for slot 0' in info, info
+    yellow = np.all(np.abs(shot.astype(int) - (255, 230, 0)) <= 12, axis=-1)
+    assert np.count_nonzero(yellow) > 20 * params.scenario.n_devices, 'no device drawn'
+    assert not np.any(np.all(np.abs(shot.astype(int) - (51, 102, 255)) <= 12, axis=-1))
+    assert labels == [uav_label(k) for k in range(params.scenario.n_uavs)]

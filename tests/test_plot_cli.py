@@ -106,3 +106,29 @@ def test_curves_against_training_time_include_the_imitation_rounds(tmp_path):
     p = subprocess.run([*CLI, 'curves', str(fake), '--out', str(tmp_path / 'o'), '--x', 'time'],
                        capture_output=True, text=True)
     assert p.returncode == 2 and 'time_s' in p.stderr and 'Traceback' not in p.stderr
+
+
+def test_episode_legends_name_the_uavs_as_bag_info_and_the_live_page(tmp_path, monkeypatch):
+    """The figures name UAV k ``UAV-(k+1) (/uav<k>)``: the trajectories' and batteries' legends,
+    the WET panels' axes, as ``uav-wet bag info`` and the live page do."""
+    from pathlib import Path
+
+    from uav_wet.act.evaluate import episode_record, evaluate
+    from uav_wet.params import load_params
+    from uav_wet.viz import plots
+
+    params = load_params(Path(__file__).resolve().parents[1] / 'params' / 'paper_test.yaml')
+    record = episode_record(evaluate(params, 'greedy', 1, 2, record=True)['record'], 0)
+    figures = {}
+
+    def keep(fig, path):
+        figures[path.name] = [t.get_text() for ax in fig.axes if ax.get_legend()
+                              for t in ax.get_legend().get_texts()] + \
+            [ax.get_ylabel() for ax in fig.axes]
+        return path
+    monkeypatch.setattr(plots, '_save', keep)
+    plots.plot_episode(params, record, tmp_path)
+    names = ['UAV-1 (/uav0)', 'UAV-2 (/uav1)']
+    assert [plots.uav_label(k) for k in range(2)] == names
+    for name in ('trajectories.png', 'uav_battery.png', 'wet_decisions.png'):
+        assert set(names) <= set(figures[name]), (name, figures[name])

@@ -162,3 +162,50 @@ def test_viz_on_a_port_in_use_is_a_one_line_error():
     assert res.returncode == 2, res.stderr
     lines = res.stderr.strip().splitlines()
     assert len(lines) == 1 and 'viz: cannot listen on' in lines[0], res.stderr
+
+
+@pytest.mark.skipif(not CHROMIUM.exists(), reason=f'no browser at {CHROMIUM}')
+def test_the_page_draws_the_devices_while_the_world_waits_at_slot_0(tmp_path):
+    """A lockstep world with no agent holds slot 0 (it waits startup_timeout s for them): a page
+    opened then draws the area and the devices of the latched iot/positions (and the UAVs, if
+    the viz node got slot 0's observation), not a blank canvas."""
+    from uav_wet.params import load_params
+    from uav_wet_ros.system.supervisor import executable
+    ws, page_port = free_port(), free_port()
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
+               ROS_DOMAIN_ID=str(os.getpid() % 90 + 8))
+    procs = []
+    for name, extra in (('viz', ['-p', f'port:={ws}', '-p', f'page_port:={page_port}']),
+                        ('world_sim', ['-p', 'startup_timeout:=120.0'])):
+        log = open(tmp_path / f'{name}.log', 'w')
+        procs.append(subprocess.Popen([str(executable(name)), '--ros-args', '--params-file', TEST,
+                                       *extra], env=env, stdout=log, stderr=subprocess.STDOUT,
+                                      start_new_session=True))
+        log.close()
+    try:
+        viz_log, end = tmp_path / 'viz.log', time.monotonic() + 60
+        while 'live view: open' not in viz_log.read_text():
+            assert procs[0].poll() is None and time.monotonic() < end, viz_log.read_text()
+            time.sleep(0.2)
+        with browser_page() as page:
+            page.goto(f'http://127.0.0.1:{page_port}/')
+            page.wait_for_function('window.uavWetView && window.uavWetView.frames > 0 && '
+                                   'window.uavWetView.last.devices.length > 0', timeout=15000)
+            shot = png(page.locator('canvas').screenshot())
+            last = page.evaluate('window.uavWetView.last')
+            status = page.locator('#status').text_content()
+    finally:
+        for proc in procs:
+            os.killpg(proc.pid, signal.SIGINT)
+        for proc in procs:
+            assert proc.wait(30) == 0, (tmp_path / 'world_sim.log').read_text()
+    world_log = (tmp_path / 'world_sim.log').read_text()
+    assert 'no command for slot 0' not in world_log  # still held at slot 0
+    params = load_params(TEST)
+    assert status == 'live' and last['slot'] in (-1, 0), last
+    assert len(last['devices']) == params.scenario.n_devices
+    device = np.all(np.abs(shot.astype(int) - (255, 230, 0)) <= 40, axis=-1) | \
+        np.all(np.abs(shot.astype(int) - (26, 204, 51)) <= 12, axis=-1)
+    assert np.count_nonzero(device) > 20 * params.scenario.n_devices, 'no device drawn'
+    if last['slot'] == 0:  # slot 0's observation came: its UAVs are drawn, named
+        assert [u['label'] for u in last['uavs']] == ['UAV-1 (/uav0)', 'UAV-2 (/uav1)']

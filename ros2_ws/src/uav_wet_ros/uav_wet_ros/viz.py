@@ -12,6 +12,12 @@ on ``host:page_port`` (default 8766).
 It never slows the world: it is its own process, its per-slot readers are best-effort with a
 queue of one (a slow view drops frames; a best-effort reader never holds a reliable writer
 back), and the WebSocket server queues and drops per client.
+
+A page opened while the world is idle (held at slot 0 waiting for its agents, or paused) still
+draws: the latest observation is kept even while nobody watches (its bytes; decoded only when
+shown), and every ``IDLE_S`` s without a new frame the latest state is shown again (a client
+gets no message logged before it subscribed) or, before any observation, the area and the
+devices of the latched ``iot/positions``.
 """
 from __future__ import annotations
 
@@ -20,6 +26,7 @@ import math
 import time
 
 import numpy as np
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Float64MultiArray
@@ -35,6 +42,7 @@ from uav_wet_ros.wire.decode import decode_bounded, tagged_bound
 from uav_wet_ros.wire.topics import VIEW
 
 ARRAY = 'std_msgs/msg/Float64MultiArray'
+IDLE_S = 0.5  # s without a new frame after which a watched view is shown its latest state again
 
 
 def latest_only() -> QoSProfile:
@@ -45,7 +53,7 @@ def latest_only() -> QoSProfile:
 
 
 class Viz(Node):
-    EVENTS_EXECUTOR = True  # rclpy's C++ executor: about half the CPU per slot (README)
+    EVENTS_EXECUTOR = True  # rclpy's C++ executor: about half the CPU per callback of Python's
 
     def __init__(self) -> None:
         super().__init__(VIEW, **prm.NODE_OPTIONS)
@@ -62,7 +70,8 @@ class Viz(Node):
         s = self.params.scenario
         self.u, self.i = s.n_uavs, s.n_devices
         self.layout = ObsLayout(self.i)
-        self.view = LiveView(self.params, host=host, port=port, http_port=page_port)
+        self.view = LiveView(self.params, host=host, port=port, http_port=page_port,
+                             namespace=self.get_namespace())
         try:
             self.view.start()
         except (OSError, RuntimeError) as exc:  # foxglove-sdk reports a busy port as RuntimeError
@@ -74,6 +83,7 @@ class Viz(Node):
         self.key: tuple[int, int] | None = None  # (run, episode) of the last slot shown
         self.last_action: tuple[tuple[int, int, int], np.ndarray] | None = None
         self.action_bytes: bytes | None = None
+        self.obs_bytes: bytes | None = None  # the latest observation not shown yet
         self.bad = 0
         self.create_subscription(Float64MultiArray, itf.DEVICE_POSITIONS, self._on_positions,
                                  itf.qos_latched(), raw=True)
@@ -85,6 +95,7 @@ class Viz(Node):
         self.obs_topic = self.resolve_topic_name(itf.GLOBAL_OBSERVATION)
         self.positions_topic = self.resolve_topic_name(itf.DEVICE_POSITIONS)
         self.view.channel(self.obs_topic, ARRAY)  # advertised from the start
+        self.create_timer(IDLE_S / 2, self._on_idle, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(f'live view: open {self.view.url} in a browser, or connect '
                                f'Foxglove to ws://{host}:{self.view.port}')
 
@@ -106,7 +117,8 @@ class Viz(Node):
         got = self._decode(data, 2 * self.i, itf.DEVICE_POSITIONS)
         if got is not None and np.isfinite(got[1]).all():
             self.view.raw(self.positions_topic, ARRAY, data, 0)  # only what was checked
-            self.view.devices(got[1].reshape(self.i, 2))
+            (run, episode, _), xy = got
+            self.view.devices(xy.reshape(self.i, 2), run, episode)
 
     def _on_action(self, data: bytes) -> None:
         self.action_bytes = data  # decoded only for a slot that is shown
@@ -114,9 +126,26 @@ class Viz(Node):
     def _on_obs(self, data: bytes) -> None:
         # Nobody watching, or a frame shown less than 1/max_fps s ago: nothing to build (the
         # world may run hundreds of slots per second; a display needs a few dozen).
+        self.obs_bytes = data
         now = time.monotonic()
         if now - self.shown < self.min_period or not self.view.watched():
             return
+        self._show(now)
+
+    def _on_idle(self) -> None:
+        """No new frame for IDLE_S s: the observation not shown yet, else the latest state
+        again (or the device map alone), for a client that came since."""
+        now = time.monotonic()
+        if now - self.shown < IDLE_S or not self.view.watched():
+            return
+        if self.obs_bytes is not None:
+            self._show(now)
+        else:
+            self.view.refresh()
+            self.shown = now
+
+    def _show(self, now: float) -> None:
+        data, self.obs_bytes = self.obs_bytes, None
         self.shown = now
         if self.action_bytes is not None:
             got = self._decode(self.action_bytes, 4 * self.u, itf.GLOBAL_ACTION)

@@ -10,7 +10,8 @@ HELP = 'Recorded runs (uav-wet up --bag): bag info DIR, bag to-npz DIR --out OUT
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     sub = p.add_subparsers(dest='what', required=True, metavar='WHAT')
-    i = sub.add_parser('info', help='topics, message counts, duration and recorded episodes')
+    i = sub.add_parser('info', help='topics, message counts, duration, UAVs and recorded '
+                       'episodes')
     i.add_argument('bag', help='rosbag2 directory (metadata.yaml + .mcap) or an .mcap file')
     i.add_argument('--json', default='', metavar='OUT.json', help='also write it as JSON')
     n = sub.add_parser('to-npz', help='one recorded episode as OUT.npz (uav-wet replay layout, '
@@ -51,6 +52,7 @@ def recorded_episode(args: argparse.Namespace, params_file: str = ''):
 def run(args: argparse.Namespace) -> int:
     from uav_wet.records.bag import info
     from uav_wet.sim.replay import save_npz_atomic
+    from uav_wet.viz.plots import uav_label
 
     if args.what == 'info':
         data = info(args.bag)
@@ -62,6 +64,11 @@ def run(args: argparse.Namespace) -> int:
         width = max([len(t['name']) for t in data['topics']] + [5])
         for t in data['topics']:
             print(f'  {t["name"]:<{width}}  {t["count"]:>8}  {t["type"]}')
+        sims: dict[str, list[str]] = {}
+        for u in data['uavs']:  # named as the plots and the live page name them
+            sims.setdefault(u['sim'], []).append(uav_label(u['uav'], u['sim']))
+        for sim, names in sims.items():
+            print(f'  UAVs of sim {sim}: {", ".join(names)}')
         for e in data['episodes']:
             state = 'complete' if e['complete'] else 'incomplete'
             print(f'  episode: sim {e["sim"]} run {e["run"]} episode {e["episode"]}: '

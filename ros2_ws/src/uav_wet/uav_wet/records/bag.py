@@ -18,6 +18,7 @@ from collections import defaultdict
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
+import re
 
 import numpy as np
 
@@ -26,6 +27,7 @@ from uav_wet.params import Params, params_from_yaml
 
 TAG = 3  # [run, episode, slot] in front of the world's tagged arrays (docs/interfaces.md)
 GLOBAL = ('global/observation', 'global/action', 'global/reward')
+UAV_TOPIC = re.compile(r'^(.*)/uav(\d+)/[^/]+$')  # <sim namespace>/uav<k>/<name>
 
 
 def _typestore():
@@ -236,8 +238,21 @@ def episode_record(path: str | Path, episode: int = 0, sim: str | None = None,
     return p, out
 
 
+def recorded_uavs(topics: list[str], known: dict[str, Params]) -> list[dict]:
+    """The UAVs of a bag: every UAV of each simulator whose parameters it holds, and any other
+    that a ``<sim>/uav<k>/...`` topic names; each as its simulator namespace ('/' for
+    ``uav-wet up``), index k and namespace (``/uav0``, ``/sim0/uav0``), in that order."""
+    found = {(ns, k) for ns, p in known.items() for k in range(p.scenario.n_uavs)}
+    for name in topics:
+        if (m := UAV_TOPIC.match(name)) is not None:
+            found.add((m.group(1), int(m.group(2))))
+    return [{'sim': ns or '/', 'uav': k, 'namespace': f'{ns}/uav{k}'}
+            for ns, k in sorted(found)]
+
+
 def info(path: str | Path) -> dict:
-    """Topics (type, count), time span and the recorded episodes of bag ``path``."""
+    """Topics (type, count), time span, UAVs (:func:`recorded_uavs`) and the recorded episodes
+    of bag ``path``."""
     rec = read_world(path)
     scan = rec.scan
     known = {ns: params_from_yaml(text, f'bag {path}') for ns, text in rec.params.items()}
@@ -253,4 +268,5 @@ def info(path: str | Path) -> dict:
             'start_s': (scan.start_ns or 0) / 1e9, 'duration_s': span,
             'topics': [{'name': t.name, 'type': t.msgtype, 'count': t.count}
                        for t in sorted(scan.topics.values(), key=lambda t: t.name)],
+            'uavs': recorded_uavs(list(scan.topics), known),
             'episodes': episodes}

@@ -17,10 +17,13 @@ from uav_wet.params import Params
 EPISODE_KEYS = ('uav_xy', 'device_xy', 'device_battery', 'wet')
 
 
-def uav_label(u: int) -> str:
-    """UAV index ``u`` (0-based, as the ROS namespaces ``/uav<u>``) as the figures name it: the
-    paper's UAV-(u+1), with the namespace."""
-    return f'UAV-{u + 1} (/uav{u})'
+def uav_label(u: int, namespace: str = '') -> str:
+    """UAV index ``u`` (0-based, as the ROS namespaces ``/uav<u>``) as every display names it
+    (the figures, the live page, ``uav-wet bag info``): the paper's UAV-(u+1), with its
+    namespace, under the world's ``namespace`` if it has one (``/sim0``: ``UAV-1
+    (/sim0/uav0)``)."""
+    ns = namespace.strip('/')
+    return f'UAV-{u + 1} ({"/" + ns if ns else ""}/uav{u})'
 
 
 def _pyplot():

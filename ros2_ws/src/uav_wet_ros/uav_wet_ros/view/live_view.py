@@ -2,7 +2,10 @@
 
 :class:`LiveView` is fed one slot at a time (``slot``) and serves
 
-* ``/view/state`` (JSON, with a JSON schema): everything the browser page needs to draw the slot;
+* ``/view/state`` (JSON, with a JSON schema): everything the browser page needs to draw the slot,
+  each UAV named as every display of the project names it (``UAV-1 (/uav0)``,
+  :func:`uav_wet.viz.plots.uav_label`); before the first slot of a device map, the area and the
+  devices alone (``slot`` -1, no UAVs);
 * ``/view/scene`` (``foxglove.SceneUpdate``, frame ``world``, metres): the ground, one cylinder per
   device (coloured by HoE as :mod:`uav_wet.viz.palette` says, height proportional to its battery),
   the UAVs as arrows along their heading at the flight altitude, the WET discs and the trails,
@@ -12,7 +15,9 @@
   Foxglove layout ``web/foxglove_layout.json`` at ``/layout.json``.
 
 Nothing here waits for a client: the SDK's ``log`` only queues (a slow client loses its oldest
-messages, the SDK's backlog), and a channel nobody subscribes to is not built. Each LiveView logs
+messages, the SDK's backlog), and a channel nobody subscribes to is not built. A client gets no
+message logged before it subscribed: ``refresh`` logs the latest state again (the owner calls it
+while the world is idle, e.g. held at slot 0 waiting for agents). Each LiveView logs
 into its own ``foxglove.Context``, so two in one process do not share channels. No rclpy here.
 """
 from __future__ import annotations
@@ -33,6 +38,7 @@ import numpy as np
 from uav_wet.params import Params
 from uav_wet.sim.physics import charging_radius
 from uav_wet.viz.palette import DISC, HOE_RED, hoe_rgba, SATISFIED, UAV  # noqa: F401 (re-exported)
+from uav_wet.viz.plots import uav_label
 
 WEB = Path(__file__).with_name('web')
 PAGE, LAYOUT = WEB / 'view.html', WEB / 'foxglove_layout.json'
@@ -54,7 +60,8 @@ STATE_SCHEMA = {
         'devices': {'type': 'array', 'items': _NUMBERS},
         'uavs': {'type': 'array', 'items': {'type': 'object', 'properties': {
             'x': {'type': 'number'}, 'y': {'type': 'number'}, 'heading': {'type': 'number'},
-            'wet': {'type': 'boolean'}, 'battery': {'type': 'number'}}}},
+            'wet': {'type': 'boolean'}, 'battery': {'type': 'number'},
+            'label': {'type': 'string'}}}},
         'trails': {'type': 'array', 'items': {'type': 'array', 'items': _NUMBERS}},
     },
 }
@@ -107,11 +114,13 @@ class LiveView:
     """The live view of one world: ``start``, then ``devices`` per episode, ``slot`` per slot and
     ``raw`` per forwarded ROS message (all from one thread), ``stop`` at the end. ``port`` and
     ``http_port`` 0 pick free ports; after ``start`` they hold the ports bound. ``trail``: how
-    many positions per UAV the trails keep (cleared when the run or the episode changes)."""
+    many positions per UAV the trails keep (cleared when the run or the episode changes).
+    ``namespace``: the world's ('' or e.g. /sim0), in the UAVs' labels."""
 
     def __init__(self, params: Params, host: str = '127.0.0.1', port: int = 8765,
-                 http_port: int = 8766, trail: int = 50):
+                 http_port: int = 8766, trail: int = 50, namespace: str = ''):
         self.params = params
+        self.labels = [uav_label(k, namespace) for k in range(params.scenario.n_uavs)]
         self.host, self.port, self.http_port = host, port, http_port
         self.context = foxglove.Context()
         self._state = foxglove.Channel(STATE_TOPIC, schema=STATE_SCHEMA, context=self.context)
@@ -121,6 +130,8 @@ class LiveView:
         self._httpd: ThreadingHTTPServer | None = None
         self._thread: threading.Thread | None = None
         self._device_xy: np.ndarray | None = None
+        self._map_key: tuple[int, int] | None = None  # (run, episode) of the device map
+        self._latest: tuple | None = None  # the arguments of the latest ``slot``
         self._trails = [deque(maxlen=trail) for _ in range(params.scenario.n_uavs)]
         self._episode: tuple[int, int] | None = None
         self.radius = charging_radius(params)
@@ -172,9 +183,30 @@ class LiveView:
     def __exit__(self, *exc) -> None:
         self.stop()
 
-    def devices(self, device_xy) -> None:
-        """The device map (I, 2) m of the current episode."""
+    def devices(self, device_xy, run: int | None = None, episode: int | None = None) -> None:
+        """The device map (I, 2) m of the current episode (``run``, ``episode``, if known)."""
         self._device_xy = np.asarray(device_xy, dtype=float).reshape(-1, 2)
+        self._map_key = None if run is None or episode is None else (int(run), int(episode))
+
+    def refresh(self) -> bool:
+        """Log the latest state again, for a client that subscribed since it was logged: the
+        latest slot's, or, before the first slot of the current device map, the area and the
+        devices alone. Returns whether something was logged."""
+        if not (self._state.has_sinks() or self._scene.has_sinks()):
+            return False
+        latest = self._latest
+        if latest is not None and self._map_key not in (None, tuple(latest[:2])):
+            latest = None  # a slot of the episode before the map
+        if latest is not None:
+            state = self._state_dict(*latest)
+        elif self._device_xy is not None:
+            run, episode = self._map_key or (0, 0)
+            state = self._state_dict(run, episode, -1, np.empty((0, 2)), [], [], [], [], [],
+                                     trails=False)
+        else:
+            return False
+        self._log(state)
+        return True
 
     def slot(self, run: int, episode: int, slot: int, uav_xy, heading, wet, uav_battery, hoe,
              device_battery) -> None:
@@ -187,10 +219,13 @@ class LiveView:
                 t.clear()
         for t, (x, y) in zip(self._trails, uav_xy.tolist()):
             t.append((x, y))
+        self._latest = (run, episode, slot, *(np.array(a) for a in (  # copies: kept for refresh
+            uav_xy, heading, wet, uav_battery, hoe, device_battery)))
         if not (self._state.has_sinks() or self._scene.has_sinks()):
             return
-        state = self._state_dict(run, episode, slot, uav_xy, heading, wet, uav_battery, hoe,
-                                 device_battery)
+        self._log(self._state_dict(*self._latest))
+
+    def _log(self, state: dict) -> None:
         if self._state.has_sinks():
             self._state.log(state)
         if self._scene.has_sinks():
@@ -216,14 +251,16 @@ class LiveView:
         return channel
 
     def _state_dict(self, run, episode, slot, uav_xy, heading, wet, uav_battery, hoe,
-                    device_battery) -> dict:
+                    device_battery, trails: bool = True) -> dict:
         s, e = self.params.scenario, self.params.energy
         hoe = np.asarray(hoe, dtype=float).ravel()
         battery = np.asarray(device_battery, dtype=float).ravel()
         devices = [] if self._device_xy is None else self._device_xy.tolist()
-        uavs = [{'x': x, 'y': y, 'heading': float(h), 'wet': bool(w), 'battery': float(b)}
-                for (x, y), h, w, b in zip(uav_xy.tolist(), np.ravel(heading), np.ravel(wet),
-                                           np.ravel(uav_battery))]
+        uavs = [{'x': x, 'y': y, 'heading': float(h), 'wet': bool(w), 'battery': float(b),
+                 'label': name}
+                for (x, y), h, w, b, name in zip(uav_xy.tolist(), np.ravel(heading),
+                                                 np.ravel(wet), np.ravel(uav_battery),
+                                                 self.labels)]
         return {
             'run': int(run), 'episode': int(episode), 'slot': int(slot), 'n_slots': s.n_slots,
             'area': [float(a) for a in s.area], 'altitude': float(s.altitude),
@@ -234,7 +271,8 @@ class LiveView:
             'satisfied': int(np.sum(battery >= e.device_threshold)),
             'hoe_mean': float(hoe.mean()) if hoe.size else 0.0,
             'hoe_max': float(hoe.max()) if hoe.size else 0.0,
-            'uavs': uavs, 'trails': [[list(p) for p in t] for t in self._trails],
+            'uavs': uavs,
+            'trails': [[list(p) for p in t] for t in self._trails] if trails else [],
         }
 
     def _scene_update(self, st: dict) -> fm.SceneUpdate:
@@ -247,7 +285,9 @@ class LiveView:
             return fm.SceneEntity(frame_id=FRAME, id=name, **primitives)
 
         cylinders = []
-        for (x, y), h, b in zip(st['devices'], st['hoe'], st['device_battery']):
+        n = len(st['devices'])  # before the first slot: the map alone, no HoE or batteries yet
+        hoe, battery = (st[k] if len(st[k]) == n else [0.0] * n for k in ('hoe', 'device_battery'))
+        for (x, y), h, b in zip(st['devices'], hoe, battery):
             z = max(alt * b / st['device_battery_max'], 0.1)  # full battery: the UAVs' altitude
             cylinders.append(fm.CylinderPrimitive(
                 pose=_pose(x, y, 0.5 * z), size=fm.Vector3(x=size, y=size, z=z),
