@@ -192,7 +192,8 @@ def test_topic_echo_hoe_and_clock_never_decreases(sh):
 
 
 def test_topic_pub_command_is_applied(sh, tmp_path):
-    """A command sent by hand with ``ros2 topic pub`` (default QoS) steers UAV 0 in slot 0."""
+    """A command sent by hand with ``ros2 topic pub`` (default QoS) steers UAV 0 in slot 0, and
+    neither side warns of incompatible QoS (the world's command reader is volatile)."""
     rec = tmp_path / 'ep.npz'
     w = world(sh, 'scenario.n_slots:=2', 'exit_after_episode:=true', f'record_path:={rec}')
     agent(sh, 1, 'policy:=hover', 'scenario.n_slots:=2')
@@ -202,10 +203,46 @@ def test_topic_pub_command_is_applied(sh, tmp_path):
     r = sh.run('ros2', 'topic', 'pub', '--once', '/uav0/command', 'std_msgs/msg/Float64MultiArray',
                f'{{layout: {{data_offset: 3}}, data: [{run}, 0, 0, 7.5, 0.5, 1.0]}}')
     assert r.returncode == 0, r.stderr
+    assert 'incompatible' not in (r.stdout + r.stderr).lower(), r
     assert w.wait(60) == 0, sh.log(w)
+    assert 'incompatible' not in sh.log(w).lower(), sh.log(w)
     with np.load(rec.with_suffix('.inputs.npz')) as f:
         np.testing.assert_array_equal(f['action'][0, 0], [7.5, 0.5, 1.0])
         assert f['missing'][0, 0] == 0
+
+
+WILDCARD_PUB = '{layout: {data_offset: 3}, data: [-1, -1, -1, 7.5, 0.5, 1.0]}'
+
+
+def test_topic_pub_wildcard_steers_a_uav_of_a_running_realtime_world(sh, tmp_path):
+    """``ros2 topic pub --rate`` of a command tagged [-1, -1, -1] (the slot open when it
+    arrives) flies UAV 1, which has no agent, in a running realtime world; the same sent to
+    UAV 0, which has its agent, is refused as foreign; no incompatible QoS on either side."""
+    import json
+    rec, stats = tmp_path / 'ep.npz', tmp_path / 'world.json'
+    w = world(sh, 'mode:=realtime', 'rate:=10.0', 'scenario.n_slots:=40',
+              'startup_timeout:=60.0', 'exit_after_episode:=true', f'record_path:={rec}',
+              f'stats_path:={stats}')
+    a = agent(sh, 0, 'policy:=hover', 'scenario.n_slots:=40')
+    sh.wait_log(a, r'first command \(slot 0\)', 60)  # the world has heard UAV 0's agent
+    pubs = [sh.start('ros2', 'topic', 'pub', '--rate', '20', f'/uav{k}/command',
+                     'std_msgs/msg/Float64MultiArray', WILDCARD_PUB, name=f'pub{k}')
+            for k in (1, 0)]
+    assert w.wait(90) == 0, sh.log(w)
+    for p in pubs:
+        Shell.ctrl_c(p)
+        assert 'publishing #' in sh.log(p) and 'incompatible' not in sh.log(p).lower(), \
+            sh.log(p)
+    assert 'incompatible' not in sh.log(w).lower(), sh.log(w)
+    with np.load(rec.with_suffix('.inputs.npz')) as f:
+        action, missing = f['action'], f['missing']
+    steered = missing[:, 1] == 0
+    # the first slot waited for UAV 1's first command; from then on about every slot has one
+    assert steered[0] and steered.mean() > 0.8, missing[:, 1]
+    np.testing.assert_array_equal(action[steered, 1], np.tile([7.5, 0.5, 1.0], (steered.sum(), 1)))
+    np.testing.assert_array_equal(action[:, 0], np.tile([0.0, 0.0, 1.0], (len(action), 1)))
+    faults = json.loads(stats.read_text())['faults']
+    assert faults['foreign'][0] > 0 and faults['duplicate'] == [0, 0], faults
 
 
 # -- parameters -----------------------------------------------------------------------------------
@@ -338,3 +375,75 @@ def test_launch_files_and_up_start_the_same_graph(tmp_path):
     assert launch['/sim1/world_sim']['parameters']['seed'] == 20_000_003
     assert launch['/sim1/uav0/uav_agent']['parameters']['seed'] == 3001
     assert launch['/central_controller']['parameters']['sims'] == ['/sim0', '/sim1']
+
+
+# -- launch arguments -----------------------------------------------------------------------------
+def show_args(sh: Shell, launch: str) -> dict[str, tuple[str, str | None]]:
+    """``ros2 launch uav_wet_bringup LAUNCH --show-args`` as {name: (description, default)}."""
+    r = sh.run('ros2', 'launch', 'uav_wet_bringup', launch, '--show-args')
+    assert r.returncode == 0, r.stderr
+    found = {}
+    for block in re.split(r"\n(?=    '\w+':\n)", r.stdout):
+        m = re.match(r"\s*'(\w+)':\n((?:        .*\n?)+)", block)
+        if m:
+            lines = [x.strip() for x in m.group(2).splitlines()]
+            default = re.fullmatch(r"\(default: '(.*)'\)", lines[-1])
+            text = ' '.join(lines[:-1] if default else lines)
+            found[m.group(1)] = (text, default.group(1) if default else None)
+    return found
+
+
+def test_launch_show_args_describes_every_argument(sh):
+    """``--show-args`` of both launch files: every argument says what it does; ``policy`` lists
+    every baseline, ``mode`` its two modes; every required one says so, and every one whose
+    default is empty says what empty means and how to type it."""
+    from uav_wet.act.baselines import BASELINES
+    system, train = show_args(sh, 'system.launch.py'), show_args(sh, 'train.launch.py')
+    observers = {'record', 'view', 'view_port', 'page_port', 'enclave_root'}
+    assert observers <= system.keys() and observers <= train.keys()
+    assert {'params_file', 'policy', 'n_uavs', 'seed', 'mode', 'record_path',
+            'exit_after_episode', 'episodes', 'experience_path', 'stats_dir'} <= system.keys()
+    assert {'params_file', 'sims', 'n_uavs', 'seed', 'out', 'stats_dir', 'train_params_file',
+            'world_params_file'} <= train.keys()
+    policy = system['policy'][0]
+    assert all(re.search(rf'\b{b}\b', policy) for b in BASELINES), policy
+    assert 'policy folder or file' in policy
+    mode = system['mode'][0]
+    assert mode.startswith('lockstep or realtime') and 'lockstep:' in mode and \
+        'realtime:' in mode and 'Default lockstep' in mode, mode
+    assert 'no controller' in system['experience_path'][0]
+    for name, (text, default) in [*system.items(), *train.items()]:
+        assert len(text.split()) >= 6, (name, text)
+        if default is None:
+            assert text.endswith('Required'), (name, text)
+        elif default == '':
+            assert f'''{name}:="''"''' in text and "Default ''" in text, (name, text)
+
+
+@pytest.mark.parametrize('shell_text', ['''"experience_path:=''"''', '''experience_path:="''"''',
+                                        """'experience_path:=""'"""])
+def test_launch_empty_arguments_mean_none(env, tmp_path, shell_text):
+    """``experience_path:=''`` typed in a shell reaches ros2 launch as ``experience_path:=``,
+    which it refuses; quoted (``"experience_path:=''"``, ``experience_path:="''"``,
+    ``'experience_path:=""'``) it is two quote characters, which mean "none" as the help says:
+    no controller, no recorder, no statistics, no episode file, no enclaves; never a file named
+    ``''`` or ``""`` in the working directory."""
+    launch = f'ros2 launch uav_wet_bringup system.launch.py params_file:={TEST} policy:=hover'
+
+    def shell(text: str) -> subprocess.CompletedProcess:
+        return subprocess.run(['sh', '-c', text], env=env, cwd=tmp_path, capture_output=True,
+                              text=True, timeout=120)
+    if shell_text.startswith('"'):  # once: what the unquoted form does
+        r = shell(f"{launch} experience_path:=''")
+        assert r.returncode != 0 and "malformed launch argument 'experience_path:='" in \
+            r.stdout + r.stderr, r
+    empties = ' '.join(shell_text.replace('experience_path', name) for name in
+                       ('experience_path', 'record', 'record_path', 'stats_dir',
+                        'enclave_root'))
+    r = shell(f'{launch} exit_after_episode:=true {empties}')
+    log = r.stdout + r.stderr
+    assert r.returncode == 0, log
+    started = set(re.findall(r'\[INFO\] \[(\w+)-\d+\]: process started', log))
+    assert started == {'world_sim', 'uav_agent'}, log  # no controller, no recorder
+    assert 'episode 0 (seed 0) done' in log and 'enclave' not in log, log
+    assert sorted(p.name for p in tmp_path.iterdir()) == [], 'files made in the working folder'

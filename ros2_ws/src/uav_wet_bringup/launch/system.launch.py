@@ -6,19 +6,19 @@ central_controller, all reading the same parameter file.
 
 The nodes and their parameters come from ``uav_wet_ros.system.graph.system_nodes``, the description
 that ``uav-wet up`` starts too (where the ROS 2 launch tools are not installed: they are not on
-PyPI).
+PyPI). ``ros2 launch ... --show-args`` describes every argument. An empty argument is typed
+``name:="''"`` (``ros2 launch`` refuses ``name:=``); a value of quotes only means empty
+(``graph.launch_text``).
 """
 from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument, OpaqueFunction
-from launch.substitutions import LaunchConfiguration
 
+from uav_wet.act.baselines import BASELINES
 from uav_wet_ros.system import graph
 
 
 def nodes(context):
-    def arg(name: str) -> str:
-        return LaunchConfiguration(name).perform(context)
-
+    arg = graph.launch_reader(context)
     return graph.launch_nodes(graph.system_nodes(
         arg('params_file'), arg('policy'), n_agents=graph.launch_int(arg('n_uavs'), 'n_uavs'),
         seed=graph.launch_int(arg('seed'), 'seed'), mode=arg('mode'),
@@ -31,27 +31,54 @@ def nodes(context):
 
 
 def generate_launch_description():
+    none = graph.none_value
     return LaunchDescription([
-        DeclareLaunchArgument('params_file', description='scenario parameter file (YAML)'),
-        DeclareLaunchArgument('policy',
-                              description='trained policy folder or file, or a baseline: '
-                              'hover, random, greedy, planner'),
-        DeclareLaunchArgument('n_uavs', default_value='',
-                              description="agent processes (default: the params file's "
-                              'scenario.n_uavs; fewer leave the others hovering)'),
-        DeclareLaunchArgument('seed', default_value='0', description='episode seed'),
-        DeclareLaunchArgument('mode', default_value='lockstep', description='or realtime'),
-        DeclareLaunchArgument('record_path', default_value='',
-                              description='write each finished episode here (OUT.npz)'),
-        DeclareLaunchArgument('exit_after_episode', default_value='false',
-                              description='stop everything after the episodes'),
-        DeclareLaunchArgument('episodes', default_value='1',
-                              description='episodes before exit_after_episode stops'),
-        DeclareLaunchArgument('experience_path', default_value='experience.uwx',
-                              description="the central controller's experience file ('': no "
-                              'controller)'),
-        DeclareLaunchArgument('stats_dir', default_value='',
-                              description='write per-node statistics (JSON) here'),
+        DeclareLaunchArgument(
+            'params_file',
+            description='the scenario parameter file (YAML, e.g. params/paper_test.yaml) that '
+            'every node reads. Required'),
+        DeclareLaunchArgument(
+            'policy',
+            description="what every UAV's agent flies: a trained policy folder or file (e.g. "
+            f'policies/paper_test), or a baseline: {", ".join(BASELINES)}. Required'),
+        DeclareLaunchArgument(
+            'n_uavs', default_value='',
+            description='how many agent processes: UAVs 0 .. n_uavs-1 get one (/uav0 ..) and '
+            "the first slot waits for those only; the others hover with WET off unless steered "
+            'by hand (ros2 topic pub, a command tagged [-1, -1, -1]). Default '
+            f"{none('n_uavs')}: the params file's scenario.n_uavs"),
+        DeclareLaunchArgument(
+            'seed', default_value='0',
+            description='episode e starts from the initial condition of uav-wet evaluate seed '
+            '+ e; also the seed of random policies'),
+        DeclareLaunchArgument(
+            'mode', default_value='lockstep',
+            description='lockstep or realtime. lockstep: a slot ends as soon as every agent has '
+            'answered (or after slot_timeout s), as fast as the nodes run, the episode equal to '
+            'uav-wet evaluate; realtime: a slot every 1/rate s of wall time (world parameter '
+            'rate, 10 slots/s, live: ros2 param set /world_sim rate 5.0), with the commands that '
+            'came in time. Default lockstep'),
+        DeclareLaunchArgument(
+            'record_path', default_value='',
+            description='write each finished episode to this file (OUT.npz of uav-wet replay, '
+            f"and OUT.inputs.npz beside it). Default {none('record_path')}: not written"),
+        DeclareLaunchArgument(
+            'exit_after_episode', default_value='false',
+            description='true: every node stops after `episodes` episodes; false: episodes '
+            'follow each other until Ctrl-C'),
+        DeclareLaunchArgument(
+            'episodes', default_value='1',
+            description='how many episodes before exit_after_episode:=true stops the system'),
+        DeclareLaunchArgument(
+            'experience_path', default_value='experience.uwx',
+            description="the central controller's experience file, every slot's "
+            '(observation, action, reward); the world waits for the controller before slot 0. '
+            f"{none('experience_path')}: no controller. Default experience.uwx in the working "
+            'directory'),
+        DeclareLaunchArgument(
+            'stats_dir', default_value='',
+            description="write each node's statistics (fault counts, slot timing; JSON) into "
+            f"this folder. Default {none('stats_dir')}: none written"),
         *graph.observer_launch_arguments(),
         OpaqueFunction(function=nodes),
     ])

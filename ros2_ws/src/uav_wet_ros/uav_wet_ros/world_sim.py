@@ -9,6 +9,12 @@ for the topics), waits for every UAV's command tagged with slot t, then steps
   their command topic (a stopped agent). The first slot waits ``startup_timeout`` s for all.
 * ``realtime``: a slot every 1 / ``rate`` s, with whatever commands have arrived.
 
+The first slot's wait is for UAVs 0 .. ``startup_uavs`` - 1 (-1, the default: every UAV); the
+system graph sets it to the number of agents it starts (``n_uavs:=1``: UAV 0 only), so that a
+UAV without an agent does not hold the start for ``startup_timeout`` s. Such a UAV hovers with
+WET off unless a hand command steers it (the wildcard tag ``[-1, -1, -1]``, see
+:mod:`uav_wet_ros.world.commands`).
+
 A UAV without a valid command gets the safe action (hover, WET off): logged and counted as
 *missing* (none in time) or *refused* (non-finite values). Finite values outside the action box
 are *clamped* (speed to [0, V_max], heading wrapped into [-pi, pi], wet_raw to [-1, 1]) and
@@ -81,6 +87,9 @@ class WorldSim(Node):
                          apply=self._set_slot_timeout)
         startup_timeout = d('startup_timeout', 30.0, 's the first slot waits for all UAVs',
                             constraints='> 0 s', check=prm.positive('s'))
+        self.startup_uavs = d('startup_uavs', -1, 'the first slot waits for the commands of '
+                              'UAVs 0 .. startup_uavs-1 only (-1: every UAV)',
+                              bounds=(-1, prm.INT_MAX))
         self.rate = d('rate', 10.0, 'realtime: slots per second (live)', constraints='> 0',
                       check=self._timing_check('rate', 'realtime', 'slots/s'),
                       apply=self._set_rate)
@@ -282,10 +291,18 @@ class WorldSim(Node):
         return any(i.node_name not in OBSERVERS
                    for i in self.get_subscriptions_info_by_topic(itf.GLOBAL_OBSERVATION))
 
+    def _waiting(self) -> list[int]:
+        """The UAVs the slot waits for: those without a command (in the first slot, of UAVs 0
+        .. startup_uavs-1 only)."""
+        waiting = self.inbox.waiting()
+        if self.gate.startup and self.startup_uavs >= 0:
+            return [k for k in waiting if k < self.startup_uavs]
+        return waiting
+
     def _maybe_advance(self) -> None:
         """Lockstep: step once every UAV that can still answer has answered."""
         if self.t is not None and self.mode == 'lockstep' and self.gate.answered(
-                self.inbox.waiting(), self._can_answer, self._controller):
+                self._waiting(), self._can_answer, self._controller):
             self._advance()
 
     def _on_kick(self) -> None:
@@ -297,7 +314,7 @@ class WorldSim(Node):
             self._advance()
 
     def _on_tick(self) -> None:
-        if self.t is not None and self.gate.tick(time.perf_counter(), self.inbox.waiting(),
+        if self.t is not None and self.gate.tick(time.perf_counter(), self._waiting(),
                                                  self._controller):
             self._advance()
 

@@ -61,7 +61,8 @@ def system_nodes(params_file: str, policy: str, *, n_agents: int | None = None, 
                  bag: str = '', view: bool = False, view_port: int = VIEW_PORT,
                  page_port: int = PAGE_PORT) -> list[NodeSpec]:
     """Evaluation: ``world_sim`` in the root namespace, one ``uav_agent`` per UAV in /uav<k>
-    (``n_agents``, default scenario.n_uavs; fewer leave the others hovering with WET off), and
+    (``n_agents``, default scenario.n_uavs; fewer leave the others hovering with WET off, and
+    the world's first slot waits for UAVs 0 .. n_agents-1 only: ``startup_uavs``), and
     the ``central_controller`` recording experience unless ``experience_path`` is ''; the
     observers of :func:`observer_nodes` (``bag``, ``view``) in front."""
     u = scenario_uavs(params_file)
@@ -75,6 +76,8 @@ def system_nodes(params_file: str, policy: str, *, n_agents: int | None = None, 
              'wait_for_controller': bool(experience_path)}
     if stats_dir:
         world['stats_path'] = str(Path(stats_dir) / 'world.json')
+    if n < u:
+        world['startup_uavs'] = n
     if bag:
         world['wait_for_recorder'] = True
     world.update(world_parameters or {})
@@ -204,9 +207,31 @@ def parse_assignment(item: str, flag: str) -> tuple[str, Any]:
 
 
 # -- launch files -------------------------------------------------------------------------------
+def launch_text(text: str) -> str:
+    """A launch argument's text as meant: '' for a value that is empty or only quotes.
+
+    ``ros2 launch`` refuses an empty ``name:=`` (what ``name:=''`` becomes in a shell: "malformed
+    launch argument") and passes quotes literally: ``"name:=''"`` and ``name:="''"`` give the two
+    characters ``''``, ``'name:=""'`` gives ``""``. Each of these means "none" here, never a file
+    named ``''``."""
+    return '' if text.strip().strip('\'"') == '' else text
+
+
+def launch_reader(context):
+    """``arg(name)``: launch argument ``name``'s text in ``context`` through
+    :func:`launch_text`, the one reader of every argument of both launch files. Imports the ROS 2
+    launch tools, only here."""
+    from launch.substitutions import LaunchConfiguration
+
+    def arg(name: str) -> str:
+        return launch_text(LaunchConfiguration(name).perform(context))
+    return arg
+
+
 def launch_int(text: str, name: str, default: int | None = None) -> int | None:
-    """A launch argument as an integer ('' = ``default``); a clear error otherwise."""
-    if text.strip() == '':
+    """A launch argument as an integer ('' or quotes only = ``default``); a clear error
+    otherwise."""
+    if launch_text(text) == '':
         return default
     try:
         return int(text)
@@ -216,10 +241,16 @@ def launch_int(text: str, name: str, default: int | None = None) -> int | None:
 
 def launch_bool(text: str, name: str) -> bool:
     """A launch argument as a boolean (true/false, as ROS 2 writes them)."""
-    value = text.strip().lower()
+    value = launch_text(text).strip().lower()
     if value not in ('true', 'false'):
         raise UserError(f'launch argument {name}:={text!r}: expected true or false')
     return value == 'true'
+
+
+def none_value(name: str) -> str:
+    """How a description writes argument ``name``'s empty value (``ros2 launch`` refuses
+    ``name:=``, see :func:`launch_text`)."""
+    return f"'' (in a shell: {name}:=\"''\")"
 
 
 def enclave(spec: NodeSpec, root: str = DEFAULT_ENCLAVE_ROOT) -> str:
@@ -246,18 +277,28 @@ def observer_launch_arguments() -> list:
     """The launch arguments of the observers (both launch files)."""
     from launch.actions import DeclareLaunchArgument
     return [
-        DeclareLaunchArgument('record', default_value='',
-                              description='record every topic to this rosbag2 directory (MCAP; '
-                              "it must not exist); '': no recorder"),
-        DeclareLaunchArgument('view', default_value='false',
-                              description='the live view: Foxglove WebSocket and browser page'),
-        DeclareLaunchArgument('view_port', default_value=str(VIEW_PORT),
-                              description='the Foxglove WebSocket port on 127.0.0.1'),
-        DeclareLaunchArgument('page_port', default_value=str(PAGE_PORT),
-                              description='the browser page port on 127.0.0.1'),
-        DeclareLaunchArgument('enclave_root', default_value='',
-                              description='SROS2: start each node in enclave '
-                              "<enclave_root>/<node key> (docs/interfaces.md); '': none"),
+        DeclareLaunchArgument(
+            'record', default_value='',
+            description='record every topic to this rosbag2 directory (MCAP; it must not exist '
+            'yet; read it with uav-wet bag info DIR); the world waits for the recorder before '
+            f"slot 0. Default {none_value('record')}: no recorder"),
+        DeclareLaunchArgument(
+            'view', default_value='false',
+            description='true: start the live view (node viz): a browser page on 127.0.0.1:'
+            'page_port and a Foxglove WebSocket on 127.0.0.1:view_port'),
+        DeclareLaunchArgument(
+            'view_port', default_value=str(VIEW_PORT),
+            description='the Foxglove WebSocket port of the live view on 127.0.0.1 (with '
+            'view:=true; 0: any free port)'),
+        DeclareLaunchArgument(
+            'page_port', default_value=str(PAGE_PORT),
+            description='the browser page port of the live view on 127.0.0.1 (with view:=true; '
+            '0: any free port)'),
+        DeclareLaunchArgument(
+            'enclave_root', default_value='',
+            description='SROS2: start each node in enclave <enclave_root>/<node key>, e.g. '
+            f'{DEFAULT_ENCLAVE_ROOT} (docs/interfaces.md). Default '
+            f"{none_value('enclave_root')}: no enclaves"),
     ]
 
 

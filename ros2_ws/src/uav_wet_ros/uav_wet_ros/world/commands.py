@@ -14,12 +14,29 @@ without a command when the slot closes is *missing* and flies the safe action. E
 counted per UAV and logged through ``warn``, the first time and then once per ``log_every_s``
 per (fault, UAV), with how many were held back. A sample delivered by two readers counts once.
 
-Each command topic has a latched reader (the agents' commands, also one sent before the world
-matched the agent). A volatile reader, which a default-QoS publisher (``ros2 topic pub``)
-matches and a latched one cannot, is added once such a publisher is on the topic (looked for
-every ``WATCH_S`` s; it stays), not before: an agent's command would otherwise come through both
-readers, twice the world's work per command. ``can_answer(k)``: UAV k's command topic has a
-publisher, asked of the graph once per slot (``new_slot``), not once per command.
+**Hand commands.** The tag :data:`WILDCARD` ``[-1, -1, -1]`` means "the slot that is open when
+it arrives", for a person steering a UAV that has no agent, e.g. in a realtime world::
+
+    ros2 topic pub --rate 10 /uav1/command std_msgs/msg/Float64MultiArray \
+        "{layout: {data_offset: 3}, data: [-1, -1, -1, 7.5, 0.5, 1.0]}"
+
+Every other check holds (bounds, NaN, trust by origin: a UAV whose agent is pinned refuses
+the hand publisher as *foreign*). One command per slot: the slot's first command is applied; a
+further wildcard in the same slot is dropped without a fault (a hand publisher faster than the
+slots is no fault), a further tagged command is a *duplicate*. Publish faster than the slot rate
+so that every slot has one; a slot without one is *missing* (hover, WET off).
+
+**Readers.** Each command topic has a volatile reader, always: every publisher matches it, an
+agent's latched writer and a default-QoS one (``ros2 topic pub``) alike, so a hand publisher
+meets no incompatible QoS (a latched reader, which it cannot match, makes both sides warn:
+"offering / requesting incompatible QoS ... No messages will be ..."). A volatile reader
+misses what a writer wrote before it matched that reader (an agent's first command can come
+before its writer matched the world); so while a latched publisher is on the topic that this
+reader has not yet heard from, a latched reader is added, which gets that writer's last
+command, and removed once the volatile reader has heard from every latched publisher (looked
+at every ``WATCH_S`` s). An agent's commands thus come through two readers only in its first
+slots, not twice per slot for the world's whole life. ``can_answer(k)``: UAV k's command topic
+has a publisher, asked of the graph once per slot (``new_slot``), not once per command.
 """
 from __future__ import annotations
 
@@ -38,11 +55,12 @@ from uav_wet_ros.node import Deliveries, Throttle
 from uav_wet_ros.wire import topics as itf
 from uav_wet_ros.wire.arrays import untag
 from uav_wet_ros.wire.decode import decode_bounded
-from uav_wet_ros.wire.subscriptions import info_subscription
+from uav_wet_ros.wire.subscriptions import AVAILABLE, info_subscription, InfoSubscription
 from uav_wet_ros.wire.topics import SAFE_ACTION
 from uav_wet_ros.wire.trust import publisher_gid
 
 FAULTS = ('missing', 'refused', 'clamped', 'late', 'duplicate', 'malformed', 'foreign')
+WILDCARD = (-1, -1, -1)  # a command tag meaning "the slot open when it arrives" (hand commands)
 MAX_COMMAND_BYTES = 8 * 6 + 1024  # [run, episode, slot, speed, heading, wet_raw] and a layout
 
 
@@ -109,20 +127,26 @@ class CommandInbox:
             self.count('malformed', k, 'a command that is not [run, episode, slot, speed, '
                        'heading, wet_raw] with data_offset 3; ignored')
             return False
-        (run, episode, slot), a = parsed
-        if run != self.run:
-            return False  # an earlier world process's latched command
-        if self.slot is None or (episode, slot) != self.slot:
-            if self.slot is not None and (episode, slot) < self.slot:
-                self.count('late', k, f'command for episode {episode} slot {slot} arrived in '
-                           f'slot {self.slot[1]}; dropped')
-            else:
-                self.count('malformed', k, f'command for episode {episode} slot {slot}, which '
-                           'has not started; ignored')
-            return False
-        if k in self.cmds:
-            self.count('duplicate', k, f'second command for slot {slot}; ignored')
-            return False
+        tag, a = parsed
+        if tag == WILDCARD:  # a hand command: for the slot open now, if any
+            if self.slot is None or k in self.cmds:
+                return False  # no slot open, or this slot has its command: no fault
+            slot = self.slot[1]
+        else:
+            run, episode, slot = tag
+            if run != self.run:
+                return False  # an earlier world process's latched command
+            if self.slot is None or (episode, slot) != self.slot:
+                if self.slot is not None and (episode, slot) < self.slot:
+                    self.count('late', k, f'command for episode {episode} slot {slot} arrived '
+                               f'in slot {self.slot[1]}; dropped')
+                else:
+                    self.count('malformed', k, f'command for episode {episode} slot {slot}, '
+                               'which has not started; ignored')
+                return False
+            if k in self.cmds:
+                self.count('duplicate', k, f'second command for slot {slot}; ignored')
+                return False
         if not np.isfinite(a).all():
             self.count('refused', k, f'non-finite command {a.tolist()} for slot {slot}; '
                        'applied the safe action (hover, WET off)')
@@ -169,21 +193,31 @@ class CommandInbox:
             self.warn(f'uav{k}: {text} ({fault} #{self.faults[fault][k]}{more})')
 
 
-WATCH_S = 0.25  # s between two looks for a volatile command publisher
+WATCH_S = 0.25  # s between two looks at the latched publishers of the command topics
 
 
 class CommandReaders:
+    """The readers of every UAV's command topic (see the module docstring): ``on_command(k,
+    data, info)`` gets each sample of UAV k's topic, serialized, with its message info."""
+
     def __init__(self, node: Any, n_uavs: int, on_command: Callable[[int, bytes, dict], None],
                  clock: Any):
         self.node, self.on_command = node, on_command
         self.topics = [expand_topic_name(itf.uav_topic(k, itf.COMMAND), node.get_name(),
                                          node.get_namespace()) for k in range(n_uavs)]
+        self.heard: list[set[bytes]] = [set() for _ in range(n_uavs)]  # via the volatile one
         for k, topic in enumerate(self.topics):
-            info_subscription(node, Float64MultiArray, topic, partial(on_command, k),
-                              itf.qos_latched(itf.READER_DEPTH), raw=True)
-        self.volatile: list = [None] * n_uavs
+            info_subscription(node, Float64MultiArray, topic, partial(self._on_volatile, k),
+                              itf.qos_stream(itf.READER_DEPTH), raw=True)
+        self.latched: list = [None] * n_uavs
         self.answers: dict[int, bool] = {}  # can_answer of the slot in progress
         self.timer = node.create_timer(WATCH_S, self.watch, clock=clock)
+
+    def _on_volatile(self, k: int, data: bytes, info: dict) -> None:
+        gid = publisher_gid(info)
+        if gid is not None:
+            self.heard[k].add(gid)
+        self.on_command(k, data, info)
 
     def new_slot(self) -> None:
         self.answers = {}
@@ -197,13 +231,25 @@ class CommandReaders:
         return known
 
     def watch(self) -> None:
-        for k, reader in enumerate(self.volatile):
-            topic = self.topics[k]
-            if reader is None and any(
-                    i.qos_profile.durability == DurabilityPolicy.VOLATILE
-                    for i in self.node.get_publishers_info_by_topic(topic)):
-                self.volatile[k] = info_subscription(
+        """A latched reader on each topic with a latched publisher not heard from yet through
+        the volatile reader; none on the others."""
+        for k, topic in enumerate(self.topics):
+            infos = self.node.get_publishers_info_by_topic(topic)
+            self.heard[k] &= {bytes(i.endpoint_gid) for i in infos}  # forget those gone
+            unheard = any(i.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL
+                          and (not AVAILABLE or bytes(i.endpoint_gid) not in self.heard[k])
+                          for i in infos)
+            if unheard and self.latched[k] is None:
+                self.latched[k] = info_subscription(
                     self.node, Float64MultiArray, topic, partial(self.on_command, k),
-                    itf.qos_stream(itf.READER_DEPTH), raw=True)
-                self.node.get_logger().info(f'{topic}: a volatile publisher (default QoS, as '
-                                            '`ros2 topic pub`): reading it too')
+                    itf.qos_latched(itf.READER_DEPTH), raw=True)
+            elif not unheard and self.latched[k] is not None:
+                self._drop(self.latched[k])
+                self.latched[k] = None
+
+    def _drop(self, reader: Any) -> None:
+        if isinstance(reader, InfoSubscription):
+            self.node.remove_waitable(reader)
+            reader.handle.destroy_when_not_in_use()
+        else:
+            self.node.destroy_subscription(reader)
