@@ -3,12 +3,9 @@ WebSocket client sees them, the forwarded CDR messages, the HTTP server, the pag
 headless browser (Debian's chromium) and freeing the ports on stop. No ROS nodes."""
 from __future__ import annotations
 
-import contextlib
-from io import BytesIO
 import json
 import math
 from pathlib import Path
-import struct
 import subprocess
 import sys
 import threading
@@ -18,17 +15,12 @@ import urllib.request
 
 import numpy as np
 import pytest
-import websocket
+from view_support import browser_page, CHROMIUM, Client, open_and_time, png
 
 from uav_wet.params import load_params
 from uav_wet_ros.view import live_view as lv
 
 ROOT = Path(__file__).resolve().parents[1]
-CHROMIUM = Path('/usr/bin/chromium')
-CHROMIUM_ARGS = ['--no-sandbox', '--disable-gpu', '--disable-quic', '--no-first-run',
-                 '--disable-background-networking', '--disable-component-update',
-                 '--disable-sync']
-SUBPROTOCOL = 'foxglove.sdk.v1'  # what foxglove-sdk 0.30 accepts (not foxglove.websocket.v1)
 
 
 @pytest.fixture(scope='module')
@@ -59,55 +51,6 @@ def slot_state(params, t: int = 3) -> dict:
 def device_map(params) -> np.ndarray:
     n, (W, L) = params.scenario.n_devices, params.scenario.area
     return np.stack([np.linspace(0.15, 0.85, n) * W, np.linspace(0.8, 0.2, n) * L], axis=1)
-
-
-class Client:
-    """A minimal Foxglove WebSocket client: JSON control messages, binary message data."""
-
-    def __init__(self, port: int):
-        self.ws = websocket.create_connection(f'ws://127.0.0.1:{port}', timeout=2,
-                                              subprotocols=[SUBPROTOCOL])
-        self.channels: dict[str, dict] = {}
-        self.ops: list[str] = []
-
-    def poll(self, timeout: float = 0.05) -> tuple[int, int, bytes] | None:
-        """One message or None: records control messages, returns (sub id, time ns, payload)."""
-        self.ws.settimeout(timeout)
-        try:
-            opcode, data = self.ws.recv_data()
-        except websocket.WebSocketTimeoutException:
-            return None
-        if opcode == websocket.ABNF.OPCODE_TEXT:
-            msg = json.loads(data)
-            self.ops.append(msg['op'])
-            if msg['op'] == 'advertise':
-                self.channels.update({c['topic']: c for c in msg['channels']})
-            return None
-        assert data[0] == 0x01  # message data
-        sub, stamp = struct.unpack_from('<IQ', data, 1)
-        return sub, stamp, data[13:]
-
-    def wait_for(self, *topics: str, timeout: float = 2.0) -> None:
-        end = time.monotonic() + timeout
-        while not set(topics) <= self.channels.keys():
-            assert time.monotonic() < end, f'{topics} not advertised: {self.channels.keys()}'
-            self.poll()
-
-    def subscribe(self, *subs: tuple[int, str]) -> None:
-        self.ws.send(json.dumps({'op': 'subscribe', 'subscriptions': [
-            {'id': i, 'channelId': self.channels[topic]['id']} for i, topic in subs]}))
-
-    def collect(self, publish, want: set[int], timeout: float = 2.0) -> dict:
-        """Call ``publish`` (the world keeps publishing) until every subscription id in ``want``
-        has delivered: the subscription reaches the server asynchronously."""
-        got: dict[int, tuple[int, bytes]] = {}
-        end = time.monotonic() + timeout
-        while not want <= got.keys():
-            assert time.monotonic() < end, f'only {sorted(got)} of {sorted(want)} in {timeout} s'
-            publish()
-            while (m := self.poll(0.02)) is not None:
-                got[m[0]] = m[1:]
-        return got
 
 
 def test_state_and_scene_reach_a_websocket_client(view, params):
@@ -238,36 +181,6 @@ def test_stop_frees_the_ports(params):
     with lv.LiveView(params, port=ports[0], http_port=ports[1]) as second:
         assert (second.port, second.http_port) == ports
         assert get(second.url)[0] == 200
-
-
-@contextlib.contextmanager
-def browser_page():
-    """A page of headless Chromium (Debian's, driven by playwright; no browser download)."""
-    sync_api = pytest.importorskip('playwright.sync_api', reason='playwright not installed')
-    with sync_api.sync_playwright() as p:
-        browser = p.chromium.launch(executable_path=str(CHROMIUM), headless=True,
-                                    args=CHROMIUM_ARGS)
-        try:
-            yield browser.new_page(viewport={'width': 1000, 'height': 720})
-        finally:
-            browser.close()
-
-
-def open_and_time(page, url: str) -> float:
-    """Open ``url``; seconds until the page has drawn its first frame (at most 2)."""
-    start = time.monotonic()
-    page.goto(url)
-    page.wait_for_function('window.uavWetView && window.uavWetView.frames > 0', timeout=2000)
-    return time.monotonic() - start
-
-
-def png(data: bytes) -> np.ndarray:
-    try:
-        from PIL import Image
-        return np.asarray(Image.open(BytesIO(data)).convert('RGB'))
-    except ImportError:
-        import matplotlib.image as mpimg
-        return (mpimg.imread(BytesIO(data), format='png')[..., :3] * 255).astype(np.uint8)
 
 
 @pytest.mark.skipif(not CHROMIUM.exists(), reason=f'no browser at {CHROMIUM}')

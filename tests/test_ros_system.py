@@ -79,15 +79,17 @@ def test_graph_realtime_and_sigint(procs, probe, tmp_path):
     for name, typ in EXPECTED_TOPICS.items():
         assert topics.get(name) == [typ], (name, topics.get(name))
     for k in range(2):
-        # the world's latched reader (the agents); a volatile one only for a volatile publisher
+        # the world's volatile reader, which the agents and a default-QoS publisher match both
+        # (a latched one only while a latched publisher has not been heard on the topic)
         assert node.count_subscribers(f'/uav{k}/command') == 1
         assert node.count_subscribers(f'/uav{k}/observation') == 1  # the agent
         assert node.count_subscribers(f'/uav{k}/team_state') == 0  # hover does not read it
-    # A default-QoS publisher (as `ros2 topic pub`) gets a volatile reader to match it.
+    # A default-QoS publisher (as `ros2 topic pub`) matches that reader at once: no new one.
     by_hand = node.create_publisher(Float64MultiArray, '/uav1/command', 10)
     spin_until(ex, lambda: by_hand.get_subscription_count() == 1, 5,
                "the world's volatile reader of /uav1/command")
-    assert node.count_subscribers('/uav1/command') == 2
+    time.sleep(0.6)  # past the world's look for publishers it has not heard (every 0.25 s)
+    assert node.count_subscribers('/uav1/command') == 1
     assert node.count_subscribers('/uav0/command') == 1
     node.destroy_publisher(by_hand)
     assert node.count_subscribers('/global/action') == 1  # the controller

@@ -28,26 +28,18 @@ pytestmark = [pytest.mark.ros, pytest.mark.ros_cli, pytest.mark.skipif(
 REPO = Path(__file__).resolve().parents[1]
 _domains = itertools.count()
 
-# The tour, as the README shows it: '#' lines are comments, the others commands.
-TOUR = """\
-# terminal 1: a realtime world (10 slots/s, episode after episode until Ctrl-C), a greedy agent
-# for UAV 0 only (UAV 1 hovers), no controller ("''": an empty launch argument)
-ros2 launch uav_wet_bringup system.launch.py params_file:=params/paper_test.yaml \\
-    policy:=greedy mode:=realtime n_uavs:=1 experience_path:="''"
-# terminal 2: the nodes running
-ros2 node list
-# the devices' HoE of one slot
-ros2 topic echo --once /iot/hoe std_msgs/msg/Float64MultiArray --field data
-# the slot rate, from the sim clock's messages (Ctrl-C to stop)
-ros2 topic hz /clock
-# a live parameter: 5 slots/s from the next slot on; a read-only one is refused
-ros2 param set /world_sim rate 5.0
-ros2 param set /world_sim seed 5
-# steer UAV 1 by hand: 7.5 m/s, heading 0.5 rad, WET on, in the slot open when each arrives
-ros2 topic pub --rate 10 /uav1/command std_msgs/msg/Float64MultiArray \\
-    "{layout: {data_offset: 3}, data: [-1, -1, -1, 7.5, 0.5, 1.0]}"
-# Ctrl-C in terminal 1 stops every node
-"""
+# The tour as the README shows it, between its tour markers: '#' lines are comments, the
+# others commands.
+def readme_tour() -> str:
+    text = (REPO / 'README.md').read_text()
+    begin, end = text.index('<!-- tour:begin -->'), text.index('<!-- tour:end -->')
+    block = text[begin:end].split('```')
+    assert len(block) == 3, 'the README tour is one fenced block between its markers'
+    return block[1].lstrip('\n')
+
+
+TOUR = readme_tour()
+
 
 
 def commands() -> list[str]:

@@ -15,7 +15,7 @@ import time
 
 import numpy as np
 import pytest
-from test_live_view import browser_page, CHROMIUM, Client, open_and_time, png
+from view_support import browser_page, CHROMIUM, Client, open_and_time, png
 
 pytestmark = pytest.mark.ros
 REPO = Path(__file__).resolve().parents[1]
