@@ -144,11 +144,12 @@ def test_up_picks_a_free_domain_unless_given():
 
 
 @pytest.mark.parametrize('name, args', [
-    ('policy_test.xml', ['--policy', 'hover']),
+    ('policy_test.xml', ['--policy', 'hover', '--experience', 'experience.uwx']),
     ('policy_train_2sims.xml', ['--train', '--sims', '2'])])
 def test_shipped_sros2_policies_are_the_generated_ones(tmp_path, name, args):
     """docs/sros2/*.xml are what ``uav-wet up ... --sros2-policy`` writes for their graphs (the
-    test scenario's evaluation graph; training with two simulators), so they stay current."""
+    test scenario's evaluation graph recording experience; training with two simulators), so
+    they stay current."""
     from uav_wet.cli import main
 
     out = tmp_path / name

@@ -78,21 +78,31 @@ def test_live_parameters_validate_then_apply():
     assert node.declared['seed'].read_only and not node.callbacks
     r, = node.declared['seed'].integer_range
     assert (r.from_value, r.to_value, r.step) == (0, 2**63 - 1, 1)
-    assert prm.declare(node, 'wait', 5.0, 's', bounds=(0.0, math.inf)) == 5.0
+    assert node.declared['seed'].additional_constraints == 'in [0, 9.22337e+18]'
+    assert prm.declare(node, 'wait', 5.0, 's', bounds=(0.0, 3600.0)) == 5.0
     r, = node.declared['wait'].floating_point_range
-    assert (r.from_value, r.to_value) == (0.0, math.inf)
-    assert prm.declare(node, 'rate', 10.0, 'slots/s', constraints='> 0',
-                       check=prm.positive('slots/s'), apply=applied.append) == 4.0
+    assert (r.from_value, r.to_value) == (0.0, 3600.0)
+    with pytest.raises(TypeError, match='finite bounds'):  # a number without its range
+        prm.declare(node, 'loose', 1.0, 'unbounded')
+    with pytest.raises(TypeError, match='finite bounds'):
+        prm.declare(node, 'loose', 1.0, 'unbounded', bounds=(0.0, math.inf))
+    never = lambda v: None if v != 7.0 else 'not seven'  # noqa: E731
+    assert prm.declare(node, 'rate', 10.0, 'slots/s', constraints='realtime',
+                       bounds=(0.01, 1000.0), check=never, apply=applied.append) == 4.0
     assert not node.declared['rate'].read_only
-    assert node.declared['rate'].additional_constraints == '> 0'
+    assert node.declared['rate'].additional_constraints == 'realtime; in [0.01, 1000]'
     cb, = node.callbacks
     p = lambda name, value: SimpleNamespace(name=name, value=value)  # noqa: E731
-    res = cb([p('rate', 20.0), p('rate', -1.0)])
-    assert not res.successful and 'must be > 0 slots/s' in res.reason and applied == []
+    for bad, why in ((-1.0, 'must be in [0.01, 1000]'), (math.nan, 'finite'),
+                     (math.inf, 'finite'), (1e-310, 'subnormal'), (1e10, 'must be in'),
+                     (7.0, 'not seven'), ('fast', 'must be a number')):
+        res = cb([p('rate', 20.0), p('rate', bad)])
+        assert not res.successful and why in res.reason and applied == [], (bad, res.reason)
     assert cb([p('rate', 20.0), p('other', 1)]).successful and applied == [20.0]
-    with pytest.raises(UserError, match=r'parameter rate: value -2.0 is not allowed; must be > 0'):
-        prm.declare(FakeNode({'rate': -2.0}), 'rate', 10.0, 'slots/s',
-                    check=prm.positive('slots/s'), apply=applied.append)
+    for start in (-2.0, math.inf, 1e-300):
+        with pytest.raises(UserError, match=r'parameter rate: value .* is not allowed; must be'):
+            prm.declare(FakeNode({'rate': start}), 'rate', 10.0, 'slots/s',
+                        bounds=(0.01, 1000.0), apply=applied.append)
 
 
 def test_throttle_logs_first_then_once_per_period_with_the_count():

@@ -268,11 +268,13 @@ def test_param_set_read_only_refused_live_applied(sh):
     r = param('set', '/world_sim', 'mode', 'bogus')
     assert 'read-only' in (r.stdout + r.stderr).lower(), r
     r = param('set', '/world_sim', 'rate', '-1.0')
-    assert 'must be > 0' in r.stdout + r.stderr, r
+    assert 'out of range Min: 0.01, Max: 1000.0' in r.stdout + r.stderr, r
+    r = param('set', '/world_sim', 'rate', '.inf')
+    assert 'out of range' in r.stdout + r.stderr, r
     r = param('set', '/world_sim', 'slot_timeout', '2.0')
     assert 'lockstep' in r.stdout + r.stderr, r  # realtime world: refused, says why
     d = param('describe', '/world_sim', 'rate').stdout
-    assert 'realtime: slots per second' in d and '> 0' in d, d
+    assert 'realtime: slots per second' in d and 'in [0.01, 1000]' in d, d
     d = param('describe', '/world_sim', 'seed').stdout
     assert 'Read only: true' in d and 'Min value: 0' in d, d
 

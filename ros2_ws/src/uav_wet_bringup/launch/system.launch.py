@@ -70,11 +70,11 @@ def generate_launch_description():
             'episodes', default_value='1',
             description='how many episodes before exit_after_episode:=true stops the system'),
         DeclareLaunchArgument(
-            'experience_path', default_value='experience.uwx',
-            description="the central controller's experience file, every slot's "
-            '(observation, action, reward); the world waits for the controller before slot 0. '
-            f"{none('experience_path')}: no controller. Default experience.uwx in the working "
-            'directory'),
+            'experience_path', default_value='',
+            description="record every slot's (observation, action, reward) to this experience "
+            'file: a central controller, which the world waits for before slot 0 (rotated at '
+            f"256 MiB, the newest 4 segments kept). Default {none('experience_path')}: no "
+            'controller, nothing written'),
         DeclareLaunchArgument(
             'stats_dir', default_value='',
             description="write each node's statistics (fault counts, slot timing; JSON) into "

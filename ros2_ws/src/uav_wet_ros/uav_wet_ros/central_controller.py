@@ -68,9 +68,13 @@ def train_args(node: Node, out: str) -> Any:
     for f in fields(Args):
         if f.name in SET_BY_CONTROLLER:
             continue
+        # A wide finite range for the descriptor; the settings' own checks (settings_from)
+        # hold each value to what the setting allows.
+        wide = None if isinstance(f.default, (bool, str)) else \
+            (-(1 << 62), 1 << 62) if isinstance(f.default, int) else (-1e12, 1e12)
         values[f.name] = prm.declare(node, f'train.{f.name}', f.default,
                                      f'uav-wet train --{f.name.replace("_", "-")}: '
-                                     f'{helps.get(f.name, "")}')
+                                     f'{helps.get(f.name, "")}', bounds=wide)
     return settings_from(None, {**values, 'out': out, 'resume': False, 'progress': False,
                                 'tensorboard': False}, 'central_controller train.*')
 
@@ -93,9 +97,10 @@ class CentralController(Node):
                  'out/experience.uwx')
         segment_mb = d('experience_segment_mb', 256,
                        'rotate the experience file into PATH.000001, ... at this size (MiB); '
-                       '0: never', bounds=(0, prm.INT_MAX))
-        keep = d('experience_keep', 0, 'rotated experience segments kept, the newest (0: all)',
-                 bounds=(0, prm.INT_MAX))
+                       '0: never', bounds=(0, 1 << 20))
+        keep = d('experience_keep', 4, 'rotated experience segments kept, the newest (0: all); '
+                 'the file and its segments hold at most (keep + 1) x experience_segment_mb',
+                 bounds=(0, 1 << 20))
         self.stats_path = d('stats_path', '', 'write counters and rates (JSON) every second')
         self.exit_when_done = d('exit_when_done', True,
                                 'train: exit 0 when the run has its episodes')
@@ -109,14 +114,18 @@ class CentralController(Node):
                                 constraints='continue or stop',
                                 check=lambda v: None if v in ON_WRITE_ERROR else
                                 f'allowed: {", ".join(ON_WRITE_ERROR)}')
+        self.backlog_slots = d('backlog_slots', itf.BACKLOG_SLOTS, 'depth of the readers of '
+                               "each world's global/* (at least 4 x the worlds' outage_slots: a "
+                               'controller back from an outage takes the backlog while the world '
+                               'goes on)', bounds=(64, 1 << 22))
         self.log_every_s = d('log_every_s', 5.0, 's between two log lines of one kind of fault',
                              bounds=(0.1, 3600.0))
         publish_every = d('publish_every', 10, 'train: updates between actor broadcasts (live)',
-                          bounds=(1, prm.INT_MAX), check=lambda v: self._train_only(),
+                          bounds=(1, 1_000_000), check=lambda v: self._train_only(),
                           apply=partial(self._set_trainer, 'publish_every', int))
         checkpoint_every_s = d('checkpoint_every_s', 30.0,
-                               'train: s between checkpoints (live)', constraints='> 0 s',
-                               check=self._check_checkpoint_every,
+                               'train: s between checkpoints (live)', bounds=(0.1, 86400.0),
+                               check=lambda v: self._train_only(),
                                apply=partial(self._set_trainer, 'checkpoint_every_s', float))
         sims = [str(s) for s in sims] or ['']
         if len(set(sims)) != len(sims):
@@ -179,9 +188,6 @@ class CentralController(Node):
         if getattr(self, 'writer', None) is not None and self.trainer is None:
             return 'applies in train mode; this controller records only'
         return None
-
-    def _check_checkpoint_every(self, value: float) -> str | None:
-        return prm.positive('s')(value) or self._train_only()
 
     def _set_trainer(self, name: str, kind: type, value: Any) -> None:
         with self.lock:

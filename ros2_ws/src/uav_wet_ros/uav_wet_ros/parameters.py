@@ -7,9 +7,12 @@ import array
 from collections.abc import Callable
 from dataclasses import fields
 from functools import partial
+import math
+import sys
 from typing import Any
 
 import numpy as np
+from rclpy.exceptions import ParameterException
 
 from uav_wet.errors import UserError
 from uav_wet.params import Params, params_from_dict
@@ -87,20 +90,36 @@ def declare(node, name: str, default: Any, description: str, *, constraints: str
     Without ``apply`` the parameter is read-only (``ros2 param set`` is refused: its value is
     read once, at start). With ``apply`` it is live: a ``ros2 param set`` is validated by
     ``check`` (``None`` = valid, else the reason it is refused, which the CLI shows) and then
-    ``apply(value)`` makes it take effect. ``check`` also validates the value given at start;
-    ``constraints`` is the descriptor's ``additional_constraints`` and ``bounds`` its inclusive
-    integer or floating-point range (``ros2 param describe``; rclpy refuses a value outside).
-    Raises :class:`UserError` for a start value that ``check`` refuses."""
+    ``apply(value)`` makes it take effect. ``check`` also validates the value given at start.
+    Every number has ``bounds``, its inclusive range, finite: in the descriptor (``ros2 param
+    describe`` shows it, rclpy refuses a value outside) and checked here too, so that NaN, an
+    infinity, a subnormal float or a value outside is refused with the range, at start (``-p``,
+    a parameter file) and live (``param set``, ``param load``) alike. ``constraints`` is the
+    descriptor's ``additional_constraints`` (the range is added to it). Raises
+    :class:`UserError` for a start value that is refused."""
     from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+    number = isinstance(default, (int, float)) and not isinstance(default, bool)
+    if number:
+        if bounds is None or not all(math.isfinite(b) for b in bounds) or bounds[0] > bounds[1]:
+            raise TypeError(f'parameter {name}: a number needs finite bounds (low, high)')
+        text = f'in [{bounds[0]:g}, {bounds[1]:g}]'
+        constraints = f'{constraints}; {text}' if constraints else text
+        check = _in_range(bounds, isinstance(default, float), check)
     desc = ParameterDescriptor(description=description, read_only=apply is None,
                                additional_constraints=constraints)
-    if bounds is not None and isinstance(default, int):
+    if number and isinstance(default, int):
         desc.integer_range = [IntegerRange(from_value=int(bounds[0]), to_value=int(bounds[1]),
                                            step=1)]
-    elif bounds is not None:
+    elif number:
         desc.floating_point_range = [FloatingPointRange(
             from_value=float(bounds[0]), to_value=float(bounds[1]), step=0.0)]
-    value = _declare(node, name, default, desc).value
+    given = _override(node, name)  # before _declare undeclares it
+    try:
+        value = _declare(node, name, default, desc).value
+    except (ParameterException, TypeError, ValueError) as exc:  # rclpy's range or type check
+        reason = (check(given) if check is not None and given is not None else None) or \
+            str(exc).splitlines()[0]
+        raise UserError(f'parameter {name}: value {given!r} is not allowed; {reason}') from None
     if check is not None:
         reason = check(value)
         if reason is not None:
@@ -112,6 +131,32 @@ def declare(node, name: str, default: Any, description: str, *, constraints: str
             node.add_on_set_parameters_callback(partial(_on_set_live, live))
         live[name] = (check, apply)
     return value
+
+
+def _override(node, name: str) -> Any:
+    """The value given for ``name`` at start (-p, a parameter file), or None."""
+    try:
+        return node.get_parameter(name).value if node.has_parameter(name) else None
+    except Exception:  # noqa: BLE001
+        return None
+
+
+def _in_range(bounds: tuple[float, float], real: bool,
+              then: Callable[[Any], str | None] | None) -> Callable[[Any], str | None]:
+    """A check for a number in ``bounds`` (for ``real``: finite, not subnormal), then ``then``."""
+    lo, hi = bounds
+
+    def check(value: Any) -> str | None:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            return f'must be a number in [{lo:g}, {hi:g}]'
+        if real and not math.isfinite(value):
+            return f'must be a finite number in [{lo:g}, {hi:g}]'
+        if real and value != 0.0 and abs(value) < sys.float_info.min:
+            return f'{value!r} is subnormal; must be in [{lo:g}, {hi:g}]'
+        if not lo <= value <= hi:
+            return f'must be in [{lo:g}, {hi:g}]'
+        return then(value) if then is not None else None
+    return check
 
 
 def _on_set_live(live: dict, parameters: list) -> Any:
@@ -127,8 +172,3 @@ def _on_set_live(live: dict, parameters: list) -> Any:
         if p.name in live:
             live[p.name][1](p.value)
     return SetParametersResult(successful=True)
-
-
-def positive(unit: str) -> Callable[[Any], str | None]:
-    """A ``check`` for a number > 0 (``unit`` names it in the refusal)."""
-    return lambda v: None if v > 0 else f'must be > 0 {unit}'.rstrip()

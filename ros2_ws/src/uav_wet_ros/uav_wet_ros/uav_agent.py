@@ -33,6 +33,7 @@ import numpy as np
 from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray, Int64, UInt8MultiArray
 
+from uav_wet.act.baselines import BASELINES
 from uav_wet.act.weights import MAX_BYTES
 from uav_wet.errors import UserError
 from uav_wet.fileio import write_json
@@ -47,7 +48,7 @@ from uav_wet_ros.wire.subscriptions import AVAILABLE as ORIGIN_AVAILABLE
 from uav_wet_ros.wire.subscriptions import NOT_AVAILABLE
 from uav_wet_ros.wire.trust import subscribe_trusted
 
-AGENT_BASELINES = ('hover', 'random', 'greedy', 'planner', 'random_options')  # all of evaluate's
+AGENT_BASELINES = BASELINES  # every baseline of uav-wet evaluate
 TEAM_BASELINES = ('greedy', 'planner')  # these read the team's positions and batteries
 AGENT_MODES = ('eval', 'train')
 CONTROLLER = 'controller'  # policy: the central controller's actor broadcasts
@@ -194,15 +195,17 @@ class UavAgent(Node):
         self.params = prm.declare_model_params(self)
         d = partial(prm.declare, self)
         policy = d('policy', '', "trained policy path, controller (the controller's "
-                   'broadcasts), or a baseline: hover, random, greedy, planner')
+                   f'broadcasts), or a baseline: {", ".join(AGENT_BASELINES)}')
         self.mode = d('mode', 'eval', 'eval (deterministic actions) or train (sample from the '
                       "actor; follow the controller's broadcasts)")
         weights_topic = d('weights_topic', itf.TRAINING_ACTOR,
                           "the controller's actor broadcasts")
-        seed = d('seed', 0, 'seed of the random baseline and of exploration')
+        seed = d('seed', 0, 'seed of the random baseline and of exploration',
+                 bounds=(0, prm.INT_MAX))
         max_step = d('max_version_step', 1000, 'a broadcast more versions than this ahead of '
-                     'the one in use (same training run) is refused', bounds=(1, 2**62))
-        given = d('uav_index', -1, 'UAV index k; -1 takes it from the namespace /uav<k>')
+                     'the one in use (same training run) is refused', bounds=(1, 1 << 40))
+        given = d('uav_index', -1, 'UAV index k; -1 takes it from the namespace /uav<k>',
+                  bounds=(-1, 1 << 16))
         self.stats_path = d('stats_path', '', 'write decision timing (JSON) at exit')
         s = self.params.scenario
         self.k = uav_index(self.get_namespace(), given, s.n_uavs)

@@ -34,7 +34,6 @@ ACTIONS.npz of ``uav-wet replay`` in one file) plus the per-slot fault flags.
 from __future__ import annotations
 
 from functools import partial
-import math
 from pathlib import Path
 import time
 
@@ -75,23 +74,23 @@ class WorldSim(Node):
         super().__init__('world_sim', **prm.NODE_OPTIONS)
         self.params = prm.declare_model_params(self)
         d = partial(prm.declare, self)
-        # bounds: rclpy itself refuses a value outside, at start and on a set
+        # bounds: every number's finite range (prm.declare), refused outside at start and live
         self.seed = d('seed', 0, 'episode e starts from the draw of uav-wet evaluate seed + e',
                       bounds=(0, prm.INT_MAX))
         self.mode = d('mode', 'lockstep', 'lockstep or realtime', constraints='lockstep or '
                       'realtime', check=lambda v: None if v in MODES else
                       f'allowed: {", ".join(MODES)}')
         slot_timeout = d('slot_timeout', 1.0, 'lockstep: s to wait for commands (live)',
-                         constraints='> 0 s',
-                         check=self._timing_check('slot_timeout', 'lockstep', 's'),
+                         bounds=(1e-3, 3600.0),
+                         check=self._timing_check('slot_timeout', 'lockstep'),
                          apply=self._set_slot_timeout)
         startup_timeout = d('startup_timeout', 30.0, 's the first slot waits for all UAVs',
-                            constraints='> 0 s', check=prm.positive('s'))
+                            bounds=(1e-3, 86400.0))
         self.startup_uavs = d('startup_uavs', -1, 'the first slot waits for the commands of '
                               'UAVs 0 .. startup_uavs-1 only (-1: every UAV)',
-                              bounds=(-1, prm.INT_MAX))
-        self.rate = d('rate', 10.0, 'realtime: slots per second (live)', constraints='> 0',
-                      check=self._timing_check('rate', 'realtime', 'slots/s'),
+                              bounds=(-1, 1 << 16))
+        self.rate = d('rate', 10.0, 'realtime: slots per second (live)', bounds=(0.01, 1000.0),
+                      check=self._timing_check('rate', 'realtime'),
                       apply=self._set_rate)
         self.record_path = d('record_path', '', 'write each finished episode here (OUT.npz)')
         self.exit_after_episode = d('exit_after_episode', False,
@@ -102,7 +101,11 @@ class WorldSim(Node):
         self.publish_markers = d('markers', True, 'publish the MarkerArray (live)',
                                  apply=self._set_markers)
         self.log_every_s = d('log_every_s', 5.0, 's between two warnings of one fault of one '
-                             'UAV (the counts are in stats_path)', bounds=(0.0, math.inf))
+                             'UAV (the counts are in stats_path)', bounds=(0.0, 3600.0))
+        self.outage_slots = d('outage_slots', itf.OUTAGE_SLOTS, 'slots of global/* kept for a '
+                              'controller that is away (its cover: outage_slots over the slot '
+                              "rate); a controller's backlog_slots must be deeper",
+                              bounds=(16, 1 << 20))
         self.wait_for_controller = d('wait_for_controller', False,
                                      'the first slot also waits for a global/observation reader')
         self.wait_for_recorder = d('wait_for_recorder', False, 'publish slot 0 once a node '
@@ -141,7 +144,7 @@ class WorldSim(Node):
                 BatteryState, itf.uav_topic(k, itf.BATTERY), stream()))
         # Latched deep: a controller joining late or coming back from a crash loses nothing.
         self.pub_global_obs, self.pub_global_action, self.pub_global_reward = (
-            self.create_publisher(Float64MultiArray, name, itf.qos_outage())
+            self.create_publisher(Float64MultiArray, name, itf.qos_outage(self.outage_slots))
             for name in (itf.GLOBAL_OBSERVATION, itf.GLOBAL_ACTION, itf.GLOBAL_REWARD))
         self.pub_digest = self.create_publisher(String, itf.WORLD_DIGEST, latched())
         self.pub_digest.publish(String(data=self.params.digest()))
@@ -195,17 +198,13 @@ class WorldSim(Node):
             self._begin_episode()
 
     # -- live parameters ------------------------------------------------------------------------
-    def _timing_check(self, name: str, mode: str, unit: str):
-        """The check of ``slot_timeout`` (lockstep) or ``rate`` (realtime): > 0, and once the
-        world runs, refused in the other mode, where it would do nothing."""
-        positive = prm.positive(unit)
-
+    def _timing_check(self, name: str, mode: str):
+        """The check of ``slot_timeout`` (lockstep) or ``rate`` (realtime) beyond its range:
+        once the world runs, refused in the other mode, where it would do nothing."""
         def check(value: float) -> str | None:
-            reason = positive(value)
-            if reason is None and getattr(self, 'deadline', None) is not None and \
-                    self.mode != mode:
-                reason = f'{name} applies in {mode} mode; this world runs {self.mode}'
-            return reason
+            if getattr(self, 'deadline', None) is not None and self.mode != mode:
+                return f'{name} applies in {mode} mode; this world runs {self.mode}'
+            return None
         return check
 
     def _set_slot_timeout(self, value: float) -> None:
@@ -268,7 +267,7 @@ class WorldSim(Node):
         """Everything but the per-UAV observations, also for the final t = T. The display-only
         messages (pose, battery, markers) are built only while someone listens."""
         st = self.state
-        # Sim time over the world's life (CONTRACTS: /clock never decreases): every published
+        # Sim time over the world's life (/clock never decreases): every published
         # state is one slot_length after the one before, across episodes too (an episode's
         # final state t = T and the next episode's t = 0 are two states, one slot apart).
         stamp = itf.sim_time(self.clock_slots * self.params.scenario.slot_length)
@@ -401,7 +400,7 @@ class WorldSim(Node):
     def close(self) -> None:
         if not self.finished.done():  # stopped by a signal: the last slots still to the readers
             # A controller still taking a backlog (restarted after an outage) may be thousands
-            # of slots behind: 2 s lost them (3,508 slots in one down test).
+            # of slots behind: STOP_FLUSH_S gives it the time to take them.
             self._flush(STOP_FLUSH_S)
         totals = {f: c for f, c in self.faults.items() if any(c)}
         if totals:

@@ -6,7 +6,7 @@ state beyond the slots still joining: a backlog (a controller back from a crash)
 live slots. Used by :mod:`uav_wet_ros.central_controller`.
 
 Slots of a run are handed on in order; one after a gap (slots the world produced while this
-controller was stopped for longer than the world's history covers, ``OUTAGE_SLOTS``) is
+controller was stopped for longer than the world's history covers, its ``outage_slots``) is
 detected from the tags: one log line with the count and the range, counted in ``lost``. The last
 slot of each run recorded before this process started (the experience file's tail) counts as
 handed on, so a restarted controller detects the gap too.
@@ -57,8 +57,9 @@ class SlotJoiner:
         # The worlds' model: under training the scenario with the training reward.
         self.model = Model(node.world_params, np.float64) if node.verify_records else None
         # Deeper than the world's: a late start or a restart gets the slots produced meanwhile
-        # and those that come while it takes them (interface.BACKLOG_SLOTS).
-        qos = itf.qos_latched(itf.BACKLOG_SLOTS)
+        # and those that come while it takes them (the node's backlog_slots).
+        self.backlog = int(getattr(node, 'backlog_slots', itf.BACKLOG_SLOTS))
+        qos = itf.qos_latched(self.backlog)
         u, m = self.n_uavs, node.params.obs_dim
         t = partial(itf.sim_topic, sim)
         # Each topic only from the world that publishes it (origin.py): not from a forger; and
@@ -214,16 +215,17 @@ class SlotJoiner:
         self.node.get_logger().error(
             f'{self.sim or "/"}: {missing} slots of run {run} never arrived (episode {first[0]} '
             f'slot {first[1]} to episode {end[0]} slot {end[1]}): '
-            f'the world keeps its latest {itf.OUTAGE_SLOTS} slots for a controller that is '
-            f'away, and this one was away longer ({self.lost} slots lost so far)')
+            'the world keeps its latest outage_slots slots (a world parameter, '
+            f'{itf.OUTAGE_SLOTS} by default) for a controller that is away, and this one was '
+            f'away longer ({self.lost} slots lost so far)')
 
     def _prune(self, run: int, episode: int, t: int) -> None:
         """Forget parts of slots that can no longer complete (older episodes, lost messages)."""
         for store in (self.obs, self.z, self.act, self.rew):
             for old in [k for k in store if k[0] == run and (k[1], k[2]) < (episode, t - 1)]:
                 del store[old]
-            # an earlier run's leftovers (a backlog being taken holds up to BACKLOG_SLOTS)
-            if len(store) > itf.BACKLOG_SLOTS + 4 * self.n_slots:
+            # an earlier run's leftovers (a backlog being taken holds up to backlog_slots)
+            if len(store) > self.backlog + 4 * self.n_slots:
                 for old in sorted(store, key=lambda k: (k[0] == run, k))[
-                        :len(store) - itf.BACKLOG_SLOTS - 2 * self.n_slots]:
+                        :len(store) - self.backlog - 2 * self.n_slots]:
                     del store[old]

@@ -56,7 +56,7 @@ def scenario_uavs(params_file: str) -> int:
 
 def system_nodes(params_file: str, policy: str, *, n_agents: int | None = None, seed: int = 0,
                  mode: str = 'lockstep', record_path: str = '', exit_after_episode: bool = False,
-                 episodes: int = 1, experience_path: str = 'experience.uwx',
+                 episodes: int = 1, experience_path: str = '',
                  stats_dir: str = '', world_parameters: dict[str, Any] | None = None,
                  bag: str = '', view: bool = False, view_port: int = VIEW_PORT,
                  page_port: int = PAGE_PORT) -> list[NodeSpec]:
@@ -297,7 +297,7 @@ def observer_launch_arguments() -> list:
         DeclareLaunchArgument(
             'enclave_root', default_value='',
             description='SROS2: start each node in enclave <enclave_root>/<node key>, e.g. '
-            f'{DEFAULT_ENCLAVE_ROOT} (docs/interfaces.md). Default '
+            f'{DEFAULT_ENCLAVE_ROOT} (docs/ros2.md, "Security"). Default '
             f"{none_value('enclave_root')}: no enclaves"),
     ]
 

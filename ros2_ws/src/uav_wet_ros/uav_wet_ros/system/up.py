@@ -39,7 +39,7 @@ class Config:
     record: str = ''  # world_sim record_path
     exit_after_episode: bool = False
     episodes: int = 1
-    experience: str = 'experience.uwx'  # central_controller experience_path; '' = no controller
+    experience: str = ''  # central_controller experience_path; '' = no controller (the default)
     stats_dir: str = ''  # per-node JSON statistics (world and agents)
     extra_world: list[str] = field(default_factory=list)  # more -p name:=value for world_sim
     install: Path | None = None  # the colcon install folder (default: see supervisor)
@@ -115,9 +115,9 @@ def nodes(cfg: Config) -> list[NodeSpec]:
         **cfg.observers())
     n = sum(s.executable == graph.AGENT for s in specs)
     if n < u:
-        print(f'uav-wet up: {u - n} of the {u} UAVs get no agent; the world waits for them '
-              'startup_timeout s at the start, then flies them with the safe action (hover, WET '
-              'off)', file=sys.stderr)
+        print(f'uav-wet up: {u - n} of the {u} UAVs get no agent; the world does not wait for '
+              'them: they hover with WET off (the safe action) unless steered by hand '
+              '(docs/ros2.md, "Steering a UAV by hand")', file=sys.stderr)
     for s in specs:
         if s.executable == graph.CONTROLLER:
             s.parameters.update(parse_assignment(x, '--controller-param')
@@ -176,8 +176,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument('--exit-after-episode', action='store_true',
                    help='stop the system after --episodes episodes')
     p.add_argument('--episodes', type=int, default=1, help='with --exit-after-episode')
-    p.add_argument('--experience', default='experience.uwx',
-                   help="central_controller's experience file ('' starts no controller)")
+    p.add_argument('--experience', default='', metavar='PATH',
+                   help="record every slot's experience to PATH (a central_controller; "
+                   'rotated at 256 MiB, the newest 4 segments kept); default: none, no '
+                   'controller (with --train: OUT/experience.uwx)')
     p.add_argument('--stats-dir', default='', help='write per-node statistics (JSON) here')
     p.add_argument('--log-dir', default='', help='write per-node logs here instead of stdout')
     p.add_argument('--domain-id', default=None, metavar='N',

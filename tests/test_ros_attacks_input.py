@@ -1,0 +1,263 @@
+"""Requests and values a local process sends to a running node: malformed parameter-service
+requests and absurd parameter values are refused with the reason, counted, and leave the node
+running."""
+from __future__ import annotations
+
+import math
+import os
+import shutil
+import subprocess
+import time
+
+import pytest
+
+pytest.importorskip('rclpy')
+
+from support import spin_until, TEST  # noqa: E402
+
+pytestmark = pytest.mark.ros
+
+
+def _call(node, ex, srv_type, name: str, request, timeout: float = 20.0):
+    client = node.create_client(srv_type, name)
+    spin_until(ex, lambda: client.service_is_ready(), timeout, f'service {name}')
+    future = client.call_async(request)
+    spin_until(ex, future.done, timeout, f'the answer of {name}')
+    node.destroy_client(client)
+    return future.result()
+
+
+def _param(name: str, type_: int, **value):
+    from rcl_interfaces.msg import Parameter, ParameterValue
+    return Parameter(name=name, value=ParameterValue(type=type_, **value))
+
+
+@pytest.mark.parametrize('exe,node_name,number,live', [
+    ('world_sim', '/world_sim', 'rate', 'slot_timeout'),
+    ('central_controller', '/central_controller', 'publish_every', 'verify_records'),
+])
+def test_malformed_parameter_requests_are_refused_and_the_node_lives(procs, probe, tmp_path,
+                                                                   exe, node_name, number,
+                                                                   live):
+    """A parameter type that is no type (99), no name, an undeclared name, NOT_SET (which would
+    undeclare), a string for a number: each answered with a failed result, the node still up
+    and its parameters unchanged; a valid request still works."""
+    from rcl_interfaces.msg import ParameterType as T
+    from rcl_interfaces.srv import GetParameters, SetParameters, SetParametersAtomically
+
+    node, ex = probe
+    args = ['--params-file', TEST]
+    if exe == 'central_controller':
+        args += ['-p', f'experience_path:={tmp_path / "x.uwx"}']
+    proc = procs.start(exe, *args)
+    bad = [_param(number, 99), _param('', T.PARAMETER_DOUBLE, double_value=1.0),
+           _param('no_such_parameter', T.PARAMETER_DOUBLE, double_value=1.0),
+           _param(number, T.PARAMETER_NOT_SET),
+           _param(number, T.PARAMETER_STRING, string_value='fast')]
+    res = _call(node, ex, SetParameters, f'{node_name}/set_parameters',
+                SetParameters.Request(parameters=bad))
+    assert [r.successful for r in res.results] == [False] * len(bad), res
+    reasons = [r.reason for r in res.results]
+    assert '99 is not a parameter type' in reasons[0] and 'without a name' in reasons[1]
+    assert 'not a parameter of this node' in reasons[2] and 'not a parameter type' in reasons[3]
+    atomic = _call(node, ex, SetParametersAtomically, f'{node_name}/set_parameters_atomically',
+                   SetParametersAtomically.Request(parameters=bad[:1]))
+    assert not atomic.result.successful
+    time.sleep(0.5)
+    assert proc.poll() is None, procs.log(proc)
+    got = _call(node, ex, GetParameters, f'{node_name}/get_parameters',
+                GetParameters.Request(names=[number]))
+    assert got.values[0].type in (T.PARAMETER_INTEGER, T.PARAMETER_DOUBLE)  # still declared
+    ok = _call(node, ex, SetParameters, f'{node_name}/set_parameters', SetParameters.Request(
+        parameters=[_param(live, T.PARAMETER_DOUBLE, double_value=2.0) if live == 'slot_timeout'
+                    else _param(live, T.PARAMETER_BOOL, bool_value=True)]))
+    assert ok.results[0].successful or 'read-only' in ok.results[0].reason
+    assert proc.poll() is None, procs.log(proc)
+    procs.stop(proc)
+    assert 'parameter request refused' in procs.log(proc)
+
+
+@pytest.mark.parametrize('value', [math.nan, math.inf, -math.inf, 1.0e-300, 1.0e-10, 1.0e10])
+def test_absurd_live_values_are_refused_with_their_range(procs, probe, value):
+    """rate and slot_timeout take finite values in a stated range only (ros2 param describe
+    shows it); NaN, infinities, subnormal and absurd ones are refused and the world runs on."""
+    from rcl_interfaces.msg import ParameterType as T
+    from rcl_interfaces.srv import DescribeParameters, SetParameters
+
+    node, ex = probe
+    proc = procs.start('world_sim', '--params-file', TEST, '-p', 'mode:=realtime',
+                       '-p', 'rate:=20.0')
+    res = _call(node, ex, SetParameters, '/world_sim/set_parameters', SetParameters.Request(
+        parameters=[_param('rate', T.PARAMETER_DOUBLE, double_value=value)]))
+    assert not res.results[0].successful, value
+    desc = _call(node, ex, DescribeParameters, '/world_sim/describe_parameters',
+                 DescribeParameters.Request(names=['rate', 'slot_timeout']))
+    for d in desc.descriptors:
+        r = d.floating_point_range[0]
+        assert 0.0 < r.from_value < r.to_value < 1e6 and math.isfinite(r.to_value), d
+    time.sleep(0.5)
+    assert proc.poll() is None, procs.log(proc)
+
+
+def test_start_values_out_of_range_are_one_line_errors(procs):
+    """The same ranges hold for values given at start (-p, a parameter file)."""
+    for arg in ('rate:=.inf', 'slot_timeout:=1.0e+10', 'rate:=1.0e-300'):
+        proc = procs.start('world_sim', '--params-file', TEST, '-p', arg)
+        assert proc.wait(60) == 2, (arg, procs.log(proc))
+        text = procs.log(proc)
+        assert 'Traceback' not in text and arg.split(':=')[0] in text, text
+
+
+
+def test_a_full_disk_under_the_controller_is_one_line_and_recording_resumes(procs, tmp_path):
+    """The controller's experience file on a tmpfs that fills: no traceback, a one-line error
+    (throttled), the failures counted, the node up; once space comes back it records on, and
+    every record read back is whole and a true slot of the model."""
+    import json
+    import os
+    import subprocess
+
+    import numpy as np
+
+    from uav_wet.params import load_params
+    from uav_wet.records.experience import read_experience
+    from uav_wet.sim.model import Model
+
+    disk = tmp_path / 'disk'
+    disk.mkdir()
+    mount = subprocess.run(['mount', '-t', 'tmpfs', '-o', 'size=256k', 'tmpfs', str(disk)],
+                           capture_output=True, text=True)
+    if mount.returncode != 0:
+        pytest.skip(f'no tmpfs to fill here: {mount.stderr.strip()}')
+    stats = tmp_path / 'controller.json'
+    try:
+        free = os.statvfs(disk).f_bavail * os.statvfs(disk).f_frsize
+        (disk / 'filler').write_bytes(b'\0' * (free - 48 * 1024))
+        ctrl = procs.start('central_controller', '--params-file', TEST, '-p',
+                           f'experience_path:={disk / "x.uwx"}', '-p', f'stats_path:={stats}',
+                           '-p', 'log_every_s:=1.0')
+        world = procs.start('world_sim', '--params-file', TEST, '-p', 'markers:=false',
+                            '-p', 'wait_for_controller:=true', '-p', 'startup_timeout:=2.0')
+
+        def stat(key: str) -> int:
+            try:
+                return int(json.loads(stats.read_text()).get(key, 0))
+            except (OSError, ValueError):
+                return 0
+        deadline = time.monotonic() + 90
+        while stat('write_failed') < 20 and time.monotonic() < deadline:
+            time.sleep(0.2)
+        assert stat('write_failed') >= 20, procs.log(ctrl)
+        assert ctrl.poll() is None and world.poll() is None, procs.log(ctrl)
+        before = stat('records')
+        (disk / 'filler').unlink()
+        while stat('records') < before + 50 and time.monotonic() < deadline + 30:
+            time.sleep(0.2)
+        assert stat('records') >= before + 50, procs.log(ctrl)
+        procs.stop(world)
+        assert procs.stop(ctrl) == 0
+        log = procs.log(ctrl)
+        assert 'Traceback' not in log and 'a record not written' in log
+        assert log.count('a record not written') < stat('write_failed')  # throttled
+        _, recs = read_experience(disk / 'x.uwx')
+        n = len(recs['slot'])
+        assert n == stat('records') and n >= before + 50
+        why = Model(load_params(TEST)).check_transitions(
+            recs['obs'], recs['action'], recs['next_obs'], recs['reward'], recs['device_xy'],
+            recs['slot'])
+        assert why == [None] * n
+        keys = set(zip(recs['run'].tolist(), recs['episode'].tolist(), recs['slot'].tolist()))
+        assert len(keys) == n and np.all(recs['slot'] >= 0)
+    finally:
+        subprocess.run(['umount', '-l', str(disk)], capture_output=True)
+
+
+@pytest.mark.ros_cli
+@pytest.mark.skipif(shutil.which('ros2') is None, reason='no ros2 CLI on PATH (make ros2cli)')
+def test_ros2_service_call_with_a_malformed_request(procs, domain):
+    """The request as a user sends it with the ros2 CLI: refused, and the world runs on."""
+    proc = procs.start('world_sim', '--params-file', TEST)
+    env = {**os.environ, 'ROS_DOMAIN_ID': str(domain)}
+    for request in ('{parameters: [{name: rate, value: {type: 99}}]}',
+                    "{parameters: [{name: '', value: {type: 3, double_value: 1.0}}]}"):
+        out = subprocess.run(['ros2', 'service', 'call', '/world_sim/set_parameters',
+                              'rcl_interfaces/srv/SetParameters', request], env=env,
+                             capture_output=True, text=True, timeout=60)
+        assert out.returncode == 0 and 'successful=False' in out.stdout, out.stdout + out.stderr
+    time.sleep(0.5)
+    assert proc.poll() is None, procs.log(proc)
+
+
+def test_up_records_no_experience_unless_asked(domain, tmp_path):
+    """`uav-wet up` without --experience starts no controller and writes nothing where it runs;
+    with --experience PATH the controller records there."""
+    import signal
+    import sys
+
+    from support import wait_for
+
+    run = tmp_path / 'cwd'
+    run.mkdir()
+    cmd = [sys.executable, '-m', 'uav_wet.cli', 'up', '--params', TEST, '--policy', 'hover',
+           '--mode', 'realtime', '--world-param', 'rate:=50.0', '--log-dir',
+           str(tmp_path / 'logs'), '--stats-dir', str(tmp_path / 'stats')]
+    proc = subprocess.Popen(cmd, cwd=run, env=dict(os.environ), start_new_session=True,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        wait_for(lambda: (tmp_path / 'logs' / 'world.log').exists() and 'episode 1' in
+                 (tmp_path / 'logs' / 'world.log').read_text(), 90, 'two episodes')
+        assert proc.poll() is None
+        assert not (tmp_path / 'logs' / 'controller.log').exists()  # no controller started
+    finally:
+        os.killpg(proc.pid, signal.SIGINT)
+        proc.wait(60)
+    assert list(run.iterdir()) == [], sorted(run.iterdir())
+    assert sorted(p.name for p in (tmp_path / 'logs').iterdir()) == \
+        ['uav0.log', 'uav1.log', 'world.log']
+
+
+@pytest.mark.slow
+def test_a_controller_away_longer_than_the_worlds_history_logs_the_gap(domain, tmp_path):
+    """Under up --train, the controller stopped (SIGSTOP) while the world runs past its history
+    (a short one: outage_slots 64): once back it logs the slots that never arrived, with their
+    count and range, counts them (lost), and training goes on."""
+    import json
+    import re
+    import signal
+
+    from support import read_json, wait_for
+
+    from uav_wet_ros.system.supervisor import ros_env, System
+    from uav_wet_ros.system.up import commands, Config
+
+    out, stats = tmp_path / 'run', tmp_path / 'stats'
+    small = ['width:=16', 'depth:=2', 'global_hidden:=16', 'att_dim:=8', 'learning_starts:=200',
+             'batch_size:=32', 'n_envs:=2', 'eval_every:=0', 'speed_map:=cartesian',
+             'train_xi2:=1e-6', 'episodes:=100000']
+    cmds = commands(Config(params_file=TEST, policy='', train=True, sims=1, out=str(out),
+                           stats_dir=str(stats), train_params=small,
+                           extra_world=['outage_slots:=64']))
+    system = System(cmds, ros_env(domain), tmp_path / 'logs')
+    ctrl_stats, world_stats = stats / 'controller.json', stats / 'world0.json'
+    try:
+        wait_for(lambda: read_json(ctrl_stats).get('records', 0) > 300, 120, 'recording')
+        ctrl = system.procs['controller']
+        before = read_json(world_stats).get('episodes_done', 0)
+        os.killpg(ctrl.pid, signal.SIGSTOP)
+        wait_for(lambda: read_json(world_stats).get('episodes_done', 0) >= before + 3, 120,
+                 'the world running on for 3 episodes (300 slots, past its 64)')
+        produced = (read_json(world_stats).get('episodes_done', 0) - before + 1) * 100
+        os.killpg(ctrl.pid, signal.SIGCONT)
+        wait_for(lambda: sum(read_json(ctrl_stats).get('lost', {}).values()) > 0, 60,
+                 'the gap counted')
+        updates = read_json(ctrl_stats).get('updates', 0)
+        wait_for(lambda: read_json(ctrl_stats).get('updates', 0) > updates + 20, 60,
+                 'training going on')
+        assert ctrl.poll() is None
+    finally:
+        system.stop()
+    log = (tmp_path / 'logs' / 'controller.log').read_text()
+    lost = sum(json.loads(ctrl_stats.read_text())['lost'].values())
+    found = [int(m) for m in re.findall(r'(\d+) slots of run \d+ never arrived \(episode', log)]
+    # what the controller could not get: more than the world kept, at most what it produced
+    assert found and sum(found) == lost and 0 < lost <= produced, (found, lost, produced)
