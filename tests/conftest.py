@@ -7,7 +7,7 @@ import itertools
 import os
 
 import pytest
-from support import Procs
+from support import Procs, Shell
 
 _domains = itertools.count()
 
@@ -42,3 +42,20 @@ def probe(domain):
     ex.shutdown()
     node.destroy_node()
     rclpy.shutdown(context=ctx)
+
+
+@pytest.fixture
+def cli_env() -> dict[str, str]:
+    """The environment of a test that drives the ros2 CLI: a domain of its own, 101..200,
+    apart from the rclpy tests' 1..100."""
+    d = (os.getpid() + 11 * next(_domains) + 50) % 100 + 101
+    return {**os.environ, 'ROS_DOMAIN_ID': str(d), 'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST',
+            'PYTHONUNBUFFERED': '1'}
+
+
+@pytest.fixture
+def sh(cli_env, tmp_path):
+    """Commands as a user types them (support.Shell); what is still running stops at the end."""
+    s = Shell(cli_env, tmp_path)
+    yield s
+    s.close()

@@ -4,7 +4,10 @@ test (Puppet), actor broadcasts (true and forged), and waiting on JSON statistic
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
+import re
+import signal
 import subprocess
 import time
 
@@ -165,3 +168,72 @@ def wait_for(cond, timeout: float, what: str, poll: float = 0.2):
             return value
         time.sleep(poll)
     raise AssertionError(f'timed out after {timeout} s waiting for {what}')
+
+
+class Shell:
+    """Commands of one test as a user types them, in the repository root: ``run``/``start``
+    take an argument list, ``type``/``type_bg`` a command line as a shell reads it (``sh -c``).
+    Background ones run in their own session and stop as a terminal's Ctrl-C does (SIGINT to
+    the group); ``close`` stops what is left and the ros2 CLI's daemon of the domain."""
+
+    def __init__(self, env: dict[str, str], tmp: Path):
+        self.env, self.tmp = env, tmp
+        self.bg: list[subprocess.Popen] = []
+
+    def run(self, *cmd: str, timeout: float = 60.0) -> subprocess.CompletedProcess:
+        return subprocess.run(cmd, env=self.env, cwd=REPO, capture_output=True, text=True,
+                              timeout=timeout)
+
+    def type(self, text: str, timeout: float = 60.0) -> subprocess.CompletedProcess:
+        return self.run('sh', '-c', text, timeout=timeout)
+
+    def start(self, *cmd: str, name: str) -> subprocess.Popen:
+        out = open(self.tmp / f'{name}.log', 'w')
+        proc = subprocess.Popen(cmd, env=self.env, cwd=REPO, stdout=out,
+                                stderr=subprocess.STDOUT, start_new_session=True)
+        proc.log_path = out.name
+        out.close()
+        self.bg.append(proc)
+        return proc
+
+    def type_bg(self, text: str, name: str) -> subprocess.Popen:
+        # exec: the command is the group's leader, as in a terminal's foreground
+        return self.start('sh', '-c', f'exec {text}', name=name)
+
+    @staticmethod
+    def log(proc: subprocess.Popen) -> str:
+        return Path(proc.log_path).read_text()
+
+    @staticmethod
+    def ctrl_c(proc: subprocess.Popen, timeout: float = 15.0) -> int:
+        """What a terminal does on Ctrl-C: SIGINT to the whole foreground process group."""
+        os.killpg(proc.pid, signal.SIGINT)
+        return proc.wait(timeout)
+
+    def wait_log(self, proc: subprocess.Popen, pattern: str, timeout: float) -> re.Match:
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            m = re.search(pattern, self.log(proc))
+            if m:
+                return m
+            assert proc.poll() is None, f'exited {proc.returncode}:\n{self.log(proc)}'
+            time.sleep(0.1)
+        raise AssertionError(f'no {pattern!r} within {timeout} s:\n{self.log(proc)}')
+
+    def close(self) -> None:
+        # The CLI's graph daemon of this domain goes too: a later test (or another ROS 2
+        # distribution's CLI) on the same domain must not get its stale graph.
+        self.run('ros2', 'daemon', 'stop', timeout=30)
+        for proc in self.bg:
+            if proc.poll() is None:
+                try:
+                    os.killpg(proc.pid, signal.SIGINT)
+                    proc.wait(10)
+                except (ProcessLookupError, subprocess.TimeoutExpired):
+                    os.killpg(proc.pid, signal.SIGKILL)
+                    proc.wait()
+
+
+def numbers(text: str) -> list[float]:
+    """The numbers in a CLI's output, in order."""
+    return [float(v) for v in re.findall(r'-?\d+(?:\.\d*)?(?:e[-+]?\d+)?', text)]

@@ -77,8 +77,7 @@ def test_malformed_parameter_requests_are_refused_and_the_node_lives(procs, prob
     assert 'parameter request refused' in procs.log(proc)
 
 
-@pytest.mark.parametrize('value', [math.nan, math.inf, -math.inf, 1.0e-300, 1.0e-10, 1.0e10])
-def test_absurd_live_values_are_refused_with_their_range(procs, probe, value):
+def test_absurd_live_values_are_refused_with_their_range(procs, probe):
     """rate and slot_timeout take finite values in a stated range only (ros2 param describe
     shows it); NaN, infinities, subnormal and absurd ones are refused and the world runs on."""
     from rcl_interfaces.msg import ParameterType as T
@@ -87,14 +86,18 @@ def test_absurd_live_values_are_refused_with_their_range(procs, probe, value):
     node, ex = probe
     proc = procs.start('world_sim', '--params-file', TEST, '-p', 'mode:=realtime',
                        '-p', 'rate:=20.0')
-    res = _call(node, ex, SetParameters, '/world_sim/set_parameters', SetParameters.Request(
-        parameters=[_param('rate', T.PARAMETER_DOUBLE, double_value=value)]))
-    assert not res.results[0].successful, value
+    for value in (math.nan, math.inf, -math.inf, 1.0e-300, 1.0e-10, 1.0e10, 0.0, -5.0):
+        res = _call(node, ex, SetParameters, '/world_sim/set_parameters', SetParameters.Request(
+            parameters=[_param('rate', T.PARAMETER_DOUBLE, double_value=value)]))
+        assert not res.results[0].successful, value
     desc = _call(node, ex, DescribeParameters, '/world_sim/describe_parameters',
                  DescribeParameters.Request(names=['rate', 'slot_timeout']))
     for d in desc.descriptors:
         r = d.floating_point_range[0]
         assert 0.0 < r.from_value < r.to_value < 1e6 and math.isfinite(r.to_value), d
+    ok = _call(node, ex, SetParameters, '/world_sim/set_parameters', SetParameters.Request(
+        parameters=[_param('rate', T.PARAMETER_DOUBLE, double_value=40.0)]))
+    assert ok.results[0].successful, ok
     time.sleep(0.5)
     assert proc.poll() is None, procs.log(proc)
 

@@ -19,6 +19,7 @@ import time
 
 import numpy as np
 import pytest
+from support import numbers, Shell
 
 from uav_wet.act.evaluate import episode_record, evaluate, resolve_policy
 from uav_wet.params import load_params
@@ -31,75 +32,6 @@ pytestmark = [pytest.mark.ros, pytest.mark.ros_cli, pytest.mark.skipif(
 REPO = Path(__file__).resolve().parents[1]
 TEST = str(REPO / 'params' / 'paper_test.yaml')
 SHIPPED = REPO / 'policies' / 'paper_test'
-_domains = itertools.count()
-
-
-@pytest.fixture
-def env(tmp_path) -> dict[str, str]:
-    d = (os.getpid() + 11 * next(_domains) + 50) % 100 + 101  # 101..200, apart from the ros tests
-    return {**os.environ, 'ROS_DOMAIN_ID': str(d), 'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST',
-            'PYTHONUNBUFFERED': '1'}
-
-
-class Shell:
-    """Commands of one test as a user types them; background ones stop with their group."""
-
-    def __init__(self, env: dict[str, str], tmp: Path):
-        self.env, self.tmp = env, tmp
-        self.bg: list[subprocess.Popen] = []
-
-    def run(self, *cmd: str, timeout: float = 60.0) -> subprocess.CompletedProcess:
-        return subprocess.run(cmd, env=self.env, cwd=REPO, capture_output=True, text=True,
-                              timeout=timeout)
-
-    def start(self, *cmd: str, name: str) -> subprocess.Popen:
-        out = open(self.tmp / f'{name}.log', 'w')
-        proc = subprocess.Popen(cmd, env=self.env, cwd=REPO, stdout=out,
-                                stderr=subprocess.STDOUT, start_new_session=True)
-        proc.log_path = out.name
-        out.close()
-        self.bg.append(proc)
-        return proc
-
-    @staticmethod
-    def log(proc: subprocess.Popen) -> str:
-        return Path(proc.log_path).read_text()
-
-    @staticmethod
-    def ctrl_c(proc: subprocess.Popen, timeout: float = 15.0) -> int:
-        """What a terminal does on Ctrl-C: SIGINT to the whole foreground process group."""
-        os.killpg(proc.pid, signal.SIGINT)
-        return proc.wait(timeout)
-
-    def wait_log(self, proc: subprocess.Popen, pattern: str, timeout: float) -> re.Match:
-        end = time.monotonic() + timeout
-        while time.monotonic() < end:
-            m = re.search(pattern, self.log(proc))
-            if m:
-                return m
-            assert proc.poll() is None, f'exited {proc.returncode}:\n{self.log(proc)}'
-            time.sleep(0.1)
-        raise AssertionError(f'no {pattern!r} within {timeout} s:\n{self.log(proc)}')
-
-    def close(self) -> None:
-        # The CLI's graph daemon of this domain goes too: a later test (or another ROS 2
-        # distribution's CLI) on the same domain must not get its stale graph.
-        self.run('ros2', 'daemon', 'stop', timeout=30)
-        for proc in self.bg:
-            if proc.poll() is None:
-                try:
-                    os.killpg(proc.pid, signal.SIGINT)
-                    proc.wait(10)
-                except (ProcessLookupError, subprocess.TimeoutExpired):
-                    os.killpg(proc.pid, signal.SIGKILL)
-                    proc.wait()
-
-
-@pytest.fixture
-def sh(env, tmp_path):
-    s = Shell(env, tmp_path)
-    yield s
-    s.close()
 
 
 def world(sh: Shell, *params: str, name: str = 'world') -> subprocess.Popen:
@@ -128,9 +60,6 @@ def echo_latched(sh: Shell, topic: str, *extra: str) -> str:
     return echo_once(sh, topic, '--qos-durability', 'transient_local', '--qos-reliability',
                      'reliable', *extra)
 
-
-def numbers(text: str) -> list[float]:
-    return [float(v) for v in re.findall(r'-?\d+(?:\.\d*)?(?:e[-+]?\d+)?', text)]
 
 
 # -- launch ---------------------------------------------------------------------------------------
@@ -273,10 +202,10 @@ def test_param_set_read_only_refused_live_applied(sh):
     assert 'out of range' in r.stdout + r.stderr, r
     r = param('set', '/world_sim', 'slot_timeout', '2.0')
     assert 'lockstep' in r.stdout + r.stderr, r  # realtime world: refused, says why
-    d = param('describe', '/world_sim', 'rate').stdout
-    assert 'realtime: slots per second' in d and 'in [0.01, 1000]' in d, d
-    d = param('describe', '/world_sim', 'seed').stdout
-    assert 'Read only: true' in d and 'Min value: 0' in d, d
+    d = param('describe', '/world_sim', 'rate', 'seed').stdout  # two in one call
+    rate_d, seed_d = d.split('Parameter name: seed')
+    assert 'realtime: slots per second' in rate_d and 'in [0.01, 1000]' in rate_d, d
+    assert 'Read only: true' in seed_d and 'Min value: 0' in seed_d, d
 
     def slots_per_s() -> float:
         clock = sh.start('ros2', 'topic', 'echo', '/clock', 'rosgraph_msgs/msg/Clock',
@@ -424,7 +353,7 @@ def test_launch_show_args_describes_every_argument(sh):
 
 @pytest.mark.parametrize('shell_text', ['''"experience_path:=''"''', '''experience_path:="''"''',
                                         """'experience_path:=""'"""])
-def test_launch_empty_arguments_mean_none(env, tmp_path, shell_text):
+def test_launch_empty_arguments_mean_none(cli_env, tmp_path, shell_text):
     """``experience_path:=''`` typed in a shell reaches ros2 launch as ``experience_path:=``,
     which it refuses; quoted (``"experience_path:=''"``, ``experience_path:="''"``,
     ``'experience_path:=""'``) it is two quote characters, which mean "none" as the help says:
@@ -433,7 +362,7 @@ def test_launch_empty_arguments_mean_none(env, tmp_path, shell_text):
     launch = f'ros2 launch uav_wet_bringup system.launch.py params_file:={TEST} policy:=hover'
 
     def shell(text: str) -> subprocess.CompletedProcess:
-        return subprocess.run(['sh', '-c', text], env=env, cwd=tmp_path, capture_output=True,
+        return subprocess.run(['sh', '-c', text], env=cli_env, cwd=tmp_path, capture_output=True,
                               text=True, timeout=120)
     if shell_text.startswith('"'):  # once: what the unquoted form does
         r = shell(f"{launch} experience_path:=''")

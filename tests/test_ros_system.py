@@ -61,11 +61,12 @@ def test_graph_realtime_and_sigint(procs, probe, tmp_path):
     from sensor_msgs.msg import BatteryState
     from std_msgs.msg import Float64MultiArray
     node, ex = probe
-    world = procs.start('world_sim', '--params-file', TEST, '-p', 'mode:=realtime',
+    long = ('-p', 'scenario.n_slots:=2000')  # one episode for the whole test (100 s at 20 Hz)
+    world = procs.start('world_sim', '--params-file', TEST, *long, '-p', 'mode:=realtime',
                         '-p', 'rate:=20.0', '-p', 'seed:=4')
-    agents = [procs.start('uav_agent', '-r', f'__ns:=/uav{k}', '--params-file', TEST,
+    agents = [procs.start('uav_agent', '-r', f'__ns:=/uav{k}', '--params-file', TEST, *long,
                           '-p', 'policy:=hover', log=f'uav{k}') for k in range(2)]
-    ctl = procs.start('central_controller', '--params-file', TEST,
+    ctl = procs.start('central_controller', '--params-file', TEST, *long,
                       '-p', f'experience_path:={tmp_path / "x.uwx"}')
 
     def graph_ready() -> bool:
@@ -107,7 +108,7 @@ def test_graph_realtime_and_sigint(procs, probe, tmp_path):
     assert all(len(m.data) == 3 for m in got['hoe'])  # length I, device order
     secs = [c.clock.sec + 1e-9 * c.clock.nanosec for c in got['clock']]
     assert np.allclose(np.diff(secs), 7.0)  # one slot_length per slot
-    params = load_params(TEST)
+    params = load_params(TEST).replace(scenario={'n_slots': 2000})
     start = initial_condition(params, 4).uav_xy[1]
     pose = got['pose'][-1]
     assert pose.header.frame_id == 'world'

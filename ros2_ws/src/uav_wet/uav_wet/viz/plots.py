@@ -278,7 +278,7 @@ def plot_training_curves(runs: list[str | Path], out_dir: str | Path, window: in
                 ('eval_all_satisfied_rate', 'training_eval.png',
                  'all-satisfied rate, deterministic evaluation'),
                 ('eval_hoe_area_mean', 'training_eval_hoe.png',
-                 'HoE area, deterministic evaluation')):
+                 'HoE area (t = 1..T), deterministic evaluation')):
             if all(np.isfinite(c[key + suffix]).all() for cols in by_method.values()
                    for c in cols):
                 panel(key + suffix, ev_x, name, label,

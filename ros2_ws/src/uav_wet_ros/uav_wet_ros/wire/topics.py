@@ -58,31 +58,24 @@ def sim_topic(sim: str, name: str) -> str:
 
 
 # What a world keeps of its experience topics (global/*, transient-local) and of its device maps
-# (iot/positions), so that a controller that was down gets the slots produced meanwhile when it
-# comes back (de-duplicated by run, episode, slot): the latest OUTAGE_SLOTS slots and the latest
-# OUTAGE_MAPS maps (a keep-last depth, no lifespan). The cover in time is OUTAGE_SLOTS over the
-# world's slot rate: 52 s at ~316 slots/s (training scenario, lockstep), 19.5 s at ~840 (the test
-# scenario under `up --train`, where a 10 s SIGKILL and the restart took ~14 s to the restarted
-# controller's readers). A count, not a time: Fast DDS lets a lifespan-bound history's memory
-# grow for a long time after it holds its lifespan's worth of samples, a depth-bound one is flat
-# once full (scripts/dds_history_memory.py, one writer of 3 topics at 3,160 samples/s: lifespan
-# 3 s, heap in use 32.0 MiB at 4 s, 45.6 at 8 s, 53.5 from 18 s; depth 9,000, no lifespan: 30.4
-# MiB from 4 s on), so the 30 s lifespan used before grew the world by 14.6 % over a 30-minute
-# soak (now +0.7 %). The cost: ~1.6 kB of the world's heap per slot kept (training scenario),
-# full after ~52 s at ~316 slots/s. OUTAGE_MAPS covers the slot history for episodes of 16 slots
-# or more.
+# (iot/positions), so that a controller that was away gets the slots produced meanwhile when it
+# comes back (de-duplicated by run, episode, slot): the latest OUTAGE_SLOTS slots (the world's
+# outage_slots parameter) and OUTAGE_MAPS maps. The cover in time is that count over the slot
+# rate (~30 s at ~520 lockstep slots/s of the test scenario, ~70 s at ~225 of the training one).
+# A keep-last depth, not a lifespan: Fast DDS lets a lifespan-bound history's memory grow long
+# after it holds its lifespan's worth, a depth-bound one is flat once full
+# (scripts/dds_history_memory.py measures both). About 1.6 kB of the world's heap per slot kept
+# (training scenario). OUTAGE_MAPS covers the slot history for episodes of 16 slots or more.
 OUTAGE_SLOTS, OUTAGE_MAPS = 16384, 1024
-# The controller's readers of those topics are deeper than the world's histories: a restarted
-# controller receives the whole backlog while the world goes on publishing, and takes it more
-# slowly than it comes (21,900 slots by the time it had taken it, at ~840 slots/s); a reader as
-# deep as the world's history dropped the oldest samples it had not taken yet (the down test
-# lost the last 39 slots of an episode). A reader holds only what it has not taken: in a steady
-# run it is near empty (the soak's controller: +1.7 %).
+# The controller reads those topics deeper than the world keeps them: a restarted controller
+# receives the whole backlog while the world goes on publishing and takes it more slowly than it
+# comes; a reader only as deep as the world's history drops the oldest samples it has not taken.
+# A reader holds only what it has not taken: in a steady run it is near empty.
 BACKLOG_SLOTS, BACKLOG_MAPS = 4 * OUTAGE_SLOTS, 4 * OUTAGE_MAPS
 # Depth of the readers of per-slot topics that another process could also publish on (a UAV's
 # command, observation, team state, device map): a keep-last history is shared by all writers,
-# so with depth 1 a forged sample arriving just after the real one pushed it out before it was
-# taken (measured: UAV 0 missed 6 of 60 slots under a forger sending 2 per slot).
+# so with depth 1 a forged sample arriving just after the real one pushes it out before it is
+# taken (UAV 0 missed 6 of 60 slots under a forger sending 2 per slot at depth 1).
 READER_DEPTH = 16
 
 
