@@ -78,12 +78,19 @@ def test_the_realtime_tour_runs_as_written(sh):
 
     steer = sh.type_bg(pub, 'pub')
     sh.wait_log(steer, r'publishing #3:', 30)
-    time.sleep(1.0)  # a few slots with the hand command
-    r = sh.type('ros2 topic echo --once /global/action std_msgs/msg/Float64MultiArray '
-                '--field data')
-    assert r.returncode == 0, r
-    applied = numbers(r.stdout)[3:]  # per UAV: speed, heading, wet_raw, substituted
-    assert applied[4:8] == [7.5, 0.5, 1.0, 0.0], applied  # UAV 1 flies the hand command
+    # The pub's own participant is discovered within a few seconds (longer on a loaded
+    # machine); from then on UAV 1 flies the hand command in every slot.
+    end, seen = time.monotonic() + 30, []
+    while True:
+        r = sh.type('ros2 topic echo --once /global/action std_msgs/msg/Float64MultiArray '
+                    '--field data')
+        assert r.returncode == 0, r
+        applied = numbers(r.stdout)[3:]  # per UAV: speed, heading, wet_raw, substituted
+        seen.append(applied[4:8])
+        if applied[4:8] == [7.5, 0.5, 1.0, 0.0]:  # UAV 1 flies the hand command
+            break
+        assert applied[4:8] == [0.0, 0.0, -1.0, 1.0], seen  # or, not matched yet, hovers
+        assert time.monotonic() < end, seen
     Shell.ctrl_c(steer)  # the CLI's own status for an interrupted pub (2)
     assert 'Traceback' not in sh.log(steer) and 'incompatible' not in sh.log(steer).lower(), \
         sh.log(steer)
