@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import itertools
 import os
+from pathlib import Path
+import subprocess
 
 import pytest
 from support import Procs, Shell
@@ -59,3 +61,23 @@ def sh(cli_env, tmp_path):
     s = Shell(cli_env, tmp_path)
     yield s
     s.close()
+
+
+@pytest.fixture
+def small_disk(tmp_path):
+    """``small_disk(size) -> folder``: a tmpfs of ``size`` (e.g. '96k') mounted for the test
+    (unmounted after it), to fill; the test skips, saying why, where none can be mounted."""
+    mounted: list[Path] = []
+
+    def mount(size: str) -> Path:
+        disk = tmp_path / f'disk{len(mounted)}'
+        disk.mkdir()
+        r = subprocess.run(['mount', '-t', 'tmpfs', '-o', f'size={size}', 'tmpfs', str(disk)],
+                           capture_output=True, text=True)
+        if r.returncode != 0:
+            pytest.skip(f'no tmpfs to fill here: {r.stderr.strip()}')
+        mounted.append(disk)
+        return disk
+    yield mount
+    for disk in mounted:
+        subprocess.run(['umount', '-l', str(disk)], capture_output=True)

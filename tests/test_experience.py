@@ -212,44 +212,35 @@ def test_short_writes_complete_a_record_and_a_failed_one_is_cut_off(tmp_path, mo
     _same(read_experience(path)[1], written)
 
 
-def test_a_full_disk_leaves_whole_records_and_writing_resumes(tmp_path):
+def test_a_full_disk_leaves_whole_records_and_writing_resumes(small_disk):
     """On a real tmpfs that fills up: every append that fails is one WriteError, the file only
     ever holds whole records (read back equal to what was written), and once space comes back
     the writer goes on from there."""
     import os
-    import subprocess
 
-    disk = tmp_path / 'disk'
-    disk.mkdir()
-    mount = subprocess.run(['mount', '-t', 'tmpfs', '-o', 'size=96k', 'tmpfs', str(disk)],
-                           capture_output=True, text=True)
-    if mount.returncode != 0:
-        pytest.skip(f'no tmpfs to fill here: {mount.stderr.strip()}')
-    try:
-        from uav_wet.records.experience import WriteError
+    from uav_wet.records.experience import WriteError
 
-        path = disk / 'x.uwx'
-        w = ExperienceWriter(path, P)
-        free = os.statvfs(disk).f_bavail * os.statvfs(disk).f_frsize
-        (disk / 'filler').write_bytes(b'\0' * (free - 6 * w.width - w.width // 2))
-        written, failed = [], 0
-        for t in range(20):
-            r = record(P, t)
-            try:
-                w.append(r)
-                written.append(r)
-            except WriteError:
-                failed += 1
-        assert 3 <= len(written) < 20 and failed == 20 - len(written)
-        _same(read_experience(path)[1], written)
-        (disk / 'filler').unlink()  # space again
-        for t in range(20, 25):
-            written.append(record(P, t))
-            assert w.append(written[-1])
-        w.close()
-        _same(read_experience(path)[1], written)
-    finally:
-        subprocess.run(['umount', str(disk)], capture_output=True)
+    disk = small_disk('96k')
+    path = disk / 'x.uwx'
+    w = ExperienceWriter(path, P)
+    free = os.statvfs(disk).f_bavail * os.statvfs(disk).f_frsize
+    (disk / 'filler').write_bytes(b'\0' * (free - 6 * w.width - w.width // 2))
+    written, failed = [], 0
+    for t in range(20):
+        r = record(P, t)
+        try:
+            w.append(r)
+            written.append(r)
+        except WriteError:
+            failed += 1
+    assert 3 <= len(written) < 20 and failed == 20 - len(written)
+    _same(read_experience(path)[1], written)
+    (disk / 'filler').unlink()  # space again
+    for t in range(20, 25):
+        written.append(record(P, t))
+        assert w.append(written[-1])
+    w.close()
+    _same(read_experience(path)[1], written)
 
 
 def test_a_misaligned_file_is_a_one_line_error_and_a_torn_tail_is_named(tmp_path, caplog):

@@ -111,14 +111,13 @@ def test_start_values_out_of_range_are_one_line_errors(procs):
         assert 'Traceback' not in text and arg.split(':=')[0] in text, text
 
 
-
-def test_a_full_disk_under_the_controller_is_one_line_and_recording_resumes(procs, tmp_path):
+def test_a_full_disk_under_the_controller_is_one_line_and_recording_resumes(procs, tmp_path,
+                                                                           small_disk):
     """The controller's experience file on a tmpfs that fills: no traceback, a one-line error
     (throttled), the failures counted, the node up; once space comes back it records on, and
     every record read back is whole and a true slot of the model."""
     import json
     import os
-    import subprocess
 
     import numpy as np
 
@@ -126,53 +125,45 @@ def test_a_full_disk_under_the_controller_is_one_line_and_recording_resumes(proc
     from uav_wet.records.experience import read_experience
     from uav_wet.sim.model import Model
 
-    disk = tmp_path / 'disk'
-    disk.mkdir()
-    mount = subprocess.run(['mount', '-t', 'tmpfs', '-o', 'size=256k', 'tmpfs', str(disk)],
-                           capture_output=True, text=True)
-    if mount.returncode != 0:
-        pytest.skip(f'no tmpfs to fill here: {mount.stderr.strip()}')
+    disk = small_disk('256k')
     stats = tmp_path / 'controller.json'
-    try:
-        free = os.statvfs(disk).f_bavail * os.statvfs(disk).f_frsize
-        (disk / 'filler').write_bytes(b'\0' * (free - 48 * 1024))
-        ctrl = procs.start('central_controller', '--params-file', TEST, '-p',
-                           f'experience_path:={disk / "x.uwx"}', '-p', f'stats_path:={stats}',
-                           '-p', 'log_every_s:=1.0')
-        world = procs.start('world_sim', '--params-file', TEST, '-p', 'markers:=false',
-                            '-p', 'wait_for_controller:=true', '-p', 'startup_timeout:=2.0')
+    free = os.statvfs(disk).f_bavail * os.statvfs(disk).f_frsize
+    (disk / 'filler').write_bytes(b'\0' * (free - 48 * 1024))
+    ctrl = procs.start('central_controller', '--params-file', TEST, '-p',
+                       f'experience_path:={disk / "x.uwx"}', '-p', f'stats_path:={stats}',
+                       '-p', 'log_every_s:=1.0')
+    world = procs.start('world_sim', '--params-file', TEST, '-p', 'markers:=false',
+                        '-p', 'wait_for_controller:=true', '-p', 'startup_timeout:=2.0')
 
-        def stat(key: str) -> int:
-            try:
-                return int(json.loads(stats.read_text()).get(key, 0))
-            except (OSError, ValueError):
-                return 0
-        deadline = time.monotonic() + 90
-        while stat('write_failed') < 20 and time.monotonic() < deadline:
-            time.sleep(0.2)
-        assert stat('write_failed') >= 20, procs.log(ctrl)
-        assert ctrl.poll() is None and world.poll() is None, procs.log(ctrl)
-        before = stat('records')
-        (disk / 'filler').unlink()
-        while stat('records') < before + 50 and time.monotonic() < deadline + 30:
-            time.sleep(0.2)
-        assert stat('records') >= before + 50, procs.log(ctrl)
-        procs.stop(world)
-        assert procs.stop(ctrl) == 0
-        log = procs.log(ctrl)
-        assert 'Traceback' not in log and 'a record not written' in log
-        assert log.count('a record not written') < stat('write_failed')  # throttled
-        _, recs = read_experience(disk / 'x.uwx')
-        n = len(recs['slot'])
-        assert n == stat('records') and n >= before + 50
-        why = Model(load_params(TEST)).check_transitions(
-            recs['obs'], recs['action'], recs['next_obs'], recs['reward'], recs['device_xy'],
-            recs['slot'])
-        assert why == [None] * n
-        keys = set(zip(recs['run'].tolist(), recs['episode'].tolist(), recs['slot'].tolist()))
-        assert len(keys) == n and np.all(recs['slot'] >= 0)
-    finally:
-        subprocess.run(['umount', '-l', str(disk)], capture_output=True)
+    def stat(key: str) -> int:
+        try:
+            return int(json.loads(stats.read_text()).get(key, 0))
+        except (OSError, ValueError):
+            return 0
+    deadline = time.monotonic() + 90
+    while stat('write_failed') < 20 and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert stat('write_failed') >= 20, procs.log(ctrl)
+    assert ctrl.poll() is None and world.poll() is None, procs.log(ctrl)
+    before = stat('records')
+    (disk / 'filler').unlink()
+    while stat('records') < before + 50 and time.monotonic() < deadline + 30:
+        time.sleep(0.2)
+    assert stat('records') >= before + 50, procs.log(ctrl)
+    procs.stop(world)
+    assert procs.stop(ctrl) == 0
+    log = procs.log(ctrl)
+    assert 'Traceback' not in log and 'a record not written' in log
+    assert log.count('a record not written') < stat('write_failed')  # throttled
+    _, recs = read_experience(disk / 'x.uwx')
+    n = len(recs['slot'])
+    assert n == stat('records') and n >= before + 50
+    why = Model(load_params(TEST)).check_transitions(
+        recs['obs'], recs['action'], recs['next_obs'], recs['reward'], recs['device_xy'],
+        recs['slot'])
+    assert why == [None] * n
+    keys = set(zip(recs['run'].tolist(), recs['episode'].tolist(), recs['slot'].tolist()))
+    assert len(keys) == n and np.all(recs['slot'] >= 0)
 
 
 @pytest.mark.ros_cli
