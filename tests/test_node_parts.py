@@ -119,7 +119,7 @@ def test_throttle_logs_first_then_once_per_period_with_the_count():
 def test_executor_choice(monkeypatch):
     """Nodes that ask for it (every node of the graph, the world included) spin rclpy's C++
     events executor (in rclpy 9 and 7.1); any node with UAV_WET_EXECUTOR=single gets the Python
-    single-threaded one."""
+    single-threaded one, and so does a node that removes readers on rclpy 7 (Jazzy)."""
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
 
@@ -139,5 +139,14 @@ def test_executor_choice(monkeypatch):
         assert isinstance(_executor(object(), SingleThreadedExecutor), SingleThreadedExecutor)
         monkeypatch.setenv('UAV_WET_EXECUTOR', 'single')
         assert isinstance(_executor(Asks(), SingleThreadedExecutor), SingleThreadedExecutor)
+        monkeypatch.delenv('UAV_WET_EXECUTOR')
+
+        class Removes(Asks):
+            REMOVES_READERS = True  # as the world: not under rclpy 7's events executor
+
+        from uav_wet_ros.wire.subscriptions import NATIVE
+        got = _executor(Removes(), SingleThreadedExecutor)
+        assert isinstance(got, SingleThreadedExecutor) == (not NATIVE)
+        assert WorldSim.REMOVES_READERS and not getattr(UavAgent, 'REMOVES_READERS', False)
     finally:
         rclpy.shutdown()

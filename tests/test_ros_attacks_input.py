@@ -170,6 +170,11 @@ def test_a_full_disk_under_the_controller_is_one_line_and_recording_resumes(proc
 @pytest.mark.skipif(shutil.which('ros2') is None, reason='no ros2 CLI on PATH (make ros2cli)')
 def test_ros2_service_call_with_a_malformed_request(procs, domain):
     """The request as a user sends it with the ros2 CLI: refused, and the world runs on."""
+    import rclpy
+    if not hasattr(rclpy, 'InitContextManager'):
+        pytest.skip("the shipped ros2cli's `service call` needs rclpy.init() as a context "
+                    "manager (rclpy 8+), which this rclpy (Jazzy's 7) lacks; the same requests "
+                    "go through rclpy in the tests beside this one")
     proc = procs.start('world_sim', '--params-file', TEST)
     env = {**os.environ, 'ROS_DOMAIN_ID': str(domain)}
     for request in ('{parameters: [{name: rate, value: {type: 99}}]}',

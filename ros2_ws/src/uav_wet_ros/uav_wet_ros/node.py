@@ -169,10 +169,15 @@ def _executor(node, default):
     9 and 7.1) where the node asks for it (``EVENTS_EXECUTOR = True``: the Python executor's own
     cost per callback was about half of an agent's CPU per slot), else ``default``.
     ``UAV_WET_EXECUTOR=single`` gives every node the Python executor. Every node of this
-    package asks for it (the world since its message-info readers work under it,
-    origin.info_subscription, and its guard condition became a timer)."""
+    package asks for it (the world since its message-info readers work under it, and its guard
+    condition became a timer). A node that removes readers while it runs (``REMOVES_READERS``:
+    the world's latched command readers) gets ``default`` on rclpy 7 (Jazzy), whose events
+    executor takes SIGSEGV when a waitable is removed while it spins."""
     choice = os.environ.get('UAV_WET_EXECUTOR', '')  # 'single': the Python one everywhere
     if choice != 'single' and getattr(node, 'EVENTS_EXECUTOR', False):
+        from uav_wet_ros.wire.subscriptions import NATIVE
+        if getattr(node, 'REMOVES_READERS', False) and not NATIVE:
+            return default()  # rclpy 7's (Jazzy) dies (SIGSEGV) when a waitable is removed
         try:
             from rclpy.experimental import EventsExecutor
         except ImportError:

@@ -69,6 +69,7 @@ STOP_FLUSH_S = 8.0  # s a stopped world waits for acknowledgements (up: SIGTERM 
 class WorldSim(Node):
     """The world node; see the module docstring."""
     EVENTS_EXECUTOR = True  # rclpy's C++ executor: the Python one's own cost per callback
+    REMOVES_READERS = True  # world.commands drops latched readers (node._executor: not on rclpy 7)
 
     def __init__(self):
         super().__init__('world_sim', **prm.NODE_OPTIONS)
