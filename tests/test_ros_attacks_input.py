@@ -260,3 +260,34 @@ def test_a_controller_away_longer_than_the_worlds_history_logs_the_gap(domain, t
     found = [int(m) for m in re.findall(r'(\d+) slots of run \d+ never arrived \(episode', log)]
     # what the controller could not get: more than the world kept, at most what it produced
     assert found and sum(found) == lost and 0 < lost <= produced, (found, lost, produced)
+
+
+def test_the_flooder_of_bench_flood_floods_and_reports(probe, domain):
+    """`uav-wet bench flood`'s flooder (python -m uav_wet_ros.bench.flood TOPIC QOS BYTES)
+    matches a latched reader, publishes forged tagged arrays as fast as it can until SIGINT, and
+    prints what it sent; the reader gets thousands of them."""
+    import json
+    import signal
+    import sys
+
+    from std_msgs.msg import Float64MultiArray
+
+    from uav_wet_ros.wire import topics as itf
+    from uav_wet_ros.wire.arrays import untag
+
+    node, ex = probe
+    got = []
+    node.create_subscription(Float64MultiArray, '/uav0/observation', got.append,
+                             itf.qos_latched(itf.READER_DEPTH))
+    env = {**os.environ, 'ROS_DOMAIN_ID': str(domain),
+           'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST'}
+    proc = subprocess.Popen([sys.executable, '-m', 'uav_wet_ros.bench.flood', '/uav0/observation',
+                             'latched', '0'], env=env, stdout=subprocess.PIPE, text=True)
+    try:
+        spin_until(ex, lambda: len(got) >= 2000, 60, 'the flood')
+    finally:
+        proc.send_signal(signal.SIGINT)
+        out, _ = proc.communicate(timeout=30)
+    sent = json.loads(out.strip().splitlines()[-1])
+    assert proc.returncode == 0 and sent['sent'] >= len(got) and sent['seconds'] > 0, out
+    assert untag(got[0], 3)[0] == (1, 0, 0)

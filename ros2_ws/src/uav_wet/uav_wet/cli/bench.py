@@ -27,6 +27,7 @@ TARGETS = {
     'record': 'uav_wet_ros.bench.record:bench_record',
     'view': 'uav_wet_ros.bench.record:bench_view',
     'soak': 'uav_wet_ros.bench.soak:bench_soak',
+    'flood': 'uav_wet_ros.bench.flood:bench_flood',
     'sweep': 'uav_wet.bench.sweep:bench_sweep',
 }
 
@@ -46,9 +47,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help='sweep: training episodes of each of the 4 trials')
     p.add_argument('--minutes', type=float, default=30.0,
                    help='soak: how long uav-wet up runs (default 30)')
+    p.add_argument('--rate', type=float, default=20.0,
+                   help='flood: slots per second of the realtime world (default 20)')
+    p.add_argument('--flood-seconds', type=float, default=20.0,
+                   help='flood: the least length of each phase (default 20)')
     p.add_argument('--policy', default=None,
-                   help=f"ros: the agents' policy, {POLICY_HELP} (default an untrained mlp "
-                        'actor of the paper size)')
+                   help=f"ros, flood: the agents' policy, {POLICY_HELP} (default: ros an "
+                        'untrained mlp actor of the paper size, flood greedy)')
 
 
 def _interrupt(signum, frame) -> None:
