@@ -291,3 +291,39 @@ def test_the_flooder_of_bench_flood_floods_and_reports(probe, domain):
     sent = json.loads(out.strip().splitlines()[-1])
     assert proc.returncode == 0 and sent['sent'] >= len(got) and sent['seconds'] > 0, out
     assert untag(got[0], 3)[0] == (1, 0, 0)
+
+
+@pytest.mark.slow
+def test_a_flooder_is_ignored_and_the_uav_it_targets_still_acts(procs, domain, tmp_path):
+    """A realtime world at 20 slots/s; one local process floods UAV 0's observation topic with
+    forged samples as fast as it can from slot ~20 on. UAV 0's agent ignores the flooder's
+    process inside DDS once it has refused FLOOD_PER_S of its samples within a second (one log
+    line) and misses at most 5 % of the 200 slots."""
+    import json
+    import signal
+    import sys
+
+    from support import wait_for
+
+    stats = tmp_path / 'world.json'
+    slots = ('-p', 'scenario.n_slots:=200')  # 10 s: the flood lasts for most of them
+    world = procs.start('world_sim', '--params-file', TEST, '-p', 'mode:=realtime', *slots,
+                        '-p', 'rate:=20.0', '-p', 'exit_after_episode:=true',
+                        '-p', 'markers:=false', '-p', f'stats_path:={stats}')
+    agents = [procs.start('uav_agent', '-r', f'__ns:=/uav{k}', '--params-file', TEST, *slots,
+                          '-p', 'policy:=greedy') for k in (0, 1)]
+    wait_for(lambda: 'first command' in procs.log(agents[0]), 60, "UAV 0's first command")
+    flooder = subprocess.Popen([sys.executable, '-m', 'uav_wet_ros.bench.flood',
+                                '/uav0/observation', 'latched', '0'], env=procs.env,
+                               stdout=subprocess.PIPE, text=True)
+    try:
+        assert world.wait(60) == 0, procs.log(world)
+    finally:
+        flooder.send_signal(signal.SIGINT)
+        out, _ = flooder.communicate(timeout=30)
+    sent = json.loads(out.strip().splitlines()[-1])
+    log = procs.log(agents[0])
+    missing = json.loads(stats.read_text())['faults']['missing']
+    assert sent['sent'] > 20000, sent  # a flood: thousands per second for seconds
+    assert log.count('ignored from now on') == 1, log
+    assert missing[0] <= 10 and missing[1] <= 10, (missing, log)  # 5 % of the slots

@@ -190,6 +190,42 @@ def test_origin_pins_the_first_publisher_heard_until_it_leaves():
     assert not o.allows(b'forger') and o.foreign == 103
 
 
+def test_origin_shuns_a_flooder_once_per_second_of_flood():
+    """FLOOD_PER_S refusals of one publisher within a second make it a flooder: its participant
+    is ignored (here through a stand-in ignorer, once) and the log says so; a publisher refused
+    more slowly, or the pinned one however fast, is no flooder."""
+    from types import SimpleNamespace
+
+    from uav_wet_ros.wire.trust import FLOOD_PER_S, Origin
+
+    now, calls, lines = [0.0], [], []
+    node = SimpleNamespace(
+        get_publishers_info_by_topic=lambda t: [SimpleNamespace(endpoint_gid=list(g))
+                                                for g in (b'agent', b'forger', b'slow')],
+        resolve_topic_name=lambda t: '/' + t,
+        get_logger=lambda: SimpleNamespace(warning=lines.append),
+        _uav_wet_ignorer=lambda gid: calls.append(gid) or True)
+    o = Origin(node, 'uav0/observation', clock=lambda: now[0])
+    assert o.allows(b'agent')
+    for _ in range(3 * FLOOD_PER_S):
+        assert o.allows(b'agent')  # the pinned publisher: never a flooder
+    for i in range(FLOOD_PER_S - 1):
+        now[0] = i * 1.5 / FLOOD_PER_S  # 1.5 s for FLOOD_PER_S - 1 samples: no flood
+        assert not o.allows(b'slow')
+    assert calls == [] and o.ignored == 0
+    now[0] = 10.0
+    for _ in range(FLOOD_PER_S + 10):
+        assert not o.allows(b'forger')
+    assert calls == [b'forger'] and o.ignored == 1 and len(lines) == 1
+    assert 'ignored from now on' in lines[0] and b'forger'.hex() in lines[0]
+    # without a usable ignorer (another RMW): said, and the samples refused one by one
+    node._uav_wet_ignorer = False
+    now[0] = 20.0
+    for _ in range(FLOOD_PER_S):
+        assert not o.allows(b'forger')
+    assert o.ignored == 1 and 'could not ignore' in lines[-1]
+
+
 def test_deliveries_count_a_sample_once_across_readers():
     from uav_wet_ros.node import Deliveries
     d = Deliveries(keep=2)

@@ -241,6 +241,7 @@ class UavAgent(Node):
         # size (origin.py); what is refused is counted per reason and topic.
         self.refused: dict[str, dict[str, int]] = {
             why: {} for why in ('foreign', 'oversized', 'undecodable')}
+        self.refusal_log = node.Throttle(5.0)
         self.origins = [self._subscribe(topic, cb, n) for topic, cb, n in (
             (itf.DEVICE_POSITIONS_UAV, self._on_devices, 2 * self.n_devices),
             (itf.OBSERVATION, self._on_observation, self.obs_dim))]
@@ -296,13 +297,20 @@ class UavAgent(Node):
         self._act_pending()
 
     def _on_refused(self, topic: str, why: str) -> None:
+        """Count a refused sample; a log line per (topic, why) every 5 s at most. Cheap while
+        quiet (a flood comes through here sample by sample): rclpy's throttled logging costs
+        more per call than the refusal itself."""
         counts = self.refused[why]
         counts[topic] = counts.get(topic, 0) + 1
+        held = self.refusal_log.allow((topic, why), time.monotonic())
+        if held is None:
+            return
         text = {'foreign': 'from a publisher other than the one this agent takes it from',
                 'oversized': 'larger than such a message can be',
                 'undecodable': 'that does not deserialize'}[why]
+        more = f', {held} more since the last message' if held else ''
         self.get_logger().warning(f'{topic}: a message {text} refused ({why} '
-                                  f'#{sum(counts.values())})', throttle_duration_sec=5.0)
+                                  f'#{sum(counts.values())}{more})')
 
     def _on_devices(self, msg: Float64MultiArray) -> None:
         parsed = arrays.untag(msg, 2 * self.n_devices)

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from functools import partial
+import time
 from typing import Any
 
 import numpy as np
@@ -22,6 +23,7 @@ from std_msgs.msg import Float64MultiArray, String
 
 from uav_wet.sim import physics as ph
 from uav_wet.sim.model import Model
+from uav_wet_ros.node import Throttle
 from uav_wet_ros.wire import arrays
 from uav_wet_ros.wire import topics as itf
 from uav_wet_ros.wire.decode import tagged_bound
@@ -65,6 +67,7 @@ class SlotJoiner:
         # Each topic only from the world that publishes it (origin.py): not from a forger; and
         # of a bounded size, checked before it is deserialized.
         self.foreign = self.oversized = 0
+        self.refusal_log = Throttle(5.0)
         for kind, topic, cb, q, size in (
                 (Float64MultiArray, itf.GLOBAL_OBSERVATION, partial(self._on, self.obs, (u, m)),
                  qos, tagged_bound(u * m)),
@@ -82,10 +85,11 @@ class SlotJoiner:
             self.foreign += 1
         else:  # oversized, undecodable
             self.oversized += 1
+        if self.refusal_log.allow((topic, why), time.monotonic()) is None:
+            return  # quiet and cheap: a flood comes through here sample by sample
         self.node.get_logger().warning(
             f'{topic}: a message refused ({why}: only the world this controller takes it from, '
-            f'and of the size its records have; {self.foreign + self.oversized} so far)',
-            throttle_duration_sec=5.0)
+            f'and of the size its records have; {self.foreign + self.oversized} so far)')
 
     def _on_digest(self, msg: String) -> None:
         known = self.digest is not None

@@ -20,6 +20,10 @@ from uav_wet_ros.wire.decode import decode_bounded
 from uav_wet_ros.wire.subscriptions import AVAILABLE, info_subscription, NOT_AVAILABLE  # noqa: F401
 
 LOOK_PERIOD = 1.0  # s: at most one graph look per second for a publisher already refused
+# Refused samples from one publisher within one second that make it a flooder, whose process
+# (DDS participant) this node then ignores (wire.ignore). Far above what a real node sends on a
+# per-slot topic (a second agent in lockstep: ~500 per second).
+FLOOD_PER_S = 2000
 
 
 def publisher_gid(info: Any) -> bytes | None:
@@ -36,7 +40,10 @@ class Origin:
     from, until it has left the graph, then the next one heard from. ``allows(gid)`` is the
     check per sample (one comparison while the pinned publisher sends); it looks at the graph
     only for a publisher not seen before, or once per ``LOOK_PERIOD`` s for one already refused
-    (so a flood costs no graph query per sample). ``foreign`` counts the samples refused."""
+    (so a flood costs no graph query per sample). ``foreign`` counts the samples refused. A
+    publisher refused :data:`FLOOD_PER_S` times within a second is a flooder: the node's DDS
+    participant ignores its participant from then on (:mod:`uav_wet_ros.wire.ignore`), said once
+    in the log; ``ignored`` counts those."""
 
     def __init__(self, node: Any, topic: str, clock: Callable[[], float] = time.monotonic):
         self.node, self.clock = node, clock
@@ -45,6 +52,8 @@ class Origin:
         self.pinned: bytes | None = None
         self.foreign = 0
         self.last_look = -float('inf')
+        self.burst_start, self.burst = -float('inf'), {}  # refused per publisher this second
+        self.ignored = 0
 
     def look(self) -> None:
         self.seen = {bytes(i.endpoint_gid)
@@ -63,7 +72,37 @@ class Origin:
             self.pinned = gid
             return True
         self.foreign += 1
+        now = self.clock()
+        if now - self.burst_start >= 1.0:
+            self.burst_start, self.burst = now, {}
+        n = self.burst[gid] = self.burst.get(gid, 0) + 1
+        if n == FLOOD_PER_S:
+            self.shun(gid)
         return False
+
+    def shun(self, gid: bytes) -> None:
+        """Ignore the participant of publisher ``gid`` in this node's DDS participant."""
+        ignorer = getattr(self.node, '_uav_wet_ignorer', None)
+        why = ''
+        if ignorer is None:
+            from uav_wet_ros.wire.ignore import Ignorer
+            try:
+                ignorer = Ignorer(self.node)
+            except (OSError, AttributeError) as exc:
+                ignorer, why = False, str(exc)
+            self.node._uav_wet_ignorer = ignorer
+        done = bool(ignorer) and ignorer(gid)
+        self.ignored += done
+        text = (f'{self.topic}: {FLOOD_PER_S} samples within a second from a publisher other '
+                f'than the one this node takes the topic from (GUID {gid.hex()})')
+        log = getattr(self.node, 'get_logger', None)
+        if log is None:
+            return
+        if done:
+            log().warning(f'{text}: its process is ignored from now on (DDS ignore_participant)')
+        else:
+            log().warning(f'{text}: could not ignore its process ({why or "DDS refused"}); its '
+                          'samples are refused one by one')
 
 
 def subscribe_trusted(node: Any, msg_type: Any, topic: str, callback: Callable[[Any], None],
