@@ -327,3 +327,34 @@ def test_a_flooder_is_ignored_and_the_uav_it_targets_still_acts(procs, domain, t
     assert sent['sent'] > 20000, sent  # a flood: thousands per second for seconds
     assert log.count('ignored from now on') == 1, log
     assert missing[0] <= 10 and missing[1] <= 10, (missing, log)  # 5 % of the slots
+
+
+def test_forged_50_mb_arrays_leave_no_memory_behind(procs, domain):
+    """Forged 50 MB commands, two a second for 4 s, to a running world: each is refused by size,
+    and the world's resident memory ends within 10 % of what it was (the shipped Fast DDS
+    profiles free a reader's buffer once the sample is taken)."""
+    import signal
+    import sys
+
+    from support import wait_for
+
+    from uav_wet_ros.bench.flood import BIG_BYTES
+    from uav_wet_ros.bench.record import rss_mb
+
+    world = procs.start('world_sim', '--params-file', TEST, '-p', 'markers:=false')
+    wait_for(lambda: 'lockstep world' in procs.log(world), 60, 'the world')
+    time.sleep(2.0)
+    before = rss_mb(world.pid)
+    flooder = subprocess.Popen([sys.executable, '-m', 'uav_wet_ros.bench.flood', '/uav0/command',
+                                'latched', str(BIG_BYTES)], env=procs.env,
+                               stdout=subprocess.PIPE, text=True)
+    time.sleep(6.0)
+    flooder.send_signal(signal.SIGINT)
+    out, _ = flooder.communicate(timeout=30)
+    time.sleep(2.0)
+    after = rss_mb(world.pid)
+    import json
+    assert world.poll() is None, procs.log(world)
+    assert json.loads(out.strip().splitlines()[-1])['sent'] >= 4, out
+    assert 'a command message of 52' in procs.log(world), procs.log(world)  # 52.4 MB: refused
+    assert after <= 1.10 * before, (before, after, procs.log(world))

@@ -121,10 +121,17 @@ def test_fastdds_profiles_announce_often_and_are_the_nodes_defaults(monkeypatch)
     R, F = itf.RANGE_ENV, itf.profile_var({})
     assert F == itf.PROFILE_VARS[0 if _ros_distro() == 'kilted' else 1]  # Fast DDS 3 or 2
     assert itf.profile_var({'ROS_DISTRO': 'jazzy'}) == itf.PROFILE_VARS[1]
-    here = {R: 'SYSTEM_DEFAULT', F: str(itf.FASTDDS_LOOPBACK)}
+    Q = itf.QOS_FROM_XML_ENV  # the shipped profiles' reader memory policy holds
+    here = {R: 'SYSTEM_DEFAULT', F: str(itf.FASTDDS_LOOPBACK), Q: '1'}
     assert itf.dds_environment({}) == here
     assert itf.dds_environment({R: 'LOCALHOST'}) == here
-    assert itf.dds_environment({R: 'SUBNET'}) == {F: str(itf.FASTDDS_PROFILES)}
+    assert itf.dds_environment({R: 'SUBNET'}) == {F: str(itf.FASTDDS_PROFILES), Q: '1'}
+    assert itf.dds_environment({Q: '0'}) == {R: 'SYSTEM_DEFAULT', F: str(itf.FASTDDS_LOOPBACK)}
+    for path in (itf.FASTDDS_PROFILES, itf.FASTDDS_LOOPBACK):
+        root = ET.parse(path).getroot()
+        policy = root.find('d:profiles/d:data_reader/d:historyMemoryPolicy', ns)
+        assert policy is not None and policy.text == 'DYNAMIC'
+        assert root.find('d:profiles/d:data_reader', ns).get('is_default_profile') == 'true'
     assert itf.dds_environment({R: 'LOCALHOST', F: '/mine.xml'}) == {}
     for var in itf.PROFILE_VARS:  # a profile of the user's, under either name, is theirs
         assert itf.dds_environment({var: '/mine.xml'}) == {}

@@ -31,6 +31,7 @@ def profile_var(env: dict[str, str]) -> str:
 # file says why rmw_fastrtps's own LOCALHOST mode is not that.
 FASTDDS_LOOPBACK = Path(__file__).with_name('fastdds_loopback.xml')
 RANGE_ENV = 'ROS_AUTOMATIC_DISCOVERY_RANGE'
+QOS_FROM_XML_ENV = 'RMW_FASTRTPS_USE_QOS_FROM_XML'
 
 
 def dds_environment(env: dict[str, str], var: str | None = None) -> dict[str, str]:
@@ -38,7 +39,8 @@ def dds_environment(env: dict[str, str], var: str | None = None) -> dict[str, st
     discovery range LOCALHOST (or unset) with Fast DDS and no profile of the user's becomes the
     loopback-only profile (``FASTDDS_LOOPBACK``, range SYSTEM_DEFAULT so that the rmw keeps its
     transports); otherwise the user's range, with ``FASTDDS_PROFILES`` unless the user gave a
-    profile. Returns the variables to set (the profile in ``var``, default
+    profile; with a shipped profile, ``RMW_FASTRTPS_USE_QOS_FROM_XML=1`` so that its reader
+    memory policy holds. Returns the variables to set (the profile in ``var``, default
     :func:`profile_var`)."""
     out: dict[str, str] = {}
     fastdds = env.get('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp') in ('', 'rmw_fastrtps_cpp')
@@ -48,4 +50,6 @@ def dds_environment(env: dict[str, str], var: str | None = None) -> dict[str, st
             out[RANGE_ENV] = 'SYSTEM_DEFAULT'
             path = FASTDDS_LOOPBACK
         out[var or profile_var(env)] = str(path)
+        if fastdds and not env.get(QOS_FROM_XML_ENV):
+            out[QOS_FROM_XML_ENV] = '1'  # the profile's reader memory policy (it says why)
     return out

@@ -30,5 +30,22 @@
         </builtin>
       </rtps>
     </participant>
+    <!-- Readers free a sample's buffer once it is taken (DYNAMIC): with rmw_fastrtps's
+         PREALLOCATED_WITH_REALLOC each history buffer stays at the largest sample received, so
+         a forged 50 MB array kept 50 MB per buffer after it was refused (docs/performance.md,
+         "Floods"). Writers as rmw_fastrtps sets them. Read because the nodes run with
+         RMW_FASTRTPS_USE_QOS_FROM_XML=1 (wire/dds.py), which hands rmw's history memory policy
+         and publication mode to this file; every other QoS is still the nodes' own. -->
+    <data_reader profile_name="uav_wet_reader" is_default_profile="true">
+      <historyMemoryPolicy>DYNAMIC</historyMemoryPolicy>
+    </data_reader>
+    <data_writer profile_name="uav_wet_writer" is_default_profile="true">
+      <historyMemoryPolicy>PREALLOCATED_WITH_REALLOC</historyMemoryPolicy>
+      <qos>
+        <publishMode>
+          <kind>SYNCHRONOUS</kind>
+        </publishMode>
+      </qos>
+    </data_writer>
   </profiles>
 </dds>
