@@ -31,6 +31,7 @@ import time
 from uav_wet.errors import UserError
 from uav_wet.paths import REPO
 from uav_wet_ros.bench.record import rss_mb
+from uav_wet_ros.bench.system import _read_json
 from uav_wet_ros.system.supervisor import ros_env, System
 from uav_wet_ros.system.up import commands, Config
 
@@ -39,18 +40,11 @@ TARGETS = {'observation_flood_missing_pct': 5.0, 'command_flood_slot_rate_ratio'
            'command_flood_missing_pct': 5.0, 'rss_growth_pct': 10.0}
 
 
-def _read(path: Path) -> dict:
-    try:
-        return json.loads(path.read_text())
-    except (OSError, ValueError):
-        return {}
-
-
 def _episode_end(stats: Path, after: int, timeout_s: float, system: System) -> tuple[dict, float]:
     """The world's statistics once ``episodes_done`` exceeds ``after``, and when that was."""
     end = time.monotonic() + timeout_s
     while time.monotonic() < end:
-        s = _read(stats)
+        s = _read_json(stats)
         if s.get('episodes_done', 0) > after:
             return s, time.monotonic()
         if any(p.poll() is not None for p in system.procs.values()):

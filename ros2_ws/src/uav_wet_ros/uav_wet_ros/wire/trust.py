@@ -83,14 +83,15 @@ class Origin:
     def shun(self, gid: bytes) -> None:
         """Ignore the participant of publisher ``gid`` in this node's DDS participant."""
         ignorer = getattr(self.node, '_uav_wet_ignorer', None)
-        why = ''
-        if ignorer is None:
+        if ignorer is None:  # one per node, shared by its readers; why it failed, if it did
             from uav_wet_ros.wire.ignore import Ignorer
             try:
                 ignorer = Ignorer(self.node)
             except (OSError, AttributeError) as exc:
-                ignorer, why = False, str(exc)
+                ignorer = False
+                self.node._uav_wet_ignorer_why = str(exc)
             self.node._uav_wet_ignorer = ignorer
+        why = getattr(self.node, '_uav_wet_ignorer_why', '')
         done = bool(ignorer) and ignorer(gid)
         self.ignored += done
         text = (f'{self.topic}: {FLOOD_PER_S} samples within a second from a publisher other '
