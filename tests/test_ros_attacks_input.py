@@ -329,6 +329,62 @@ def test_a_flooder_is_ignored_and_the_uav_it_targets_still_acts(procs, domain, t
     assert missing[0] <= 10 and missing[1] <= 10, (missing, log)  # 5 % of the slots
 
 
+@pytest.mark.slow
+def test_a_command_flood_keeps_the_slot_rate_and_every_uavs_commands(procs, domain, tmp_path):
+    """A realtime world at 20 slots/s in 100-slot episodes: two episodes timed clean, then one
+    local process floods UAV 0's command topic with forged commands as fast as it can and two
+    more episodes are timed. The world ignores the flooder's process once it has refused
+    FLOOD_PER_S of its samples within a second: the slot rate under the flood stays >= 80 % of
+    the clean rate and no UAV misses more than 5 % of its commands."""
+    import json
+    import signal
+    import sys
+
+    from support import wait_for
+
+    stats = tmp_path / 'world.json'
+
+    def episode_end(after: int) -> tuple[dict, float]:
+        end = time.monotonic() + 60
+        while time.monotonic() < end:
+            try:
+                s = json.loads(stats.read_text())
+            except (OSError, ValueError):
+                s = {}
+            if s.get('episodes_done', 0) > after:
+                return s, time.monotonic()
+            assert world.poll() is None, procs.log(world)
+            time.sleep(0.02)
+        raise AssertionError(f'no episode after {after} ended: {procs.log(world)}')
+
+    slots = ('-p', 'scenario.n_slots:=100')
+    world = procs.start('world_sim', '--params-file', TEST, '-p', 'mode:=realtime', *slots,
+                        '-p', 'rate:=20.0', '-p', 'markers:=false', '-p', f'stats_path:={stats}')
+    for k in (0, 1):
+        procs.start('uav_agent', '-r', f'__ns:=/uav{k}', '--params-file', TEST, *slots,
+                    '-p', 'policy:=greedy')
+    s0, t0 = episode_end(0)  # the start-up episode is not timed
+    s1, t1 = episode_end(s0['episodes_done'] + 1)
+    flooder = subprocess.Popen([sys.executable, '-m', 'uav_wet_ros.bench.flood',
+                                '/uav0/command', 'latched', '0'], env=procs.env,
+                               stdout=subprocess.PIPE, text=True)
+    try:
+        wait_for(lambda: 'ignored from now on' in procs.log(world), 30, 'the flooder ignored')
+        s2, t2 = episode_end(s1['episodes_done'] + 1)
+    finally:
+        flooder.send_signal(signal.SIGINT)
+        out, _ = flooder.communicate(timeout=30)
+    sent = json.loads(out.strip().splitlines()[-1])
+    clean = 100 * (s1['episodes_done'] - s0['episodes_done']) / (t1 - t0)
+    flooded = 100 * (s2['episodes_done'] - s1['episodes_done']) / (t2 - t1)
+    missing = [b - a for a, b in zip(s1['faults']['missing'], s2['faults']['missing'])]
+    served = 100 * (s2['episodes_done'] - s1['episodes_done'])
+    assert sent['sent'] > 20000, sent  # a flood: thousands per second for seconds
+    assert procs.log(world).count('ignored from now on') == 1, procs.log(world)
+    assert flooded >= 0.8 * clean, (clean, flooded, procs.log(world))
+    assert max(missing) <= 0.05 * served, (missing, served, procs.log(world))
+
+
 def test_forged_50_mb_arrays_leave_no_memory_behind(procs, domain):
     """Forged 50 MB commands, two a second for 4 s, to a running world: each is refused by size,
     and the world's resident memory ends within 10 % of what it was (the shipped Fast DDS
