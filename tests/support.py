@@ -234,6 +234,23 @@ class Shell:
                     proc.wait()
 
 
+def children(pid: int) -> list[int]:
+    """The process ids of ``pid``'s children (Linux /proc)."""
+    try:
+        text = Path(f'/proc/{pid}/task/{pid}/children').read_text()
+    except OSError:
+        return []
+    return [int(x) for x in text.split()]
+
+
+def alive(pid: int) -> bool:
+    """Whether process ``pid`` runs (a zombie, which nobody reaped yet, does not)."""
+    try:
+        return Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()[0] != 'Z'
+    except (OSError, IndexError):
+        return False
+
+
 def numbers(text: str) -> list[float]:
     """The numbers in a CLI's output, in order."""
     return [float(v) for v in re.findall(r'-?\d+(?:\.\d*)?(?:e[-+]?\d+)?', text)]

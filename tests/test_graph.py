@@ -18,15 +18,16 @@ def test_up_commands_start_the_graph(tmp_path):
     cfg = Config(params_file=str(REPO / 'params' / 'paper_test.yaml'), policy='hover', seed=3,
                  record=str(tmp_path / 'ep.npz'), experience=str(tmp_path / 'x.uwx'))
     cmds = commands(cfg)
-    assert list(cmds) == ['world', 'uav0', 'uav1', 'controller']
+    assert list(cmds) == ['manager', 'world', 'uav0', 'uav1', 'controller']
     assert cmds['uav1'][1:6] == ['--ros-args', '-r', '__node:=uav_agent', '-r', '__ns:=/uav1']
     assert 'policy:="hover"' in cmds['uav0'] and 'seed:=3' in cmds['world']
-    assert all(Path(c[0]).name in ('world_sim', 'uav_agent', 'central_controller')
-               for c in cmds.values())
+    assert all(Path(c[0]).name in ('world_sim', 'uav_agent', 'central_controller',
+                                   'system_manager') for c in cmds.values())
+    assert 'autostart:=false' in cmds['world'] and 'manage:=true' in cmds['manager']
     with pytest.raises(UserError, match='--n-uavs 3'):
         commands(Config(params_file=cfg.params_file, policy='hover', n_uavs=3))
     assert list(commands(Config(params_file=cfg.params_file, policy='hover',
-                                experience=''))) == ['world', 'uav0', 'uav1']
+                                experience=''))) == ['manager', 'world', 'uav0', 'uav1']
 
 
 def test_up_train_commands(tmp_path):
@@ -36,8 +37,9 @@ def test_up_train_commands(tmp_path):
     cmds = commands(Config(params_file=str(REPO / 'params' / 'paper_test.yaml'), policy='',
                            train=True, sims=2, out=str(tmp_path / 'r'),
                            train_params=['width:=64', 'train-xi2:=1e-6', 'method:=magrl-hoe']))
-    assert sorted(cmds) == ['controller', 'sim0_uav0', 'sim0_uav1', 'sim1_uav0', 'sim1_uav1',
-                            'world0', 'world1']
+    assert sorted(cmds) == ['controller', 'manager', 'sim0_uav0', 'sim0_uav1', 'sim1_uav0',
+                            'sim1_uav1', 'world0', 'world1']
+    assert 'on_failure.controller:="stop"' in cmds['manager']  # the training controller
     assert '__ns:=/sim1/uav0' in cmds['sim1_uav0'] and 'mode:="train"' in cmds['sim1_uav0']
     w1 = cmds['world1']
     # The worlds run the scenario file's reward; the controller learns from its training one.
@@ -84,18 +86,25 @@ def test_graph_describes_the_system_and_training_nodes(tmp_path):
     from uav_wet_ros.system import graph
     specs = graph.system_nodes(TEST_PARAMS, 'hover', seed=4, experience_path='x.uwx')
     assert [(s.key, s.executable, s.namespace) for s in specs] == [
-        ('world', 'world_sim', ''), ('uav0', 'uav_agent', 'uav0'), ('uav1', 'uav_agent', 'uav1'),
+        ('manager', 'system_manager', ''), ('world', 'world_sim', ''),
+        ('uav0', 'uav_agent', 'uav0'), ('uav1', 'uav_agent', 'uav1'),
         ('controller', 'central_controller', '')]
     assert [s.key for s in specs if s.ends_system] == ['world']
-    assert specs[0].parameters['wait_for_controller'] is True
-    assert specs[2].parameters == {'policy': 'hover', 'seed': 4}
+    assert [s.key for s in specs if s.restart] == ['uav0', 'uav1', 'controller']
+    assert specs[0].parameters == {'nodes': ['/world_sim', '/uav0/uav_agent', '/uav1/uav_agent',
+                                             '/central_controller'], 'manage': True}
+    assert specs[1].parameters['wait_for_controller'] is True
+    assert specs[3].parameters == {'policy': 'hover', 'seed': 4, 'autostart': False}
+    alone = graph.system_nodes(TEST_PARAMS, 'hover', manager=False)
+    assert [s.key for s in alone] == ['world', 'uav0', 'uav1']
+    assert all('autostart' not in s.parameters for s in alone)  # ros2 run's default: true
     with pytest.raises(UserError, match='--n-uavs 0'):
         graph.system_nodes(TEST_PARAMS, 'hover', n_agents=0)
     train = graph.training_nodes(TEST_PARAMS, sims=2, seed=5, world_parameters={'x': 1})
     assert [s.key for s in train if s.ends_system] == ['controller']
     assert [s.parameters['seed'] for s in train if s.executable == 'world_sim'] == [
         graph.world_seed(0, 5), graph.world_seed(1, 5)] == [10_000_005, 20_000_005]
-    assert train[-1].parameters['sims'] == ['/sim0', '/sim1'] and train[1].namespace == 'sim0/uav0'
+    assert train[-1].parameters['sims'] == ['/sim0', '/sim1'] and train[2].namespace == 'sim0/uav0'
     assert all(s.parameters['x'] == 1 for s in train if s.executable == 'world_sim')
     with pytest.raises(UserError, match='every|each'):
         graph.training_nodes(TEST_PARAMS, n_uavs=1)

@@ -21,10 +21,11 @@ CORE_LAYERS = [
     ('uav_wet.experiments',), ('uav_wet.viz',), ('uav_wet.bench',), ('uav_wet.cli',),
 ]
 ROS_LAYERS = [
-    ('uav_wet_ros', 'uav_wet_ros.wire'), ('uav_wet_ros.node', 'uav_wet_ros.parameters'),
+    ('uav_wet_ros', 'uav_wet_ros.wire'),
+    ('uav_wet_ros.node', 'uav_wet_ros.parameters', 'uav_wet_ros.health'),
     ('uav_wet_ros.world', 'uav_wet_ros.controller', 'uav_wet_ros.view'),
     ('uav_wet_ros.world_sim', 'uav_wet_ros.uav_agent', 'uav_wet_ros.central_controller',
-     'uav_wet_ros.recorder', 'uav_wet_ros.viz'),
+     'uav_wet_ros.recorder', 'uav_wet_ros.viz', 'uav_wet_ros.system_manager'),
     ('uav_wet_ros.system',), ('uav_wet_ros.bench',),
 ]
 

@@ -212,14 +212,15 @@ def test_up_records_no_experience_unless_asked(domain, tmp_path):
         proc.wait(60)
     assert list(run.iterdir()) == [], sorted(run.iterdir())
     assert sorted(p.name for p in (tmp_path / 'logs').iterdir()) == \
-        ['uav0.log', 'uav1.log', 'world.log']
+        ['manager.log', 'uav0.log', 'uav1.log', 'world.log']
 
 
 @pytest.mark.slow
 def test_a_controller_away_longer_than_the_worlds_history_logs_the_gap(domain, tmp_path):
     """Under up --train, the controller stopped (SIGSTOP) while the world runs past its history
     (a short one: outage_slots 64): once back it logs the slots that never arrived, with their
-    count and range, counts them (lost), and training goes on."""
+    count and range, counts them (lost), and training goes on (the manager told to only report
+    the controller's silence)."""
     import json
     import re
     import signal
@@ -235,7 +236,8 @@ def test_a_controller_away_longer_than_the_worlds_history_logs_the_gap(domain, t
              'train_xi2:=1e-6', 'episodes:=100000']
     cmds = commands(Config(params_file=TEST, policy='', train=True, sims=1, out=str(out),
                            stats_dir=str(stats), train_params=small,
-                           extra_world=['outage_slots:=64']))
+                           extra_world=['outage_slots:=64'],
+                           manager_params=['on_failure.controller:=continue']))
     system = System(cmds, ros_env(domain), tmp_path / 'logs')
     ctrl_stats, world_stats = stats / 'controller.json', stats / 'world0.json'
     try:

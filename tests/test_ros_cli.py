@@ -102,6 +102,106 @@ def test_launch_train_ctrl_c_leaves_final_checkpoint(sh, tmp_path):
     assert {p.name for p in (out / 'policy').iterdir()} >= {'policy.json', 'actor.safetensors'}
 
 
+def test_launch_with_a_damaged_policy_fails_at_once(sh, tmp_path):
+    """``ros2 launch ... policy:=<damaged>``: the policy's one-line error and a non-zero exit
+    within seconds (the launch file checks it before it starts any node)."""
+    import shutil
+    policy = tmp_path / 'policy'
+    shutil.copytree(SHIPPED, policy)
+    weights = policy / 'actor.safetensors'
+    data = bytearray(weights.read_bytes())
+    data[len(data) // 2] ^= 0xFF
+    weights.write_bytes(bytes(data))
+    started = time.monotonic()
+    r = sh.run('ros2', 'launch', 'uav_wet_bringup', 'system.launch.py', f'params_file:={TEST}',
+               f'policy:={policy}', 'exit_after_episode:=true', timeout=60)
+    assert r.returncode != 0, r.stdout + r.stderr
+    assert time.monotonic() - started < 60.0
+    assert 'do not match their tensors_sha256' in r.stdout + r.stderr, r.stdout + r.stderr
+
+
+def test_launch_respawns_an_agent_fails_on_the_world_and_leaves_none_when_killed(sh):
+    """A launched system's agent killed (SIGKILL): launch respawns it and the system manager
+    brings its new process up (it commands again). The world killed: ``ros2 launch`` names it,
+    stops the others and exits non-zero within seconds. Then ``ros2 launch`` itself killed
+    (SIGKILL: none of its clean-up runs) or hung up (SIGHUP, a closed terminal): every node
+    sees its parent gone or its stop signal and stops, none alive 15 s later."""
+    from support import alive, children
+
+    def launch() -> tuple[subprocess.Popen, dict[str, int]]:
+        proc = sh.start('ros2', 'launch', 'uav_wet_bringup', 'system.launch.py',
+                        f'params_file:={TEST}', 'policy:=greedy', 'mode:=realtime',
+                        name='launch')
+        sh.wait_log(proc, r'uav1.uav_agent\]: first command', 90)
+        found = {}
+        for p in children(proc.pid):
+            cmd = Path(f'/proc/{p}/cmdline').read_text()
+            key = ('uav1' if '__ns:=/uav1' in cmd else 'uav0' if '__ns:=/uav0' in cmd
+                   else Path(cmd.split('\0')[1]).name)
+            found[key] = p
+        return proc, found
+
+    proc, nodes = launch()
+    assert sorted(nodes) == ['system_manager', 'uav0', 'uav1', 'world_sim'], nodes
+    os.kill(nodes['uav1'], signal.SIGKILL)
+    sh.wait_log(proc, r'uav1 exited with status -9; it starts again', 30)
+    sh.wait_log(proc, r'uav1.uav_agent\]: first command(.|\n)*uav1.uav_agent\]: first command', 60)
+    sh.wait_log(proc, r'/uav1/uav_agent: up again', 30)
+    os.kill(nodes['world_sim'], signal.SIGKILL)
+    assert proc.wait(30) != 0, sh.log(proc)
+    assert 'world exited with status -9' in sh.log(proc), sh.log(proc)
+    for sig in (signal.SIGKILL, signal.SIGHUP):  # SIGHUP: the terminal closed
+        proc, nodes = launch()
+        os.kill(proc.pid, sig)
+        end = time.monotonic() + 15.0
+        while time.monotonic() < end and any(alive(p) for p in nodes.values()):
+            time.sleep(0.2)
+        left = [p for p in nodes.values() if alive(p)]
+        for p in left:
+            os.kill(p, signal.SIGKILL)
+        assert not left, (sig, sh.log(proc))
+
+
+def test_ros2_lifecycle_pauses_and_resumes_the_world(sh):
+    """``ros2 lifecycle nodes`` lists the world, an agent and the controller (started with
+    ``ros2 run``: autostart); ``ros2 lifecycle get`` says active; ``ros2 lifecycle set
+    /world_sim deactivate`` holds the slot (/clock stops), ``activate`` resumes it; the node's
+    beat on ``/diagnostics`` says its state."""
+    world(sh, 'mode:=realtime', 'rate:=20.0', 'startup_uavs:=1')
+    agent(sh, 0, 'policy:=hover')
+    sh.start('ros2', 'run', 'uav_wet_ros', 'central_controller', '--ros-args', '--params-file',
+             TEST, '-p', f'experience_path:={sh.tmp / "x.uwx"}', name='controller')
+
+    def lifecycle(*args: str) -> str:
+        r = sh.run('ros2', 'lifecycle', *args, timeout=30)
+        assert r.returncode == 0, r.stdout + r.stderr
+        return r.stdout
+
+    end = time.monotonic() + 30
+    while time.monotonic() < end:
+        nodes = set(lifecycle('nodes').split())
+        if {'/world_sim', '/uav0/uav_agent', '/central_controller'} <= nodes:
+            break
+        time.sleep(0.5)
+    assert {'/world_sim', '/uav0/uav_agent', '/central_controller'} <= nodes, nodes
+    assert lifecycle('get', '/world_sim').startswith('active'), lifecycle('get', '/world_sim')
+
+    def clock_messages(seconds: float) -> int:
+        r = sh.run('timeout', '-s', 'INT', str(seconds), 'ros2', 'topic', 'echo', '/clock',
+                   'rosgraph_msgs/msg/Clock', '--field', 'clock.sec', timeout=seconds + 30)
+        return len(re.findall(r'^\d+$', r.stdout, re.M))
+
+    assert clock_messages(5.0) > 10
+    assert 'Transitioning successful' in lifecycle('set', '/world_sim', 'deactivate')
+    assert lifecycle('get', '/world_sim').startswith('inactive')
+    assert clock_messages(5.0) == 0
+    assert 'Transitioning successful' in lifecycle('set', '/world_sim', 'activate')
+    assert clock_messages(5.0) > 10
+    beat = sh.run('ros2', 'topic', 'echo', '--once', '/diagnostics',
+                  'diagnostic_msgs/msg/DiagnosticArray', timeout=30)
+    assert beat.returncode == 0 and 'key: state' in beat.stdout, beat.stdout + beat.stderr
+
+
 # -- topics ---------------------------------------------------------------------------------------
 def test_topic_echo_hoe_and_clock_never_decreases(sh):
     """``ros2 topic echo --once /iot/hoe`` gives I numbers; ``/clock`` read with the CLI over two
@@ -259,8 +359,8 @@ def test_launch_files_and_up_start_the_same_graph(tmp_path):
         {'params_file': TEST, 'policy': 'hover', 'seed': 3, 'record': rec,
          'exit_after_episode': True, 'episodes': 2, 'experience': exp, 'stats_dir': stats})
     launch, up = _by_node(got['launch']), _by_node(got['up'])
-    assert sorted(launch) == ['/central_controller', '/uav0/uav_agent', '/uav1/uav_agent',
-                              '/world_sim']
+    assert sorted(launch) == ['/central_controller', '/system_manager', '/uav0/uav_agent',
+                              '/uav1/uav_agent', '/world_sim']
     assert launch == up
     world = launch['/world_sim']['parameters']
     assert (world['seed'], world['episodes'], world['exit_after_episode'],
@@ -273,7 +373,8 @@ def test_launch_files_and_up_start_the_same_graph(tmp_path):
                          {'params_file': TEST, 'policy': 'greedy', 'n_uavs': 1,
                           'experience': ''})
     assert _by_node(got['launch']) == _by_node(got['up'])
-    assert sorted(_by_node(got['launch'])) == ['/uav0/uav_agent', '/world_sim']
+    assert sorted(_by_node(got['launch'])) == ['/system_manager', '/uav0/uav_agent',
+                                               '/world_sim']
 
     # the observers: record:=DIR and view:=true as --bag DIR --view
     bag = str(tmp_path / 'bag')
@@ -301,7 +402,8 @@ def test_launch_files_and_up_start_the_same_graph(tmp_path):
     launch, up = _by_node(got['launch']), _by_node(got['up'])
     assert sorted(launch) == ['/central_controller', '/sim0/uav0/uav_agent',
                               '/sim0/uav1/uav_agent', '/sim0/viz', '/sim0/world_sim',
-                              '/sim1/uav0/uav_agent', '/sim1/uav1/uav_agent', '/sim1/world_sim']
+                              '/sim1/uav0/uav_agent', '/sim1/uav1/uav_agent', '/sim1/world_sim',
+                              '/system_manager']
     assert launch == up
     assert launch['/sim1/world_sim']['parameters']['seed'] == 20_000_003
     assert launch['/sim1/uav0/uav_agent']['parameters']['seed'] == 3001
@@ -375,6 +477,6 @@ def test_launch_empty_arguments_mean_none(cli_env, tmp_path, shell_text):
     log = r.stdout + r.stderr
     assert r.returncode == 0, log
     started = set(re.findall(r'\[INFO\] \[(\w+)-\d+\]: process started', log))
-    assert started == {'world_sim', 'uav_agent'}, log  # no controller, no recorder
+    assert started == {'system_manager', 'world_sim', 'uav_agent'}, log  # no controller, recorder
     assert 'episode 0 (seed 0) done' in log and 'enclave' not in log, log
     assert sorted(p.name for p in tmp_path.iterdir()) == [], 'files made in the working folder'

@@ -68,7 +68,8 @@ def test_controller_down_10_s_loses_no_slot(domain, tmp_path):
     out, stats = tmp_path / 'run', tmp_path / 'stats'
     cfg = Config(params_file=TEST, policy='', experience='', train=True, sims=1, out=str(out),
                  stats_dir=str(stats), train_params=[*SMALL, 'episodes:=100000'],
-                 controller_params=['checkpoint_every_s:=2.0'])
+                 controller_params=['checkpoint_every_s:=2.0'],
+                 manager_params=['on_failure.controller:=continue'])  # restarted by hand
     cmds = commands(cfg)
     env = ros_env(domain)
     system = System(cmds, env, tmp_path / 'logs')
@@ -134,7 +135,8 @@ def test_controller_killed_and_restarted_resumes(domain, tmp_path):
     out, stats = tmp_path / 'run', tmp_path / 'stats'
     cfg = Config(params_file=TEST, policy='', experience='', train=True, sims=1, out=str(out),
                  stats_dir=str(stats), train_params=[*SMALL, 'episodes:=100000'],
-                 controller_params=['checkpoint_every_s:=2.0', 'publish_every:=5'])
+                 controller_params=['checkpoint_every_s:=2.0', 'publish_every:=5'],
+                 manager_params=['on_failure.controller:=continue'])  # restarted by hand
     cmds = commands(cfg)
     env = ros_env(domain)
     system = System(cmds, env, tmp_path / 'logs')

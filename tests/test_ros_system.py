@@ -175,7 +175,7 @@ def test_lockstep_equals_evaluate(policy, domain, tmp_path):
             time.sleep(0.05)
     finally:
         codes = system.stop()
-    assert codes == {'world': 0, 'uav0': 0, 'uav1': 0, 'controller': 0}, \
+    assert codes == {'manager': 0, 'world': 0, 'uav0': 0, 'uav1': 0, 'controller': 0}, \
         (tmp_path / 'logs' / 'world.log').read_text()
     for k in range(2):  # the agent processes ran the numpy actor without loading torch
         assert json.loads((tmp_path / 'stats' / f'uav{k}.json').read_text())[

@@ -55,7 +55,7 @@ def rate(sh: Shell, command: str, name: str, seconds: float = 4.0) -> float:
 
 
 def test_the_realtime_tour_runs_as_written(sh):
-    launch, node_list, echo, hz, set_rate, set_seed, pub = commands()
+    launch, node_list, state, health, echo, hz, set_rate, set_seed, pub = commands()
     system = sh.type_bg(launch, 'launch')
     sh.wait_log(system, r'first command \(slot 0\)', 60)
 
@@ -63,6 +63,11 @@ def test_the_realtime_tour_runs_as_written(sh):
     while not {'/world_sim', '/uav0/uav_agent'} <= set(sh.type(node_list).stdout.split()):
         assert time.monotonic() < end, sh.type(node_list)
         time.sleep(0.5)
+
+    r = sh.type(state)
+    assert r.returncode == 0 and r.stdout.startswith('active'), r
+    r = sh.type(health)
+    assert r.returncode == 0 and 'level:' in r.stdout and 'key: state' in r.stdout, r
 
     r = sh.type(echo)
     assert r.returncode == 0 and len(numbers(r.stdout)) == 3, r  # the 3 devices' HoE

@@ -2,6 +2,37 @@
 <!-- SROS2 policy of the uav-wet graph: uav_wet_ros/system/sros2.py wrote it. -->
 <policy version="0.2.0">
   <enclaves>
+    <enclave path="/uav_wet/manager">
+      <profiles>
+        <profile ns="/" node="system_manager">
+          <topics publish="ALLOW">
+            <topic>/rosout</topic>
+            <topic>/parameter_events</topic>
+            <topic>/diagnostics</topic>
+          </topics>
+          <topics subscribe="ALLOW">
+            <topic>/parameter_events</topic>
+            <topic>/clock</topic>
+            <topic>/diagnostics</topic>
+          </topics>
+          <services reply="ALLOW">
+            <service>~/describe_parameters</service>
+            <service>~/get_parameter_types</service>
+            <service>~/get_parameters</service>
+            <service>~/list_parameters</service>
+            <service>~/set_parameters</service>
+            <service>~/set_parameters_atomically</service>
+            <service>~/get_type_description</service>
+          </services>
+          <services request="ALLOW">
+            <service>/world_sim/change_state</service>
+            <service>/uav0/uav_agent/change_state</service>
+            <service>/uav1/uav_agent/change_state</service>
+            <service>/central_controller/change_state</service>
+          </services>
+        </profile>
+      </profiles>
+    </enclave>
     <enclave path="/uav_wet/world">
       <profiles>
         <profile ns="/" node="world_sim">
@@ -28,6 +59,8 @@
             <topic>/uav1/observation</topic>
             <topic>/uav1/pose</topic>
             <topic>/uav1/battery</topic>
+            <topic>/diagnostics</topic>
+            <topic>/world_sim/transition_event</topic>
           </topics>
           <topics subscribe="ALLOW">
             <topic>/parameter_events</topic>
@@ -43,6 +76,11 @@
             <service>~/set_parameters</service>
             <service>~/set_parameters_atomically</service>
             <service>~/get_type_description</service>
+            <service>~/change_state</service>
+            <service>~/get_state</service>
+            <service>~/get_available_states</service>
+            <service>~/get_available_transitions</service>
+            <service>~/get_transition_graph</service>
           </services>
         </profile>
       </profiles>
@@ -55,6 +93,8 @@
             <topic>/parameter_events</topic>
             <topic>/uav0/command</topic>
             <topic>/uav0/policy_version</topic>
+            <topic>/diagnostics</topic>
+            <topic>/uav0/uav_agent/transition_event</topic>
           </topics>
           <topics subscribe="ALLOW">
             <topic>/parameter_events</topic>
@@ -72,6 +112,11 @@
             <service>~/set_parameters</service>
             <service>~/set_parameters_atomically</service>
             <service>~/get_type_description</service>
+            <service>~/change_state</service>
+            <service>~/get_state</service>
+            <service>~/get_available_states</service>
+            <service>~/get_available_transitions</service>
+            <service>~/get_transition_graph</service>
           </services>
         </profile>
       </profiles>
@@ -84,6 +129,8 @@
             <topic>/parameter_events</topic>
             <topic>/uav1/command</topic>
             <topic>/uav1/policy_version</topic>
+            <topic>/diagnostics</topic>
+            <topic>/uav1/uav_agent/transition_event</topic>
           </topics>
           <topics subscribe="ALLOW">
             <topic>/parameter_events</topic>
@@ -101,6 +148,11 @@
             <service>~/set_parameters</service>
             <service>~/set_parameters_atomically</service>
             <service>~/get_type_description</service>
+            <service>~/change_state</service>
+            <service>~/get_state</service>
+            <service>~/get_available_states</service>
+            <service>~/get_available_transitions</service>
+            <service>~/get_transition_graph</service>
           </services>
         </profile>
       </profiles>
@@ -113,6 +165,8 @@
             <topic>/parameter_events</topic>
             <topic>/training/actor</topic>
             <topic>/training/version</topic>
+            <topic>/diagnostics</topic>
+            <topic>/central_controller/transition_event</topic>
           </topics>
           <topics subscribe="ALLOW">
             <topic>/parameter_events</topic>
@@ -131,6 +185,11 @@
             <service>~/set_parameters</service>
             <service>~/set_parameters_atomically</service>
             <service>~/get_type_description</service>
+            <service>~/change_state</service>
+            <service>~/get_state</service>
+            <service>~/get_available_states</service>
+            <service>~/get_available_transitions</service>
+            <service>~/get_transition_graph</service>
           </services>
         </profile>
       </profiles>

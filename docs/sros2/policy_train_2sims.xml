@@ -2,6 +2,40 @@
 <!-- SROS2 policy of the uav-wet graph: uav_wet_ros/system/sros2.py wrote it. -->
 <policy version="0.2.0">
   <enclaves>
+    <enclave path="/uav_wet/manager">
+      <profiles>
+        <profile ns="/" node="system_manager">
+          <topics publish="ALLOW">
+            <topic>/rosout</topic>
+            <topic>/parameter_events</topic>
+            <topic>/diagnostics</topic>
+          </topics>
+          <topics subscribe="ALLOW">
+            <topic>/parameter_events</topic>
+            <topic>/clock</topic>
+            <topic>/diagnostics</topic>
+          </topics>
+          <services reply="ALLOW">
+            <service>~/describe_parameters</service>
+            <service>~/get_parameter_types</service>
+            <service>~/get_parameters</service>
+            <service>~/list_parameters</service>
+            <service>~/set_parameters</service>
+            <service>~/set_parameters_atomically</service>
+            <service>~/get_type_description</service>
+          </services>
+          <services request="ALLOW">
+            <service>/sim0/world_sim/change_state</service>
+            <service>/sim0/uav0/uav_agent/change_state</service>
+            <service>/sim0/uav1/uav_agent/change_state</service>
+            <service>/sim1/world_sim/change_state</service>
+            <service>/sim1/uav0/uav_agent/change_state</service>
+            <service>/sim1/uav1/uav_agent/change_state</service>
+            <service>/central_controller/change_state</service>
+          </services>
+        </profile>
+      </profiles>
+    </enclave>
     <enclave path="/uav_wet/world0">
       <profiles>
         <profile ns="/sim0" node="world_sim">
@@ -28,6 +62,8 @@
             <topic>/sim0/uav1/observation</topic>
             <topic>/sim0/uav1/pose</topic>
             <topic>/sim0/uav1/battery</topic>
+            <topic>/diagnostics</topic>
+            <topic>/sim0/world_sim/transition_event</topic>
           </topics>
           <topics subscribe="ALLOW">
             <topic>/parameter_events</topic>
@@ -43,6 +79,11 @@
             <service>~/set_parameters</service>
             <service>~/set_parameters_atomically</service>
             <service>~/get_type_description</service>
+            <service>~/change_state</service>
+            <service>~/get_state</service>
+            <service>~/get_available_states</service>
+            <service>~/get_available_transitions</service>
+            <service>~/get_transition_graph</service>
           </services>
         </profile>
       </profiles>
@@ -55,6 +96,8 @@
             <topic>/parameter_events</topic>
             <topic>/sim0/uav0/command</topic>
             <topic>/sim0/uav0/policy_version</topic>
+            <topic>/diagnostics</topic>
+            <topic>/sim0/uav0/uav_agent/transition_event</topic>
           </topics>
           <topics subscribe="ALLOW">
             <topic>/parameter_events</topic>
@@ -72,6 +115,11 @@
             <service>~/set_parameters</service>
             <service>~/set_parameters_atomically</service>
             <service>~/get_type_description</service>
+            <service>~/change_state</service>
+            <service>~/get_state</service>
+            <service>~/get_available_states</service>
+            <service>~/get_available_transitions</service>
+            <service>~/get_transition_graph</service>
           </services>
         </profile>
       </profiles>
@@ -84,6 +132,8 @@
             <topic>/parameter_events</topic>
             <topic>/sim0/uav1/command</topic>
             <topic>/sim0/uav1/policy_version</topic>
+            <topic>/diagnostics</topic>
+            <topic>/sim0/uav1/uav_agent/transition_event</topic>
           </topics>
           <topics subscribe="ALLOW">
             <topic>/parameter_events</topic>
@@ -101,6 +151,11 @@
             <service>~/set_parameters</service>
             <service>~/set_parameters_atomically</service>
             <service>~/get_type_description</service>
+            <service>~/change_state</service>
+            <service>~/get_state</service>
+            <service>~/get_available_states</service>
+            <service>~/get_available_transitions</service>
+            <service>~/get_transition_graph</service>
           </services>
         </profile>
       </profiles>
@@ -131,6 +186,8 @@
             <topic>/sim1/uav1/observation</topic>
             <topic>/sim1/uav1/pose</topic>
             <topic>/sim1/uav1/battery</topic>
+            <topic>/diagnostics</topic>
+            <topic>/sim1/world_sim/transition_event</topic>
           </topics>
           <topics subscribe="ALLOW">
             <topic>/parameter_events</topic>
@@ -146,6 +203,11 @@
             <service>~/set_parameters</service>
             <service>~/set_parameters_atomically</service>
             <service>~/get_type_description</service>
+            <service>~/change_state</service>
+            <service>~/get_state</service>
+            <service>~/get_available_states</service>
+            <service>~/get_available_transitions</service>
+            <service>~/get_transition_graph</service>
           </services>
         </profile>
       </profiles>
@@ -158,6 +220,8 @@
             <topic>/parameter_events</topic>
             <topic>/sim1/uav0/command</topic>
             <topic>/sim1/uav0/policy_version</topic>
+            <topic>/diagnostics</topic>
+            <topic>/sim1/uav0/uav_agent/transition_event</topic>
           </topics>
           <topics subscribe="ALLOW">
             <topic>/parameter_events</topic>
@@ -175,6 +239,11 @@
             <service>~/set_parameters</service>
             <service>~/set_parameters_atomically</service>
             <service>~/get_type_description</service>
+            <service>~/change_state</service>
+            <service>~/get_state</service>
+            <service>~/get_available_states</service>
+            <service>~/get_available_transitions</service>
+            <service>~/get_transition_graph</service>
           </services>
         </profile>
       </profiles>
@@ -187,6 +256,8 @@
             <topic>/parameter_events</topic>
             <topic>/sim1/uav1/command</topic>
             <topic>/sim1/uav1/policy_version</topic>
+            <topic>/diagnostics</topic>
+            <topic>/sim1/uav1/uav_agent/transition_event</topic>
           </topics>
           <topics subscribe="ALLOW">
             <topic>/parameter_events</topic>
@@ -204,6 +275,11 @@
             <service>~/set_parameters</service>
             <service>~/set_parameters_atomically</service>
             <service>~/get_type_description</service>
+            <service>~/change_state</service>
+            <service>~/get_state</service>
+            <service>~/get_available_states</service>
+            <service>~/get_available_transitions</service>
+            <service>~/get_transition_graph</service>
           </services>
         </profile>
       </profiles>
@@ -216,6 +292,8 @@
             <topic>/parameter_events</topic>
             <topic>/training/actor</topic>
             <topic>/training/version</topic>
+            <topic>/diagnostics</topic>
+            <topic>/central_controller/transition_event</topic>
           </topics>
           <topics subscribe="ALLOW">
             <topic>/parameter_events</topic>
@@ -239,6 +317,11 @@
             <service>~/set_parameters</service>
             <service>~/set_parameters_atomically</service>
             <service>~/get_type_description</service>
+            <service>~/change_state</service>
+            <service>~/get_state</service>
+            <service>~/get_available_states</service>
+            <service>~/get_available_transitions</service>
+            <service>~/get_transition_graph</service>
           </services>
         </profile>
       </profiles>

@@ -25,5 +25,6 @@ setup(
         'central_controller = uav_wet_ros.central_controller:main',
         'recorder = uav_wet_ros.recorder:main',
         'viz = uav_wet_ros.viz:main',
+        'system_manager = uav_wet_ros.system_manager:main',
     ]},
 )

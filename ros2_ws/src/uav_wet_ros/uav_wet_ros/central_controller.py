@@ -42,14 +42,14 @@ from typing import Any
 import numpy as np
 from rclpy.clock import Clock as RosClock
 from rclpy.clock import ClockType
-from rclpy.node import Node
+from rclpy.lifecycle import LifecycleNode
 from rclpy.task import Future
 from std_msgs.msg import Int64, MultiArrayDimension, UInt8MultiArray
 
 from uav_wet.errors import UserError
 from uav_wet.fileio import write_json
 from uav_wet.records.experience import ExperienceWriter, WriteError
-from uav_wet_ros import node
+from uav_wet_ros import health, node
 from uav_wet_ros import parameters as prm
 from uav_wet_ros.controller.slot_joiner import FLUSH_PERIOD, SlotJoiner
 from uav_wet_ros.wire import topics as itf
@@ -58,7 +58,7 @@ MODES = ('record', 'train')
 ON_WRITE_ERROR = ('continue', 'stop')
 
 
-def train_args(node: Node, out: str) -> Any:
+def train_args(node: LifecycleNode, out: str) -> Any:
     """The training settings from parameters ``train.<field>`` (defaults as ``uav-wet
     train``'s), read by :func:`uav_wet.marl.settings.settings_from` like every front door."""
     from uav_wet.marl.settings import Args, field_help, SET_BY_CONTROLLER, settings_from
@@ -79,12 +79,24 @@ def train_args(node: Node, out: str) -> Any:
                                 'tensorboard': False}, 'central_controller train.*')
 
 
-class CentralController(Node):
+FAULT_COUNTS = ('refused', 'invalid', 'foreign', 'oversized', 'lost')  # of the slot joiners
+
+
+class CentralController(node.Managed, LifecycleNode):
     """The controller node; see the module docstring."""
     EVENTS_EXECUTOR = True  # rclpy's C++ executor: about half the CPU per callback of Python's
+    REMOVES_READERS = True  # deactivate drops the joiners' readers (node._executor: rclpy 7)
 
     def __init__(self):
         super().__init__('central_controller', **prm.NODE_OPTIONS)
+        self.finished = Future()
+        self.joiners: list[SlotJoiner] = []
+        self.past: dict[str, dict[str, int]] = {}  # sim -> fault counts of earlier activations
+        self.managed_init()
+
+    def configure(self) -> None:
+        """Parameters, the run (train: the trainer resumes what the run folder holds) and the
+        experience file; recording and learning start with :meth:`activate`."""
         self.params = prm.declare_model_params(self, node_groups=('train',))
         d = partial(prm.declare, self)
         self.mode = d('mode', 'record', 'record (experience only) or train (also learn)',
@@ -132,7 +144,7 @@ class CentralController(Node):
             raise UserError(f'parameter sims: {sims} names a simulator twice')
         if not path:
             path = str(Path(out) / 'experience.uwx') if self.mode == 'train' else 'experience.uwx'
-        self.finished = Future()
+        self.sims = sims
         self.expected_digest: str | None = None
         self.world_params = self.params  # what the worlds run
         # (wall, transitions, updates) once a second: the last 10 minutes
@@ -162,19 +174,20 @@ class CentralController(Node):
         self.writer = ExperienceWriter(path, self.params, segment_mb << 20, keep)
         self.write_failed = 0
         self.write_throttle = node.Throttle(self.log_every_s)
-        handed_on: dict[int, tuple[int, int]] = {}  # the file's latest slot of each run
+        self.handed_on: dict[int, tuple[int, int]] = {}  # the latest slot of each run
         for run, episode, slot in self.writer.recent.keys():
-            handed_on[run] = max(handed_on.get(run, (episode, slot)), (episode, slot))
-        self.joiners = [SlotJoiner(self, s, self._on_record, handed_on) for s in sims]
+            self.handed_on[run] = max(self.handed_on.get(run, (episode, slot)), (episode, slot))
+        self.joiner_readers: set = set()
+        self.record_rate, self.update_rate = health.Rate(), health.Rate()
+        self.health_seen = {'write_failed': 0, 'lost': 0}
         if self.stats_path:
             # steady: stats every wall second, also when use_sim_time is true
             self.create_timer(1.0, self._write_stats,
                               clock=RosClock(clock_type=ClockType.STEADY_TIME))
         self.create_timer(FLUSH_PERIOD, self._flush, clock=RosClock(
             clock_type=ClockType.STEADY_TIME))
+        self.thread: threading.Thread | None = None
         if self.trainer is not None:
-            self.thread = threading.Thread(target=self._learn, name='learner', daemon=True)
-            self.thread.start()
             st = self.trainer.stats()
             self.get_logger().info(
                 f'training {self.trainer.args.method} on {", ".join(s or "/" for s in sims)}: '
@@ -182,6 +195,48 @@ class CentralController(Node):
                 f'transitions, {st["updates"]} updates, weight version {st["version"]})')
         self.get_logger().info(f'recording experience to {path} '
                                f'({self.writer.existing} records already there)')
+
+    def activate(self) -> None:
+        """Read the worlds (a reactivated controller takes the slots they kept meanwhile,
+        their outage_slots; a gap beyond is logged and counted) and, in train mode, learn."""
+        before = node._entities(self)
+        self.joiners = [SlotJoiner(self, s, self._on_record, self.handed_on) for s in self.sims]
+        self.joiner_readers = node._entities(self) - before
+        if self.trainer is not None:
+            self.stop_event.clear()
+            self.thread = threading.Thread(target=self._learn, name='learner', daemon=True)
+            self.thread.start()
+
+    def deactivate(self) -> None:
+        """Stop reading and learning; the worlds keep their latest outage_slots slots for
+        the next activation."""
+        self._flush()
+        self._stop_learner()
+        node._destroy(self, self.joiner_readers)
+        self._made -= self.joiner_readers
+        self.joiner_readers = set()
+        for j in self.joiners:
+            past = self.past.setdefault(j.sim, {})
+            for k in FAULT_COUNTS:
+                past[k] = past.get(k, 0) + getattr(j, k)
+        self.joiners = []
+
+    def _stop_learner(self) -> None:
+        if self.thread is not None:
+            self.stop_event.set()
+            self.thread.join(timeout=60.0)
+            self.thread = None
+
+    def per_sim(self, name: str) -> dict[str, int]:
+        """A fault count of the joiners per simulator, over every activation."""
+        out = {sim: past.get(name, 0) for sim, past in self.past.items()}
+        for j in self.joiners:
+            out[j.sim] = out.get(j.sim, 0) + getattr(j, name)
+        return out
+
+    def counts(self, name: str) -> int:
+        """A fault count of the joiners, over every activation and simulator."""
+        return sum(self.per_sim(name).values())
 
     # -- live parameters ------------------------------------------------------------------------
     def _train_only(self) -> str | None:
@@ -252,17 +307,43 @@ class CentralController(Node):
         st: dict[str, Any] = {'mode': self.mode, 'wall': now, 'records': self.writer.count,
                               'rotations': self.writer.rotations,
                               'write_failed': self.write_failed,
-                              'refused': {j.sim: j.refused for j in self.joiners},
-                              'invalid': {j.sim: j.invalid for j in self.joiners},
-                              'foreign': {j.sim: j.foreign for j in self.joiners},
-                              'oversized': {j.sim: j.oversized for j in self.joiners},
-                              'lost': {j.sim: j.lost for j in self.joiners}}
+                              **{k: self.per_sim(k) for k in FAULT_COUNTS}}
         if self.trainer is not None:
             with self.lock:
                 st.update(self.trainer.stats())
             self.samples.append((now, st['transitions'], st['updates']))
             st['samples'] = list(self.samples)
         write_json(self.stats_path, st, indent=None)
+
+    def health_report(self) -> tuple[int, str, dict]:
+        """The controller's beat on /diagnostics: ERROR once the learner failed, WARN while
+        records cannot be written or slots were lost since the last beat. Read without the
+        learner's lock (plain counters): the beat must not wait for an update."""
+        now = time.monotonic()
+        lost = self.counts('lost')
+        values: dict[str, Any] = {
+            'mode': self.mode, 'records_written': self.writer.count,
+            'records_per_s': self.record_rate.per_s(self.writer.count, now),
+            'lag_slots': sum(len(j.pending) for j in self.joiners),
+            'write_failed': self.write_failed, 'lost_slots': lost,
+            'refused_total': sum(self.counts(k) for k in ('refused', 'foreign', 'oversized',
+                                                          'invalid'))}
+        tr = self.trainer
+        if tr is not None:
+            values.update({'updates': tr.updates, 'transitions': tr.global_step,
+                           'learner_updates_per_s': self.update_rate.per_s(tr.updates, now),
+                           'weight_version': tr.version,
+                           'learner_queue': self.queue.qsize()})
+        new_failed = self.write_failed - self.health_seen['write_failed']
+        new_lost = lost - self.health_seen['lost']
+        self.health_seen = {'write_failed': self.write_failed, 'lost': lost}
+        if self.learner_error is not None:
+            return health.ERROR, f'the learner failed: {self.learner_error}', values
+        if new_failed:
+            return health.WARN, f'{new_failed} records not written (see the log)', values
+        if new_lost:
+            return health.WARN, f'{new_lost} slots lost (the controller was away)', values
+        return health.OK, f'{self.mode}: {self.writer.count} records', values
 
     def _flush(self) -> None:
         for joiner in self.joiners:
@@ -271,13 +352,16 @@ class CentralController(Node):
     def close(self) -> None:
         self._flush()  # the slots joined since the last flush
         if self.trainer is not None:
-            self.stop_event.set()
-            self.thread.join(timeout=60.0)
+            self._stop_learner()
             with self.lock:
                 self.trainer.close()  # the last checkpoint and policy/
         self.writer.close()
         if self.stats_path:
             self._write_stats()
+
+    def cleanup(self) -> None:
+        """Unconfigure: what :meth:`close` does (the last checkpoint, the file closed)."""
+        self.close()
 
 
 def main(args: list[str] | None = None) -> int:

@@ -61,27 +61,288 @@ class Throttle:
         return self.held.pop(key, 0)
 
 
+# -- managed (lifecycle) nodes ------------------------------------------------------------------
+class Managed:
+    """The lifecycle of a uav-wet node (a ``rclpy.lifecycle.LifecycleNode``, this class first
+    among its bases; ``ros2 lifecycle get|set|nodes`` work with it). The node class provides:
+
+    * ``configure()``: its parameters, policy and files (every check that can fail, failing
+      with :class:`UserError` and its one-line reason) and its endpoints and timers, none of
+      which runs yet;
+    * ``activate()`` / ``deactivate()``: start and pause its work (the world's slots, an agent's
+      decisions, the controller's recording);
+    * ``cleanup()`` (optional): let go of files; the endpoints and timers that ``configure``
+      made are destroyed here (also after a ``configure`` that failed);
+    * ``health_report()``: its beat on /diagnostics (:mod:`uav_wet_ros.health`), asked only
+      once configured.
+
+    :meth:`managed_init` (end of ``__init__``) declares ``autostart`` (default true: the node
+    configures and activates itself at start, as ``ros2 run`` expects; false: it waits
+    unconfigured for the system_manager or ``ros2 lifecycle set``) and starts the heartbeat,
+    which beats in every state. The shutdown transition deactivates; the process's clean-up
+    (``close``) is :func:`run_node`'s."""
+
+    configured = False
+    active = False
+    config_error: BaseException | None = None
+    can_remove = True  # whether readers may be destroyed while the node spins (run_node)
+
+    def managed_init(self) -> None:
+        from uav_wet_ros import health
+        from uav_wet_ros import parameters as prm
+
+        self.autostart = prm.declare(self, 'autostart', True, 'configure and activate at '
+                                     'start (false: wait for the system_manager or ros2 '
+                                     'lifecycle set)')
+        self._made: set = set()
+        self.health = health.Health(self, self._managed_report)
+
+    def lifecycle_state(self) -> str:
+        return str(self._state_machine.current_state[1])
+
+    def _managed_report(self) -> tuple[int, str, dict]:
+        from uav_wet_ros import health
+
+        state = self.lifecycle_state()
+        if not self.configured:
+            if self.config_error is not None:
+                return health.ERROR, f'configure failed: {_first_line(self.config_error)}', \
+                    {'state': state}
+            return health.OK, state, {'state': state}
+        level, message, values = self.health_report()
+        return level, message if self.active else f'{state}: {message}', \
+            {'state': state, **values}
+
+    def on_configure(self, state: Any) -> Any:
+        from rclpy.lifecycle import TransitionCallbackReturn
+
+        before = _entities(self)
+        self.config_error = None
+        self.health.beat()  # 'configuring': the manager allows a transition its own timeout
+        try:
+            self.configure()
+        except Exception as exc:  # noqa: BLE001 (reported: rclpy would swallow it)
+            self.config_error = exc
+            _destroy(self, _entities(self) - before)
+            if not getattr(self, '_starting', False):  # at start run_node prints it
+                self.get_logger().error(f'configure failed: {_first_line(exc)}')
+            return TransitionCallbackReturn.FAILURE
+        self._made = _entities(self) - before
+        self.configured = True
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_activate(self, state: Any) -> Any:
+        return self._step('activate', True)
+
+    def on_deactivate(self, state: Any) -> Any:
+        return self._step('deactivate', False)
+
+    def _step(self, name: str, active: bool) -> Any:
+        from rclpy.lifecycle import TransitionCallbackReturn
+
+        self.health.beat()  # 'activating', 'deactivating'
+        try:
+            getattr(self, name)()
+        except Exception as exc:  # noqa: BLE001
+            self.get_logger().error(f'{name} failed: {type(exc).__name__}: {exc}')
+            return TransitionCallbackReturn.FAILURE
+        self.active = active
+        self.get_logger().info('active' if active else 'inactive (paused)')
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_cleanup(self, state: Any) -> Any:
+        from rclpy.lifecycle import TransitionCallbackReturn
+
+        if not self.can_remove:
+            self.get_logger().error("cleanup refused: this rclpy's events executor cannot "
+                                    'destroy readers while it spins (rclpy 7); stop the node')
+            return TransitionCallbackReturn.FAILURE
+        cleanup = getattr(self, 'cleanup', None)
+        if cleanup is not None:
+            cleanup()
+        _destroy(self, self._made)
+        self._made = set()
+        self.configured = False
+        self.get_logger().info('unconfigured')
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_shutdown(self, state: Any) -> Any:
+        from rclpy.lifecycle import TransitionCallbackReturn
+
+        if self.active:
+            self._step('deactivate', False)
+        return TransitionCallbackReturn.SUCCESS
+
+    def start(self) -> None:
+        """``autostart``: configure and activate now; raises the configure error (a
+        :class:`UserError` is the one-line error of an exit with status 2)."""
+        from rclpy.lifecycle import TransitionCallbackReturn
+
+        self._starting = True
+        try:
+            if self.trigger_configure() != TransitionCallbackReturn.SUCCESS:
+                raise self.config_error or UserError('configure failed')
+        finally:
+            self._starting = False
+        if self.trigger_activate() != TransitionCallbackReturn.SUCCESS:
+            raise UserError('activate failed (see the log)')
+
+
+def _entities(node: Any) -> set:
+    """What a node holds that configure may have made: (kind, object) pairs; of its waitables
+    only this package's readers (the others are the event handlers of publishers and
+    subscriptions, which rclpy destroys with them)."""
+    from uav_wet_ros.wire.subscriptions import InfoSubscription
+
+    return {*(('pub', x) for x in node.publishers), *(('sub', x) for x in node.subscriptions),
+            *(('timer', x) for x in node.timers), *(('client', x) for x in node.clients),
+            *(('service', x) for x in node.services),
+            *(('waitable', x) for x in node.waitables if isinstance(x, InfoSubscription))}
+
+
+def _destroy(node: Any, made: set) -> None:
+    from uav_wet_ros.wire.subscriptions import drop_reader, InfoSubscription
+
+    for kind, x in made:
+        if kind == 'pub':
+            node.destroy_publisher(x)
+        elif kind == 'sub' or isinstance(x, InfoSubscription):
+            drop_reader(node, x)
+        elif kind == 'timer':
+            node.destroy_timer(x)
+        elif kind == 'client':
+            node.destroy_client(x)
+        elif kind == 'service':
+            node.destroy_service(x)
+
+
 # -- main ----------------------------------------------------------------------------------------
-STOP_SIGNALS = ('SIGINT', 'SIGTERM')
+STOP_SIGNALS = ('SIGINT', 'SIGTERM', 'SIGHUP')  # SIGHUP: the terminal closed
+STOP_DEADLINE_S = 10.0  # from the first stop request to the end of the clean-up
+DEADLINE_ENV = 'UAV_WET_STOP_DEADLINE_S'
+DEADLINE_STATUS = 3  # the exit status of a node that missed its stop deadline
+HANG_ENV = 'UAV_WET_TEST_HANG_AFTER_S'  # a test hook: block the callback thread after N s
+
+
+class Stopper:
+    """The stop requests of a node process, taken by a thread of their own: the stop signals'
+    handler is Python's C-level one with a wakeup file (``signal.set_wakeup_fd``), which that
+    handler writes to in whichever thread the signal arrives, at once; this thread reads it. So
+    a stop is seen even while the main thread is stuck in a callback or inside the middleware,
+    where a Python signal handler would never run. It also stops the node when the parent
+    process that started it (``uav-wet up``, ``ros2 launch``, ``ros2 run``) is gone (the
+    process was reparented), and, :attr:`deadline_s` after the first request, ends the process
+    with :data:`DEADLINE_STATUS` and one line on stderr if the clean-up has not finished by
+    then.
+
+    ``requests`` lists the requests (signal names, ``parent exited``) in order; the spin loop
+    stops at the first. Construct in the main thread."""
+
+    def __init__(self, prog: str, deadline_s: float = STOP_DEADLINE_S):
+        import signal
+        import threading
+
+        self.prog, self.deadline_s = prog, float(deadline_s)
+        self.requests: list[str] = []
+        self.first_at: float | None = None
+        self.parent = os.getppid()  # 1: started by init (nothing to watch)
+        self._read, self._write = os.pipe2(os.O_NONBLOCK | os.O_CLOEXEC)
+        self._handlers = {name: signal.signal(getattr(signal, name), _noop)
+                          for name in STOP_SIGNALS}
+        self._wakeup = signal.set_wakeup_fd(self._write, warn_on_full_buffer=False)
+        self._done = threading.Event()
+        self._thread = threading.Thread(target=self._watch, name='uav-wet-stopper', daemon=True)
+        self._thread.start()
+
+    def request(self, why: str) -> None:
+        if self.first_at is None:
+            self.first_at = time.monotonic()
+        self.requests.append(why)
+
+    def _watch(self) -> None:
+        import select
+        import signal
+
+        while not self._done.is_set():
+            ready, _, _ = select.select([self._read], [], [], 0.2)
+            if ready:
+                try:
+                    data = os.read(self._read, 64)
+                except BlockingIOError:
+                    data = b''
+                for signo in data:
+                    try:
+                        self.request(signal.Signals(signo).name)
+                    except ValueError:
+                        pass
+            elif (self.parent > 1 and os.getppid() != self.parent
+                  and 'parent exited' not in self.requests):
+                self.request('parent exited')
+            if self.first_at is not None and \
+                    time.monotonic() - self.first_at > self.deadline_s:
+                os.write(2, f'{self.prog}: did not stop within {self.deadline_s:g} s of '
+                            f'{self.requests[0]} (a callback or the middleware is stuck); '
+                            f'leaving with status {DEADLINE_STATUS}\n'.encode())
+                os._exit(DEADLINE_STATUS)
+
+    def close(self) -> None:
+        """Stop watching. A node run inside another program (a test) gets that program's
+        handlers back; a process stopped by a request keeps ignoring the stop signals until it
+        exits (a late copy, such as launch's after the terminal's, must not find Python's
+        default handler, which its finalisation puts back)."""
+        import signal
+
+        self._done.set()
+        self._thread.join()
+        signal.set_wakeup_fd(self._wakeup)
+        for name, handler in self._handlers.items():
+            signal.signal(getattr(signal, name),
+                          signal.SIG_IGN if self.requests else handler)
+        os.close(self._read)
+        os.close(self._write)
+
+
+def _noop(signum, frame) -> None:
+    """The Python half of a stop signal's handler: nothing (the :class:`Stopper` thread takes
+    the signal from the wakeup file)."""
+
+
+def _deadline_s() -> float:
+    try:
+        value = float(os.environ.get(DEADLINE_ENV, STOP_DEADLINE_S))
+    except ValueError:
+        value = STOP_DEADLINE_S
+    return value if 0.0 < value < 3600.0 else STOP_DEADLINE_S
+
+
+def _hang_hook(node) -> None:
+    """:data:`HANG_ENV` (tests only): a timer that blocks the callback thread for good after
+    that many seconds, as a callback stuck in the middleware would."""
+    try:
+        after = float(os.environ.get(HANG_ENV, ''))
+    except ValueError:
+        return
+    import threading
+
+    node.get_logger().warning(f'{HANG_ENV}: the callback thread blocks in {after:g} s')
+    node.create_timer(after, lambda: threading.Event().wait())
 
 
 def run_node(prog: str, make_node: Callable[[], Any], args: list[str] | None = None) -> int:
-    """``main()`` of every node: init rclpy, build the node, spin until SIGINT/SIGTERM (or until
+    """``main()`` of every node: init rclpy, build the node, spin until a stop request (or until
     the node's ``finished`` future, if it has one, completes with the exit status), then clean
     up: the node's ``close()`` (the controller's last checkpoint), ``destroy_node``, shutdown.
 
-    The stop signals are this function's, not rclpy's (``SignalHandlerOptions.NO``): rclpy's
-    handler shuts the context down under a running callback (``context is invalid``) and a
-    second SIGINT (a terminal's Ctrl-C reaches a ``ros2 launch`` child twice: from the terminal
-    and from launch) raised ``KeyboardInterrupt`` in the middle of the clean-up. Here the first
-    signal asks the spin loop to stop after the callback in progress; later ones during the
-    clean-up (and after it, until the process exits) are counted and ignored, so ``close()``
-    always completes; a stop by signal exits 0 without a traceback. Bad parameters or files end
-    the process with one line on stderr and exit status 2. Fast DDS reads
-    :data:`FASTDDS_PROFILES` unless ``FASTDDS_DEFAULT_PROFILES_FILE`` names another profile
-    file."""
-    import signal
-
+    The stop requests are SIGINT, SIGTERM, SIGHUP and the death of the parent process, taken
+    by a :class:`Stopper` (not rclpy's handler, ``SignalHandlerOptions.NO``: it shut the context
+    down under a running callback, and a second SIGINT, which a terminal's Ctrl-C under ``ros2
+    launch`` sends, raised ``KeyboardInterrupt`` in the middle of the clean-up). The first asks
+    the spin loop to stop after the callback in progress; later ones are counted and ignored,
+    so ``close()`` completes; a stop exits 0 without a traceback, unless the clean-up misses
+    the stop deadline (``UAV_WET_STOP_DEADLINE_S``, default 10 s): then the process leaves at
+    once with status 3. Bad parameters or files end the process with one line on stderr and
+    exit status 2. Fast DDS reads :data:`FASTDDS_PROFILES` unless
+    ``FASTDDS_DEFAULT_PROFILES_FILE`` names another profile file."""
     # Before rclpy creates the DDS participant: loopback-only sockets where discovery is to stay
     # on this host, and faster discovery of nodes that join late.
     from uav_wet_ros.wire.dds import dds_environment
@@ -92,13 +353,8 @@ def run_node(prog: str, make_node: Callable[[], Any], args: list[str] | None = N
     from rclpy.signals import SignalHandlerOptions
     from rclpy.task import Future
 
-
-    stops: list[str] = []
-
-    def on_stop(signum, frame) -> None:
-        stops.append(signal.Signals(signum).name)
-
-    previous = {name: signal.signal(getattr(signal, name), on_stop) for name in STOP_SIGNALS}
+    stopper = Stopper(prog, _deadline_s())
+    stops = stopper.requests
     try:
         try:
             rclpy.init(args=sys.argv if args is None else args,
@@ -113,12 +369,18 @@ def run_node(prog: str, make_node: Callable[[], Any], args: list[str] | None = N
             node = make_node()
             if not any(str(s.srv_name).endswith('/set_parameters') for s in node.services):
                 serve_parameters(node)  # the guarded ones (nodes built with NODE_OPTIONS)
+            _hang_hook(node)
             executor = _executor(node, SingleThreadedExecutor)
+            if isinstance(node, Managed):
+                from uav_wet_ros.wire.subscriptions import NATIVE
+                node.can_remove = NATIVE or isinstance(executor, SingleThreadedExecutor)
+                if node.autostart:
+                    node.start()
             executor.add_node(node)
             finished = getattr(node, 'finished', None)
-            # A Python signal handler runs between callbacks: wake up at least every 0.1 s. The
-            # events executor runs for up to 0.1 s per call (its spin_once takes one callback,
-            # and the loop around it cost more than the callbacks).
+            # Look at the stop requests at least every 0.1 s. The events executor runs for up
+            # to 0.1 s per call (its spin_once takes one callback, and the loop around it cost
+            # more than the callbacks).
             events = not isinstance(executor, SingleThreadedExecutor)
             until = finished if finished is not None else Future()
             while not stops and rclpy.ok() and not until.done():
@@ -136,9 +398,12 @@ def run_node(prog: str, make_node: Callable[[], Any], args: list[str] | None = N
         finally:
             if stops and node is not None:
                 node.get_logger().info(f'{stops[0]}: stopping')
+            beat = getattr(node, 'health', None)
+            if beat is not None:
+                beat.farewell(stops[0] if stops else f'exit status {code}')
             if node is not None:
                 close = getattr(node, 'close', None)
-                if close is not None:
+                if close is not None and getattr(node, 'configured', True):
                     close()
                 if executor is not None:
                     executor.remove_node(node)
@@ -147,21 +412,11 @@ def run_node(prog: str, make_node: Callable[[], Any], args: list[str] | None = N
             if rclpy.ok():
                 rclpy.shutdown()
             if len(stops) > 1:
-                print(f'{prog}: {len(stops) - 1} further stop signal(s) during the clean-up '
+                print(f'{prog}: {len(stops) - 1} further stop request(s) during the clean-up '
                       'ignored', file=sys.stderr)
-            if stops:
-                # Python's finalisation puts SIG_DFL back wherever a Python handler was set (not
-                # where SIG_IGN is): a late copy of the signal would then kill the process while
-                # the middleware shuts down (exit -2, seen with Jazzy's slower Fast DDS 2).
-                for name in STOP_SIGNALS:
-                    signal.signal(getattr(signal, name), signal.SIG_IGN)
         return int(code or 0)
     finally:
-        # Stopped by a signal: the process is ending, and a late copy of the signal (launch
-        # sends its own after the terminal's) must not find Python's default (SIG_IGN above).
-        if not stops:
-            for name, handler in previous.items():
-                signal.signal(getattr(signal, name), handler)
+        stopper.close()
 
 
 def _executor(node, default):
@@ -222,6 +477,10 @@ class Durations:
 
     def __len__(self) -> int:
         return min(self._n, len(self._ring))
+
+    def last(self) -> float | None:
+        """The latest duration (``None`` before the first)."""
+        return float(self._ring[(self._n - 1) % len(self._ring)]) if self._n else None
 
     def values(self) -> np.ndarray:
         """The durations held (oldest first once the ring has wrapped; a new array then)."""

@@ -30,7 +30,7 @@ import sys
 import time
 
 import numpy as np
-from rclpy.node import Node
+from rclpy.lifecycle import LifecycleNode
 from std_msgs.msg import Float64MultiArray, Int64, UInt8MultiArray
 
 from uav_wet.act.baselines import BASELINES
@@ -39,7 +39,7 @@ from uav_wet.errors import UserError
 from uav_wet.fileio import write_json
 from uav_wet.params import Params
 from uav_wet.sim.model import ObsLayout
-from uav_wet_ros import node
+from uav_wet_ros import health, node
 from uav_wet_ros import parameters as prm
 from uav_wet_ros.wire import arrays
 from uav_wet_ros.wire import topics as itf
@@ -186,12 +186,17 @@ def uav_index(namespace: str, given: int, n_uavs: int) -> int:
     return given
 
 
-class UavAgent(Node):
+class UavAgent(node.Managed, LifecycleNode):
     """The agent node; see the module docstring."""
     EVENTS_EXECUTOR = True  # rclpy's C++ executor: about half the CPU per callback of Python's
 
     def __init__(self):
         super().__init__('uav_agent', **prm.NODE_OPTIONS)
+        self.managed_init()
+
+    def configure(self) -> None:
+        """Parameters, the policy (refused here if it is for another scenario) and the
+        endpoints; decisions start with :meth:`activate`."""
         self.params = prm.declare_model_params(self)
         d = partial(prm.declare, self)
         policy = d('policy', '', "trained policy path, controller (the controller's "
@@ -267,7 +272,16 @@ class UavAgent(Node):
             self.origins.append(subscribe_trusted(self, UInt8MultiArray, weights_topic,
                                                   self._on_weights, itf.qos_latched(),
                                                   self._on_refused, MAX_BYTES + 4096))
+        self.decision_rate = health.Rate()
         self.get_logger().info(f'UAV {self.k} ready, policy {policy}, mode {self.mode}')
+
+    def activate(self) -> None:
+        """Decide again: at once on the latest observation held while paused."""
+        self.active = True
+        self._act_pending()
+
+    def deactivate(self) -> None:
+        """No decision, no command, until activated (observations are held, the latest)."""
 
     def _subscribe(self, topic: str, callback, values: int):
         """A world topic of tagged arrays of ``values`` numbers, from the world only."""
@@ -353,7 +367,7 @@ class UavAgent(Node):
         self._act_pending()
 
     def _act_pending(self) -> None:
-        if self.pending is None or not self.decide.ready:
+        if self.pending is None or not self.decide.ready or not self.active:
             return
         tag, obs_u = self.pending
         if tag[:2] not in self.devices or (self.decide.needs_team and tag not in self.teams):
@@ -377,6 +391,20 @@ class UavAgent(Node):
                 self.get_logger().info(f'first command (slot {tag[2]}) '
                                        f'{self.first_command_wall - self.started_wall:.2f} s '
                                        'after process start')
+
+    def health_report(self) -> tuple[int, str, dict]:
+        """The agent's beat on /diagnostics: WARN while it waits for actor weights."""
+        last = self.decision_s.last()
+        refused = {f'{why}_refused': sum(c.values()) for why, c in self.refused.items()}
+        values = {'uav': self.k, 'mode': self.mode, 'decisions': self.decisions,
+                  'decisions_per_s': self.decision_rate.per_s(self.decisions, time.monotonic()),
+                  'decision_time_ms': None if last is None else 1e3 * last,
+                  'last_slot': None if self.last is None else '/'.join(map(str, self.last)),
+                  'policy_version': getattr(self.decide, 'version', 0),
+                  'weights_refused': self.weights_refused, **refused}
+        if not self.decide.ready:
+            return health.WARN, "waiting for the controller's first actor weights", values
+        return health.OK, f'UAV {self.k}: {self.decisions} decisions', values
 
     def stats(self) -> dict:
         return {'uav': self.k, 'decisions': self.decisions, 'mode': self.mode,

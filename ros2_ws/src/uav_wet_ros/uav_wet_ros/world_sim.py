@@ -41,7 +41,7 @@ from geometry_msgs.msg import PoseStamped
 import numpy as np
 from rclpy.clock import Clock as RosClock
 from rclpy.clock import ClockType
-from rclpy.node import Node
+from rclpy.lifecycle import LifecycleNode
 from rclpy.task import Future
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import BatteryState
@@ -52,7 +52,7 @@ from uav_wet.fileio import write_json
 from uav_wet.params import dump_params
 from uav_wet.sim.model import initial_condition, InitialCondition, Model
 from uav_wet.sim.replay import Recorder, save_npz_atomic
-from uav_wet_ros import node
+from uav_wet_ros import health, node
 from uav_wet_ros import parameters as prm
 from uav_wet_ros.recorder import own_publishers, reads_every_topic
 from uav_wet_ros.wire import arrays
@@ -66,13 +66,19 @@ from uav_wet_ros.world.slot_gate import MODES, SlotGate
 STOP_FLUSH_S = 8.0  # s a stopped world waits for acknowledgements (up: SIGTERM 10 s after SIGINT)
 
 
-class WorldSim(Node):
+class WorldSim(node.Managed, LifecycleNode):
     """The world node; see the module docstring."""
     EVENTS_EXECUTOR = True  # rclpy's C++ executor: the Python one's own cost per callback
     REMOVES_READERS = True  # world.commands drops latched readers (node._executor: not on rclpy 7)
 
     def __init__(self):
         super().__init__('world_sim', **prm.NODE_OPTIONS)
+        self.finished = Future()
+        self.started = False  # the first activation starts the first episode
+        self.managed_init()
+
+    def configure(self) -> None:
+        """Parameters, model, endpoints and (stopped) timers; :meth:`activate` starts."""
         self.params = prm.declare_model_params(self)
         d = partial(prm.declare, self)
         # bounds: every number's finite range (prm.declare), refused outside at start and live
@@ -122,7 +128,6 @@ class WorldSim(Node):
         self.n_uavs, self.n_devices, self.n_slots = s.n_uavs, s.n_devices, s.n_slots
         self.model = Model(self.params, np.float64)
         self.run = itf.new_run_id()
-        self.finished = Future()
 
         latched, stream = itf.qos_latched, itf.qos_stream
         self.pub_hoe = self.create_publisher(Float64MultiArray, itf.HOE, stream())
@@ -168,26 +173,54 @@ class WorldSim(Node):
         self.started_wall = time.perf_counter()
         self.episode = 0
         self.clock_slots = 0  # states published so far: the sim time of /clock, in slots
+        self.slots_done = 0  # slots stepped, over every episode
         self.t: int | None = None
+        self.slot_rate = health.Rate()
+        self.missing_seen = [0] * self.n_uavs  # missing commands at the last beat, per UAV
         # A look at the UAVs again from the executor, armed by reset() (the events executor
         # runs no guard condition).
         self.kick = self.create_timer(1e-4, self._on_kick, clock=self.wall, autostart=False)
+        # Made stopped: activate() starts them, deactivate() stops them (the slot is held).
         if self.mode == 'lockstep':
             self.deadline = self.create_timer(startup_timeout, self._on_deadline,
-                                              clock=self.wall)
+                                              clock=self.wall, autostart=False)
             # The controller's arrival is a graph event, not a message: poll for it.
-            self.poll = self.create_timer(0.05, self._maybe_advance, clock=self.wall)
+            self.poll = self.create_timer(0.05, self._maybe_advance, clock=self.wall,
+                                          autostart=False)
         else:
-            self.deadline = self.create_timer(1.0 / self.rate, self._on_tick, clock=self.wall)
+            self.deadline = self.create_timer(1.0 / self.rate, self._on_tick, clock=self.wall,
+                                              autostart=False)
             self.poll = None
+        self.recorder_poll = None
+        if self.wait_for_recorder:  # publish nothing per slot before the recorder reads it
+            self.recorder_poll = self.create_timer(
+                0.05, partial(self._start_when_recorded, startup_timeout), clock=self.wall,
+                autostart=False)
         self.get_logger().info(
             f'{self.mode} world: {self.n_uavs} UAVs, {self.n_devices} devices, '
             f'{self.n_slots} slots, seed {self.seed}, run {self.run}')
-        if self.wait_for_recorder:  # publish nothing per slot before the recorder reads it
-            self.recorder_poll = self.create_timer(
-                0.05, partial(self._start_when_recorded, startup_timeout), clock=self.wall)
-        else:
+
+    def activate(self) -> None:
+        """The first time: the first episode (or the wait for the recorder); after a pause:
+        the held slot goes on (lockstep: its timeout starts again)."""
+        first, self.started = not self.started, True
+        waiting = self.recorder_poll is not None and self.t is None and self.episodes_done == 0
+        if self.mode != 'lockstep' or not first:
+            self.deadline.reset()
+        if self.poll is not None:
+            self.poll.reset()
+        if waiting:
+            self.recorder_poll.reset()
+        elif first:
             self._begin_episode()
+
+    def deactivate(self) -> None:
+        """Hold the slot: no slot ends, no state is published (/clock stops) until activated."""
+        for timer in (self.deadline, self.poll, self.kick, self.recorder_poll):
+            if timer is not None:
+                timer.cancel()
+        if self.t is not None:
+            self.get_logger().info(f'holding episode {self.episode} slot {self.t}')
 
     def _start_when_recorded(self, timeout: float) -> None:
         waited = time.perf_counter() - self.started_wall
@@ -300,8 +333,9 @@ class WorldSim(Node):
         return waiting
 
     def _maybe_advance(self) -> None:
-        """Lockstep: step once every UAV that can still answer has answered."""
-        if self.t is not None and self.mode == 'lockstep' and self.gate.answered(
+        """Lockstep: step once every UAV that can still answer has answered (not while the
+        world is paused: inactive)."""
+        if self.active and self.t is not None and self.mode == 'lockstep' and self.gate.answered(
                 self._waiting(), self._can_answer, self._controller):
             self._advance()
 
@@ -344,6 +378,7 @@ class WorldSim(Node):
         self.heading = np.where(moved, action[:, 1], self.heading)
         self.last_wet = res.wet[0]
         self.t += 1
+        self.slots_done += 1
         if self.t < self.n_slots:
             self._begin_slot()
         else:
@@ -370,6 +405,7 @@ class WorldSim(Node):
             self.t = None
             self.inbox.shut()
             self.deadline.cancel()
+            self.health.farewell(f'{self.episodes_done} episodes done')  # before the wait
             self._flush()
             self.finished.set_result(0)
             return
@@ -387,6 +423,25 @@ class WorldSim(Node):
             if not pub.wait_for_all_acked(Duration(seconds=left)):
                 self.get_logger().warning(f'{pub.topic_name}: not acknowledged by every reader '
                                           f'within {timeout_s} s')
+
+    def health_report(self) -> tuple[int, str, dict]:
+        """The world's beat on /diagnostics: WARN while a UAV's commands go missing."""
+        rate = self.slot_rate.per_s(self.slots_done, time.monotonic())
+        missing = self.faults['missing']
+        new = [m - s for m, s in zip(missing, self.missing_seen)]
+        self.missing_seen = list(missing)
+        late = [k for k, n in enumerate(new) if n]
+        level, message = health.OK, f'{self.mode}, episode {self.episode} slot {self.t}'
+        if self.t is None:
+            message = f'{self.mode}, done after {self.episodes_done} episodes'
+        if late:
+            level = health.WARN
+            message += f'; commands of UAV {", ".join(map(str, late))} missing'
+        totals = {f'{f}_total': sum(c) for f, c in self.faults.items()}
+        return level, message, {'mode': self.mode, 'run': self.run, 'episode': self.episode,
+                                'last_slot': self.t, 'slots_done': self.slots_done,
+                                'slots_per_s': rate, 'episodes_done': self.episodes_done,
+                                'missing_last_s': sum(new), **totals}
 
     def stats(self) -> dict:
         """Fault counts per UAV and slot timing (the first slot, the start-up wait, excluded)."""

@@ -28,6 +28,7 @@ TARGETS = {
     'view': 'uav_wet_ros.bench.record:bench_view',
     'soak': 'uav_wet_ros.bench.soak:bench_soak',
     'flood': 'uav_wet_ros.bench.flood:bench_flood',
+    'cli-soak': 'uav_wet_ros.bench.cli_soak:bench_cli_soak',
     'sweep': 'uav_wet.bench.sweep:bench_sweep',
 }
 
@@ -46,7 +47,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument('--episodes', type=int, default=96,
                    help='sweep: training episodes of each of the 4 trials')
     p.add_argument('--minutes', type=float, default=30.0,
-                   help='soak: how long uav-wet up runs (default 30)')
+                   help='soak, cli-soak: how long uav-wet up runs (default 30)')
+    p.add_argument('--announce-s', type=float, default=None,
+                   help="cli-soak: the Fast DDS announcement period of the nodes and the CLI "
+                   "(default: the shipped profiles' 0.25 s)")
     p.add_argument('--rate', type=float, default=20.0,
                    help='flood: slots per second of the realtime world (default 20)')
     p.add_argument('--flood-seconds', type=float, default=20.0,

@@ -214,9 +214,9 @@ def bench_distributed(args: argparse.Namespace | None = None) -> dict:
                         raise UserError(f'the distributed system with {n} simulators did not '
                                         'start (logs: ' + str(tmp / 'logs') + ')')
                     time.sleep(0.5)
-                x_a, cpu_a = _fresh_sample(system, stats)
+                x_a, cpu_a, wait_a = _fresh_sample(system, stats)
                 time.sleep(seconds + 1.5)
-                x_b, cpu_b = _fresh_sample(system, stats)
+                x_b, cpu_b, wait_b = _fresh_sample(system, stats)
                 st = _read_json(stats)
             finally:
                 system.stop()
@@ -230,7 +230,8 @@ def bench_distributed(args: argparse.Namespace | None = None) -> dict:
                         'updates_per_s': round((u1 - u0) / dt, 2),
                         'owed_growth_per_s': round(((x1 - x0) / 8 * learner - (u1 - u0)) / dt,
                                                    2),
-                        'refused': st.get('refused'), 'cpu_ms_per_slot': cpu_total,
+                        'refused': st.get('refused'), 'stats_wait_s': max(wait_a, wait_b),
+                        'cpu_ms_per_slot': cpu_total,
                         'cpu_ms_per_slot_by_process': cpu_by})
     for r in results:
         base = next(b['slots_per_s'] for b in results
@@ -241,20 +242,25 @@ def bench_distributed(args: argparse.Namespace | None = None) -> dict:
             'machine_cpus': os.cpu_count(), 'targets': {'speedup_2_sims': 1.6}}
 
 
-def _fresh_sample(system: System, stats: Path) -> tuple[int, dict[str, float | None]]:
-    """The controller's transition count the moment it rewrites its 1 Hz stats file, and every
-    process's CPU time at that moment. The 1 Hz timer waits behind the controller's messages
-    and its learner thread: with 2 simulators of the test scenario (~600 slots/s) it came up to
-    4 s late, with 4 simulators of the training scenario up to 14 s (8 processes per core), so
-    a stale file means stopped only after 60 s."""
+def _fresh_sample(system: System, stats: Path) -> tuple[int, dict[str, float | None], float]:
+    """The controller's transition count the moment it rewrites its 1 Hz stats file, every
+    process's CPU time at that moment, and how long that took (s). The 1 Hz timer waits behind
+    the controller's messages and its learner thread: with 2 simulators of the test scenario
+    (~600 slots/s) it came up to 4 s late, with 4 simulators of the training scenario up to 14 s
+    (8 processes per core). A late file is a figure (``stats_wait_s``; the controller's
+    ``/diagnostics`` beat shows the same lag as ``timer_lag_ms``), not a failure: only a
+    controller that exited is one; after 120 s the sample is the file as it is."""
     before = _read_json(stats).get('transitions')
-    deadline = time.monotonic() + 60
-    while time.monotonic() < deadline:
+    start = time.monotonic()
+    while time.monotonic() < start + 120:
         now = _read_json(stats).get('transitions')
         if now is not None and now != before:
-            return now, cpu_sample(system)
+            break
+        if system.procs['controller'].poll() is not None:
+            raise UserError('the training controller exited (status '
+                            f'{system.procs["controller"].returncode})')
         time.sleep(0.005)
-    raise UserError('the training controller stopped writing its statistics')
+    return int(now or 0), cpu_sample(system), round(time.monotonic() - start, 2)
 
 
 def _read_json(path: Path) -> dict:

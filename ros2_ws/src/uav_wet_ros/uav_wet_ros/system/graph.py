@@ -14,7 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from uav_wet.errors import UserError
-from uav_wet_ros.wire.topics import AGENT, CONTROLLER, RECORDER, VIEW, WORLD
+from uav_wet_ros.wire.topics import AGENT, CONTROLLER, MANAGER, RECORDER, VIEW, WORLD
 
 PACKAGE = 'uav_wet_ros'
 VIEW_PORT, PAGE_PORT = 8765, 8766  # the live view's Foxglove WebSocket and its browser page
@@ -31,10 +31,36 @@ class NodeSpec:
     params_files: tuple[str, ...]  # --params-file, in order
     parameters: dict[str, Any] = field(default_factory=dict)  # typed overrides after the files
     ends_system: bool = False  # the system stops when this node exits
+    restart: bool = False  # its supervisor starts it again when it exits (not on status 2)
 
     @property
     def name(self) -> str:
         return self.executable
+
+    @property
+    def fqn(self) -> str:
+        """The node's fully qualified name (``/uav0/uav_agent``)."""
+        return f'/{self.namespace}/{self.name}' if self.namespace else f'/{self.name}'
+
+
+def manager_node(specs: list[NodeSpec], parameters: dict[str, Any] | None = None) -> NodeSpec:
+    """The ``system_manager`` (:mod:`uav_wet_ros.system_manager`) watching every node of
+    ``specs`` that beats on /diagnostics and bringing the managed ones up (they start with
+    ``autostart`` false: every one configured before any is activated)."""
+    from uav_wet_ros.wire.topics import BEATING, MANAGED
+    watched = [s.fqn for s in specs if s.executable in BEATING]
+    for s in specs:
+        if s.executable in MANAGED:
+            s.parameters['autostart'] = False  # the manager brings them up: all configured first
+    return NodeSpec('manager', MANAGER, '', (), {'nodes': watched, 'manage': True,
+                                                 **(parameters or {})})
+
+
+def _manager_stats(stats_dir: str, parameters: dict[str, Any] | None) -> dict[str, Any]:
+    out = dict(parameters or {})
+    if stats_dir:
+        out.setdefault('stats_path', str(Path(stats_dir) / 'manager.json'))
+    return out
 
 
 def world_seed(sim: int, seed: int) -> int:
@@ -48,6 +74,20 @@ def agent_seed(sim: int, seed: int) -> int:
     return 1000 * seed + sim
 
 
+def check_policy(policy: str, params_file: str, episodes: int = 1) -> None:
+    """Refuse, before any process starts, what every agent would refuse at start-up: a policy
+    that is neither a baseline, ``controller`` nor a policy file or folder of this scenario
+    (the one-line errors of ``uav-wet evaluate``), and ``episodes`` < 1."""
+    from uav_wet.act.evaluate import resolve_policy
+    from uav_wet.params import load_params
+
+    if not isinstance(episodes, int) or episodes < 1:
+        raise UserError(f'episodes {episodes!r}: allowed are the integers >= 1')
+    if policy == 'controller':
+        return
+    resolve_policy(policy, load_params(params_file))
+
+
 def scenario_uavs(params_file: str) -> int:
     """``scenario.n_uavs`` of a parameter file (a bad file fails here, before anything starts)."""
     from uav_wet.params import load_params
@@ -59,13 +99,15 @@ def system_nodes(params_file: str, policy: str, *, n_agents: int | None = None, 
                  episodes: int = 1, experience_path: str = '',
                  stats_dir: str = '', world_parameters: dict[str, Any] | None = None,
                  bag: str = '', view: bool = False, view_port: int = VIEW_PORT,
-                 page_port: int = PAGE_PORT) -> list[NodeSpec]:
+                 page_port: int = PAGE_PORT, manager: bool = True,
+                 manager_parameters: dict[str, Any] | None = None) -> list[NodeSpec]:
     """Evaluation: ``world_sim`` in the root namespace, one ``uav_agent`` per UAV in /uav<k>
     (``n_agents``, default scenario.n_uavs; fewer leave the others hovering with WET off, and
     the world's first slot waits for UAVs 0 .. n_agents-1 only: ``startup_uavs``), and
     the ``central_controller`` recording experience unless ``experience_path`` is ''; the
     observers of :func:`observer_nodes` (``bag``, ``view``) in front."""
     u = scenario_uavs(params_file)
+    check_policy(policy, params_file, episodes)
     n = u if n_agents is None else n_agents
     if not 1 <= n <= u:
         raise UserError(f'--n-uavs {n} is not allowed: the scenario has {u} UAVs (1..{u}; fewer '
@@ -88,10 +130,14 @@ def system_nodes(params_file: str, policy: str, *, n_agents: int | None = None, 
         agent = {'policy': policy, 'seed': seed}
         if stats_dir:
             agent['stats_path'] = str(Path(stats_dir) / f'uav{k}.json')
-        out.append(NodeSpec(f'uav{k}', AGENT, f'uav{k}', files, agent))
+        out.append(NodeSpec(f'uav{k}', AGENT, f'uav{k}', files, agent, restart=True))
     if experience_path:
-        out.append(NodeSpec('controller', CONTROLLER, '', files,
-                            {'experience_path': experience_path}))
+        ctrl = {'experience_path': experience_path}
+        if stats_dir:
+            ctrl['stats_path'] = str(Path(stats_dir) / 'controller.json')
+        out.append(NodeSpec('controller', CONTROLLER, '', files, ctrl, restart=True))
+    if manager:  # first: stopped first, before it could take the others' stop for a loss
+        out.insert(0, manager_node(out, _manager_stats(stats_dir, manager_parameters)))
     return out
 
 
@@ -102,7 +148,8 @@ def training_nodes(params_file: str, *, sims: int = 1, n_uavs: int | None = None
                    train_files: tuple[str, ...] = (),
                    controller_parameters: dict[str, Any] | None = None, bag: str = '',
                    view: bool = False, view_port: int = VIEW_PORT,
-                   page_port: int = PAGE_PORT) -> list[NodeSpec]:
+                   page_port: int = PAGE_PORT, manager: bool = True,
+                   manager_parameters: dict[str, Any] | None = None) -> list[NodeSpec]:
     """Distributed training: ``sims`` lockstep worlds in /sim<j>, their exploring agents in
     /sim<j>/uav<k> (``n_uavs``, default scenario.n_uavs: every UAV needs its agent here), and
     one training controller that ends the system. ``world_files``/``world_parameters`` carry
@@ -133,7 +180,7 @@ def training_nodes(params_file: str, *, sims: int = 1, n_uavs: int | None = None
             if stats_dir:
                 agent['stats_path'] = str(Path(stats_dir) / f'sim{j}_uav{k}.json')
             nodes.append(NodeSpec(f'sim{j}_uav{k}', AGENT, f'sim{j}/uav{k}', (params_file,),
-                                  agent))
+                                  agent, restart=True))
     ctrl = {'mode': 'train', 'sims': [f'/sim{j}' for j in range(sims)], 'out': out,
             'train.params': params_file}
     if stats_dir:
@@ -141,6 +188,9 @@ def training_nodes(params_file: str, *, sims: int = 1, n_uavs: int | None = None
     ctrl.update(controller_parameters or {})
     nodes.append(NodeSpec('controller', CONTROLLER, '', (params_file, *train_files), ctrl,
                           ends_system=True))
+    if manager:  # the training controller ends the system: its loss stops it
+        nodes.insert(0, manager_node(nodes, {'on_failure.controller': 'stop',
+                                             **_manager_stats(stats_dir, manager_parameters)}))
     return nodes
 
 
@@ -258,19 +308,55 @@ def enclave(spec: NodeSpec, root: str = DEFAULT_ENCLAVE_ROOT) -> str:
     return f'{root.rstrip("/")}/{spec.key}'
 
 
+RESPAWN_DELAY_S = 1.0  # launch: a node with ``restart`` starts again this long after it exits
+
+
 def launch_nodes(specs: list[NodeSpec], enclave_root: str = '') -> list:
-    """``launch_ros`` ``Node`` actions for ``specs`` (screen output; the system shuts down when a
-    node with ``ends_system`` exits; each in its SROS2 enclave under ``enclave_root`` if given).
-    Imports the ROS 2 launch tools, only here."""
-    from launch.actions import Shutdown
+    """``launch_ros`` ``Node`` actions for ``specs`` (screen output; each in its SROS2 enclave
+    under ``enclave_root`` if given). A node with ``restart`` respawns :data:`RESPAWN_DELAY_S`
+    after it exits; the system shuts down when a node with ``ends_system`` exits, and fails
+    when a node exits with a non-zero status that no respawn can mend (:func:`node_exited`:
+    ``ros2 launch`` then stops the others and exits 1). Imports the ROS 2 launch tools, only
+    here."""
+    from functools import partial
+
+    from launch.actions import OpaqueFunction
     from launch_ros.actions import Node
 
     return [Node(package=PACKAGE, executable=s.executable, name=s.name,
                  namespace=s.namespace or None, output='screen',
                  parameters=[*s.params_files, *([s.parameters] if s.parameters else [])],
                  ros_arguments=['--enclave', enclave(s, enclave_root)] if enclave_root else None,
-                 on_exit=Shutdown(reason=f'{s.key} exited') if s.ends_system else None)
+                 respawn=s.restart, respawn_delay=RESPAWN_DELAY_S if s.restart else None,
+                 on_exit=OpaqueFunction(function=partial(node_exited, s.key, s.ends_system,
+                                                          s.restart)))
             for s in specs]
+
+
+class NodeFailedError(RuntimeError):
+    """A node of a launched system exited with a non-zero status."""
+
+
+CONFIG_STATUS = 2  # a node's exit status when its parameters or files are refused
+
+
+def node_exited(key: str, ends_system: bool, restart: bool, context) -> list:
+    """The launch files' reaction to a node's exit: a non-zero status raises
+    :class:`NodeFailedError` naming the node (launch logs it, shuts the system down and
+    returns 1, so ``ros2 launch`` exits non-zero), unless the node respawns and its status is
+    not :data:`CONFIG_STATUS` (refused parameters or files: a respawn cannot mend them); a
+    clean exit of an ``ends_system`` node shuts the system down; any other exit is nothing."""
+    from launch.actions import LogInfo, Shutdown
+
+    code = getattr(getattr(context.locals, 'event', None), 'returncode', None)
+    if code and (not restart or code == CONFIG_STATUS):
+        raise NodeFailedError(f'{key} exited with status {code}: the system stops')
+    if getattr(context, 'is_shutdown', False):
+        return []
+    if restart and not ends_system:
+        return [LogInfo(msg=f'{key} exited with status {code}; it starts again in '
+                            f'{RESPAWN_DELAY_S:g} s (unless the system is stopping)')]
+    return [Shutdown(reason=f'{key} exited')] if ends_system else []
 
 
 def observer_launch_arguments() -> list:

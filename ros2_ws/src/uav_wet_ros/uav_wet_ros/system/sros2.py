@@ -23,7 +23,15 @@ from xml.sax.saxutils import escape
 from uav_wet_ros.system import graph
 from uav_wet_ros.system.graph import enclave, NodeSpec
 from uav_wet_ros.wire import topics as itf
-from uav_wet_ros.wire.topics import AGENT, CONTROLLER, RECORDER, RECORDER_READER, VIEW, WORLD
+from uav_wet_ros.wire.topics import (
+    AGENT,
+    CONTROLLER,
+    MANAGER,
+    RECORDER,
+    RECORDER_READER,
+    VIEW,
+    WORLD,
+)
 
 DEFAULT_ROOT = graph.DEFAULT_ENCLAVE_ROOT
 # What every rclpy node does: log, announce parameter changes, serve its parameters.
@@ -32,6 +40,10 @@ COMMON_SUBSCRIBE = ('/parameter_events', '/clock')
 PARAMETER_SERVICES = tuple(f'~/{name}' for name in (
     'describe_parameters', 'get_parameter_types', 'get_parameters', 'list_parameters',
     'set_parameters', 'set_parameters_atomically', 'get_type_description'))
+# What a lifecycle node serves (ros2 lifecycle, the system_manager) and announces.
+LIFECYCLE_SERVICES = tuple(f'~/{name}' for name in (
+    'change_state', 'get_state', 'get_available_states', 'get_available_transitions',
+    'get_transition_graph'))
 
 
 def _abs(namespace: str, name: str) -> str:
@@ -62,6 +74,12 @@ def topics(spec: NodeSpec, n_uavs: int) -> tuple[list[str], list[str]]:
                 itf.DEVICE_POSITIONS, itf.WORLD_DIGEST)]
     elif spec.executable == VIEW:
         sub = [itf.DEVICE_POSITIONS, itf.GLOBAL_ACTION, itf.GLOBAL_OBSERVATION]
+    elif spec.executable == MANAGER:
+        sub = [itf.DIAGNOSTICS]
+    if spec.executable in itf.BEATING:
+        pub.append(itf.DIAGNOSTICS)
+    if spec.executable in itf.MANAGED:
+        pub.append(f'{spec.fqn}/transition_event')
     return [_abs(ns, t) for t in pub], [_abs(ns, t) for t in sub]
 
 
@@ -87,9 +105,17 @@ def policy_xml(specs: list[NodeSpec], n_uavs: int, root: str = DEFAULT_ROOT) -> 
                 lines += [f'            <topic>{escape(t)}</topic>'
                           for t in dict.fromkeys(names)]
                 lines.append('          </topics>')
+            served = [*PARAMETER_SERVICES,
+                      *(LIFECYCLE_SERVICES if s.executable in itf.MANAGED else ())]
             lines.append('          <services reply="ALLOW">')
-            lines += [f'            <service>{escape(t)}</service>' for t in PARAMETER_SERVICES]
-            lines += ['          </services>', '        </profile>']
+            lines += [f'            <service>{escape(t)}</service>' for t in served]
+            lines.append('          </services>')
+            if s.executable == MANAGER:  # it brings the managed nodes up
+                lines.append('          <services request="ALLOW">')
+                lines += [f'            <service>{escape(n)}/change_state</service>'
+                          for n in s.parameters.get('nodes', []) if n]
+                lines.append('          </services>')
+            lines.append('        </profile>')
         lines += ['      </profiles>', '    </enclave>']
     lines += ['  </enclaves>', '</policy>', '']
     return '\n'.join(lines)

@@ -111,14 +111,26 @@ def ros_env(domain_id: int | None = None) -> dict[str, str]:
     return env
 
 
+RESTART_BACKOFF_S = (1.0, 30.0)  # the first restart's delay, doubling per restart, at most
+STEADY_S = 60.0  # a node that ran this long before it exited starts again after the first delay
+
+
 class System:
-    """The running processes; :meth:`wait` until the main one ends, :meth:`stop` them all."""
+    """The running processes; :meth:`wait` until the main one ends, :meth:`stop` them all.
+    The nodes named in ``restart`` start again when they exit (with any status but
+    :data:`~uav_wet_ros.system.graph.CONFIG_STATUS`: refused parameters or files stay refused),
+    after a delay that doubles with each restart in a row."""
 
     def __init__(self, cmds: dict[str, list[str]], env: dict[str, str] | None = None,
-                 log_dir: str | Path | None = None):
+                 log_dir: str | Path | None = None, restart: set[str] | frozenset = frozenset()):
         self.procs: dict[str, subprocess.Popen] = {}
         self.logs: dict[str, IO] = {}
         self.started = time.time()
+        self.cmds, self.env, self.log_dir = dict(cmds), env, log_dir
+        self.restart = set(restart)
+        self.restarts: dict[str, int] = {}  # restarts in a row, per node
+        self.since: dict[str, float] = {}  # monotonic start of each node's process
+        self.due: dict[str, float] = {}  # node -> when it starts again
         try:
             for name, cmd in cmds.items():
                 self.start(name, cmd, env, log_dir)
@@ -128,33 +140,89 @@ class System:
 
     def start(self, name: str, cmd: list[str], env: dict[str, str] | None = None,
               log_dir: str | Path | None = None) -> None:
-        """One more process (its output to ``log_dir/<name>.log`` when given)."""
+        """One more process (its output to ``log_dir/<name>.log`` when given; appended to when
+        the node starts again)."""
         out = None
         if log_dir is not None:
             Path(log_dir).mkdir(parents=True, exist_ok=True)
-            out = self.logs[name] = open(Path(log_dir) / f'{name}.log', 'w')
+            old = self.logs.pop(name, None)
+            if old is not None:
+                old.close()
+            out = self.logs[name] = open(Path(log_dir) / f'{name}.log',
+                                         'a' if name in self.procs else 'w')
         # Own session: a terminal's Ctrl-C reaches only the supervisor, which then stops each
-        # node with SIGINT in order.
+        # node with SIGINT in order. SIGTERM when the supervisor dies, however it dies.
         self.procs[name] = subprocess.Popen(cmd, env=env, stdout=out,
                                             stderr=subprocess.STDOUT if out else None,
-                                            start_new_session=True)
+                                            start_new_session=True,
+                                            preexec_fn=die_with_parent(os.getpid()))
+        self.since[name] = time.monotonic()
 
     def wait(self, poll_s: float = 0.1, main: str = 'world') -> int:
         """Until process ``main`` exits (its status) or another node fails (that node's
-        status)."""
+        status); the nodes to restart start again meanwhile."""
         while True:
-            code = self.procs[main].poll()
+            code = self.check(main)
             if code is not None:
                 return code
-            for name, proc in self.procs.items():
-                code = proc.poll()
-                if code is not None and code != 0:
-                    print(f'uav-wet up: {name} exited with status {code}; stopping the system',
-                          file=sys.stderr)
-                    return code
             time.sleep(poll_s)
 
-    def stop(self, timeout_s: float = 10.0, settle_s: float = 0.3) -> dict[str, int | None]:
+    def check(self, main: str = 'world') -> int | None:
+        """One look at the processes: ``main``'s status if it exited, a failed node's status
+        (one line on stderr), else ``None``; a node to restart that exited is started again
+        when its delay is over."""
+        from uav_wet_ros.system.graph import CONFIG_STATUS
+
+        code = self.procs[main].poll()
+        if code is not None:
+            return code
+        now = time.monotonic()
+        for name, proc in list(self.procs.items()):
+            if name in self.due:
+                if now >= self.due[name]:
+                    del self.due[name]
+                    self.start(name, self.cmds[name], self.env, self.log_dir)
+                continue
+            code = proc.poll()
+            if code is None:
+                continue
+            if name in self.restart and code != CONFIG_STATUS:
+                self._schedule(name, code, now)
+            elif code != 0:
+                print(f'uav-wet up: {name} exited with status {code}{self.why(name)}; '
+                      'stopping the system', file=sys.stderr)
+                return code
+        return None
+
+    def _schedule(self, name: str, code: int, now: float) -> None:
+        if now - self.since.get(name, now) >= STEADY_S:
+            self.restarts[name] = 0
+        n = self.restarts[name] = self.restarts.get(name, 0) + 1
+        first, most = RESTART_BACKOFF_S
+        delay = min(first * 2 ** (n - 1), most)
+        self.due[name] = now + delay
+        print(f'uav-wet up: {name} exited with status {code}{self.why(name)}; starting it again '
+              f'in {delay:g} s (restart {n} in a row)', file=sys.stderr)
+
+    def why(self, name: str) -> str:
+        """``: <the last error line of the node's log>`` where the log is a file (the
+        manager's line that stops the system, if there is one), else ''."""
+        f = self.logs.get(name)
+        if f is None:
+            return ''
+        try:
+            f.flush()
+            with open(f.name, 'rb') as log:
+                log.seek(0, os.SEEK_END)
+                log.seek(max(0, log.tell() - 16384))
+                lines = log.read().decode(errors='replace').splitlines()
+        except OSError:
+            return ''
+        errors = [line for line in lines if '[ERROR]' in line or 'error:' in line]
+        final = [line for line in errors if 'stopping the system' in line]  # the manager's
+        return f': {(final or errors)[-1].strip()}' if errors else ''
+
+    def stop(self, timeout_s: float = 12.0, settle_s: float = 0.3) -> dict[str, int | None]:
         """Stop the nodes one after the other (in start order): SIGINT, wait; SIGTERM if one
         does not stop in time, SIGKILL as the very last resort (reported).
 
@@ -176,10 +244,29 @@ class System:
         return codes
 
 
+def die_with_parent(parent: int, sig: int = signal.SIGTERM):
+    """A ``preexec_fn`` that gives the child ``sig`` when the thread that started it ends
+    (Linux ``PR_SET_PDEATHSIG``; SIGKILL or a closed terminal leave no supervisor to stop the
+    nodes), and ``sig`` at once if ``parent`` has already gone. Elsewhere: nothing (the nodes
+    also watch their parent themselves, :class:`uav_wet_ros.node.Stopper`)."""
+    try:
+        import ctypes
+        libc = ctypes.CDLL(None, use_errno=True)
+        prctl = libc.prctl
+    except (OSError, AttributeError):
+        return None
+
+    def child() -> None:
+        if prctl(1, int(sig), 0, 0, 0) == 0 and os.getppid() != parent:  # 1: PR_SET_PDEATHSIG
+            os.kill(os.getpid(), sig)
+
+    return child
+
+
 def stop_process(proc: subprocess.Popen, name: str, timeout_s: float = 10.0) -> int | None:
     """SIGINT to the process group and wait; then SIGTERM; then SIGKILL (reported on stderr).
     Returns the exit status (``None`` after SIGKILL)."""
-    for sig, wait_s in ((signal.SIGINT, timeout_s), (signal.SIGTERM, 5.0)):
+    for sig, wait_s in ((signal.SIGINT, timeout_s), (signal.SIGTERM, 5.0)):  # nodes: 10 s
         _signal(proc, sig)
         try:
             return proc.wait(wait_s)
@@ -193,7 +280,11 @@ def stop_process(proc: subprocess.Popen, name: str, timeout_s: float = 10.0) -> 
 
 
 def _signal(proc: subprocess.Popen, sig: int) -> None:
+    """``sig`` to the node's process group; SIGCONT after it, so that a stopped node (SIGSTOP,
+    a debugger's) takes its stop too."""
     try:
         os.killpg(proc.pid, sig)
+        if sig != signal.SIGKILL:
+            os.killpg(proc.pid, signal.SIGCONT)
     except ProcessLookupError:
         pass

@@ -49,10 +49,15 @@ class Config:
     train_params: list[str] = field(default_factory=list)  # NAME:=VALUE of uav-wet train's Args
     recipe: str = ''  # a recipe of uav-wet train (recipes/<name>.yaml), under train_params
     controller_params: list[str] = field(default_factory=list)  # more -p for the controller
+    manager_params: list[str] = field(default_factory=list)  # more -p for the system_manager
     bag: str = ''  # a rosbag2 directory of every topic (the recorder node)
     view: bool = False  # the live view (viz node): Foxglove WebSocket and a browser page
     view_port: int = graph.VIEW_PORT
     page_port: int = graph.PAGE_PORT
+
+    def manager_parameters(self) -> dict:
+        """The ``--manager-param`` items."""
+        return dict(parse_assignment(x, '--manager-param') for x in self.manager_params)
 
     def observers(self) -> dict:
         """The observer arguments of the graph functions."""
@@ -91,7 +96,9 @@ def training_nodes(cfg: Config, params_file: str) -> list[NodeSpec]:
     return graph.training_nodes(params_file, sims=cfg.sims, seed=args.seed,
                                 out=str(Path(cfg.out).resolve()),
                                 stats_dir=_resolved(cfg.stats_dir), world_parameters=world,
-                                controller_parameters=ctrl, **cfg.observers())
+                                controller_parameters=ctrl,
+                                manager_parameters=cfg.manager_parameters(),
+                                **cfg.observers())
 
 
 def nodes(cfg: Config) -> list[NodeSpec]:
@@ -112,7 +119,7 @@ def nodes(cfg: Config) -> list[NodeSpec]:
         episodes=cfg.episodes, experience_path=_resolved(cfg.experience),
         stats_dir=_resolved(cfg.stats_dir),
         world_parameters=dict(parse_assignment(x, '--world-param') for x in cfg.extra_world),
-        **cfg.observers())
+        manager_parameters=cfg.manager_parameters(), **cfg.observers())
     n = sum(s.executable == graph.AGENT for s in specs)
     if n < u:
         print(f'uav-wet up: {u - n} of the {u} UAVs get no agent; the world does not wait for '
@@ -135,8 +142,23 @@ def _resolved(path: str) -> str:
     return str(Path(path).resolve()) if path else ''
 
 
-def _interrupt(signum, frame) -> None:
-    raise KeyboardInterrupt
+STOP_SIGNALS = ('SIGINT', 'SIGTERM', 'SIGHUP')
+
+
+class _Interrupt:
+    """The supervisor's handler of the stop signals: the first raises ``KeyboardInterrupt``
+    (out of the wait, into the stop of every node); later ones, during the stop, do nothing
+    (two SIGTERMs 0.3 s apart must not end the supervisor between two nodes' stops)."""
+
+    def __init__(self):
+        self.signals: list[str] = []
+        self.stopping = False  # set before the stop: from then on no signal raises
+
+    def __call__(self, signum, frame) -> None:
+        self.signals.append(signal.Signals(signum).name)
+        if not self.stopping:
+            self.stopping = True
+            raise KeyboardInterrupt
 
 
 def print_record(path: str | Path, params_file: str) -> None:
@@ -193,6 +215,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    '--enclave-root, default /uav_wet) to FILE and exit')
     p.add_argument('--world-param', action='append', default=[], metavar='NAME:=VALUE',
                    help='another world_sim parameter, e.g. slot_timeout:=0.5 (repeatable)')
+    p.add_argument('--manager-param', action='append', default=[], metavar='NAME:=VALUE',
+                   help='a system_manager parameter, e.g. heartbeat_timeout:=5.0 or '
+                   'on_failure.agent:=stop (repeatable; docs/ros2.md, "Health")')
     o = p.add_argument_group('recording and live view')
     o.add_argument('--bag', default='', metavar='DIR',
                    help='record every topic to this rosbag2 directory (metadata.yaml + MCAP; '
@@ -231,7 +256,8 @@ def run(args: argparse.Namespace) -> int:
                  experience=args.experience, stats_dir=args.stats_dir,
                  extra_world=args.world_param, train=args.train, sims=args.sims, out=args.out,
                  train_params=args.train_param, recipe=args.recipe,
-                 controller_params=args.controller_param, bag=args.bag, view=args.view,
+                 controller_params=args.controller_param,
+                 manager_params=args.manager_param, bag=args.bag, view=args.view,
                  view_port=args.view_port, page_port=args.page_port)
     if cfg.bag and Path(cfg.bag).exists():
         raise UserError(f'--bag {cfg.bag}: exists; a bag is written into a new directory')
@@ -257,18 +283,22 @@ def run(args: argparse.Namespace) -> int:
               f'connect Foxglove to ws://127.0.0.1:{cfg.view_port}', file=sys.stderr)
     cmds = {s.key: command(s, cfg.install, args.enclave_root) for s in specs}
     main = next(s.key for s in specs if s.ends_system)
-    # Ctrl-C and SIGTERM (docker, systemd) both stop the system cleanly, also when started in
-    # the background of a script, where SIGINT arrives ignored.
-    signal.signal(signal.SIGINT, signal.default_int_handler)
-    signal.signal(signal.SIGTERM, _interrupt)
-    system = System(cmds, ros_env(domain), args.log_dir or None)
+    # Ctrl-C, SIGTERM (docker, systemd) and SIGHUP (the terminal closed) stop the system
+    # cleanly, also when started in the background of a script, where SIGINT arrives ignored;
+    # SIGKILL leaves the nodes their parent-death signal (supervisor.die_with_parent).
+    interrupt = _Interrupt()
+    for name in STOP_SIGNALS:
+        signal.signal(getattr(signal, name), interrupt)
+    system = None
     try:
+        system = System(cmds, ros_env(domain), args.log_dir or None,
+                        restart={s.key for s in specs if s.restart})
         code = system.wait(main=main)
     except KeyboardInterrupt:
         code = 0
     finally:
-        signal.signal(signal.SIGINT, signal.SIG_IGN)  # a second Ctrl-C must not orphan nodes
-        codes = system.stop()
+        interrupt.stopping = True
+        codes = system.stop() if system is not None else {}
     bad = {n: c for n, c in codes.items() if c not in (0, None) and n != main}
     if bad:
         print(f'uav-wet up: exit status {bad}', file=sys.stderr)

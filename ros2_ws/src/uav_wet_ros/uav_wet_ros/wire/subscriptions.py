@@ -178,3 +178,13 @@ def info_subscription(node: Any, msg_type: Any, topic: str, callback: Callable[[
     if NATIVE or not AVAILABLE:
         return node.create_subscription(msg_type, topic, with_info(callback), qos, raw=raw)
     return InfoSubscription(node, msg_type, topic, callback, qos, raw)
+
+
+def drop_reader(node: Any, reader: Any) -> None:
+    """Destroy a reader of ``node`` made here or by rclpy (an :class:`InfoSubscription` or a
+    ``Subscription``) while the node spins."""
+    if isinstance(reader, InfoSubscription):
+        node.remove_waitable(reader)
+        reader.handle.destroy_when_not_in_use()
+    else:
+        node.destroy_subscription(reader)

@@ -42,6 +42,10 @@ FRAME = 'world'
 # Node names (= executable names) of the graph
 WORLD, AGENT, CONTROLLER = 'world_sim', 'uav_agent', 'central_controller'
 RECORDER, VIEW = 'recorder', 'viz'  # the observers: a rosbag2 recorder, the live view
+MANAGER = 'system_manager'  # watches every node's heartbeat on /diagnostics
+BEATING = (WORLD, AGENT, CONTROLLER, MANAGER)  # the nodes that beat on /diagnostics
+MANAGED = (WORLD, AGENT, CONTROLLER)  # lifecycle nodes (uav_wet_ros.node.Managed)
+DIAGNOSTICS = '/diagnostics'  # every node's health (uav_wet_ros.health)
 RECORDER_READER = RECORDER + '_reader'  # the recorder's second node: its topics' readers
 OBSERVERS = (RECORDER, RECORDER_READER, VIEW)  # nodes that only watch: no controller
 

@@ -55,7 +55,7 @@ from uav_wet_ros.node import Deliveries, Throttle
 from uav_wet_ros.wire import topics as itf
 from uav_wet_ros.wire.arrays import untag
 from uav_wet_ros.wire.decode import decode_bounded
-from uav_wet_ros.wire.subscriptions import AVAILABLE, info_subscription, InfoSubscription
+from uav_wet_ros.wire.subscriptions import AVAILABLE, drop_reader, info_subscription
 from uav_wet_ros.wire.topics import SAFE_ACTION
 from uav_wet_ros.wire.trust import publisher_gid
 
@@ -248,8 +248,4 @@ class CommandReaders:
                 self.latched[k] = None
 
     def _drop(self, reader: Any) -> None:
-        if isinstance(reader, InfoSubscription):
-            self.node.remove_waitable(reader)
-            reader.handle.destroy_when_not_in_use()
-        else:
-            self.node.destroy_subscription(reader)
+        drop_reader(self.node, reader)

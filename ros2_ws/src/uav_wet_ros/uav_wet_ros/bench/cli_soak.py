@@ -1,0 +1,148 @@
+"""``uav-wet bench cli-soak``: a realtime system (``uav-wet up``: the world at 10 slots/s, greedy
+agents, a recording controller, the system manager) hammered with ``ros2`` CLI calls for
+``--minutes`` (default 30), one after the other: node list, topic list, node info, an echo of
+``/iot/hoe`` and of ``/diagnostics``, param get, lifecycle get, service list.
+
+Reports every call's count, failures and time, and the freezes: a node the system manager
+lost (no heartbeat for its ``heartbeat_timeout``, from its log) with the manager's reaction
+(restart, or the system stopped); the target is no freeze. ``--announce-s`` runs the nodes and
+the CLI with another Fast DDS announcement period than the shipped profiles' 0.25 s (a copy of
+the profile in a temporary folder), to compare. Needs the ``ros2`` command line on PATH (``make
+ros2cli && . .ros2cli/env.sh``)."""
+from __future__ import annotations
+
+import argparse
+import os
+from pathlib import Path
+import re
+import shutil
+import subprocess
+import tempfile
+import time
+
+from uav_wet.errors import UserError
+from uav_wet.paths import REPO
+from uav_wet_ros.bench.system import _read_json
+from uav_wet_ros.system.supervisor import ros_env, System
+from uav_wet_ros.system.up import commands, Config
+
+CALLS = (
+    ('node list', ['node', 'list']),
+    ('topic list', ['topic', 'list']),
+    ('node info', ['node', 'info', '/world_sim']),
+    ('echo hoe', ['topic', 'echo', '--once', '/iot/hoe', 'std_msgs/msg/Float64MultiArray',
+                  '--field', 'data']),
+    ('param get', ['param', 'get', '/world_sim', 'rate']),
+    ('lifecycle get', ['lifecycle', 'get', '/world_sim']),
+    ('echo diagnostics', ['topic', 'echo', '--once', '/diagnostics',
+                          'diagnostic_msgs/msg/DiagnosticArray', '--field', 'header']),
+    ('service list', ['service', 'list']),
+)
+CALL_TIMEOUT_S = 30.0
+
+
+def _profile(tmp: Path, announce_s: float) -> dict[str, str]:
+    """The environment that gives nodes and CLI the shipped profiles with another
+    announcement period."""
+    from uav_wet_ros.wire import dds
+
+    env = dds.dds_environment({k: v for k, v in os.environ.items()})
+    var = dds.profile_var(dict(os.environ))
+    src = Path(env.get(var) or dds.FASTDDS_LOOPBACK)
+    text = src.read_text()
+    sec, nsec = int(announce_s), int(round((announce_s - int(announce_s)) * 1e9))
+    text, n = re.subn(r'<leaseAnnouncement>\s*<sec>\d+</sec>\s*<nanosec>\d+</nanosec>\s*'
+                      r'</leaseAnnouncement>',
+                      f'<leaseAnnouncement><sec>{sec}</sec><nanosec>{nsec}</nanosec>'
+                      '</leaseAnnouncement>', text)
+    if n != 1:
+        raise UserError(f'{src}: no leaseAnnouncement to change')
+    out = tmp / src.name
+    out.write_text(text)
+    return {**env, var: str(out)}
+
+
+def bench_cli_soak(args: argparse.Namespace | None = None) -> dict:
+    if shutil.which('ros2') is None:
+        raise UserError('bench cli-soak needs the ros2 command line on PATH (make ros2cli && '
+                        '. .ros2cli/env.sh, or a sourced ROS 2)')
+    params_file = str(Path(getattr(args, 'params', None)
+                           or REPO / 'params' / 'paper_test.yaml').resolve())
+    minutes = float(getattr(args, 'minutes', 30.0) or 30.0)
+    announce = getattr(args, 'announce_s', None)
+    if announce is not None and not 0.05 <= float(announce) <= 30.0:
+        raise UserError(f'--announce-s {announce}: allowed 0.05 .. 30 s')
+    env = ros_env(os.getpid() % 100 + 1 if 'ROS_DOMAIN_ID' not in os.environ else None)
+    with tempfile.TemporaryDirectory(prefix='uav-wet-bench-cli-soak-') as tmp:
+        tmp = Path(tmp)
+        if announce is not None:
+            env.update(_profile(tmp, float(announce)))
+        cfg = Config(params_file=params_file, policy='greedy', mode='realtime',
+                     seed=int(getattr(args, 'seed', 0) or 0),
+                     experience=str(tmp / 'experience.uwx'), stats_dir=str(tmp / 'stats'),
+                     controller_params=['experience_segment_mb:=8', 'experience_keep:=1'])
+        system = System(commands(cfg), env, tmp / 'logs',
+                        restart={'uav0', 'uav1', 'controller'})
+        calls = {name: {'calls': 0, 'failed': 0, 'timed_out': 0, 'seconds': 0.0}
+                 for name, _ in CALLS}
+        failures: list[str] = []
+        stopped = None
+        start = time.monotonic()
+        try:
+            _wait_running(tmp, system)
+            k = 0
+            while time.monotonic() < start + 60.0 * minutes:
+                if system.check() is not None:  # the world or a node that failed
+                    stopped = round(time.monotonic() - start, 1)
+                    break
+                name, argv = CALLS[k % len(CALLS)]
+                k += 1
+                c = calls[name]
+                t0 = time.monotonic()
+                try:
+                    r = subprocess.run(['ros2', *argv], env=env, capture_output=True,
+                                       text=True, timeout=CALL_TIMEOUT_S)
+                    if r.returncode != 0:
+                        c['failed'] += 1
+                        failures.append(f'{name}: status {r.returncode}: '
+                                        f'{(r.stderr or r.stdout).strip()[-200:]}')
+                except subprocess.TimeoutExpired:
+                    c['timed_out'] += 1
+                    failures.append(f'{name}: no answer in {CALL_TIMEOUT_S:g} s')
+                c['calls'] += 1
+                c['seconds'] += time.monotonic() - t0
+        finally:
+            elapsed = time.monotonic() - start
+            world = _read_json(tmp / 'stats' / 'world.json')
+            manager = _read_json(tmp / 'stats' / 'manager.json')
+            system.stop()
+            log = (tmp / 'logs' / 'manager.log').read_text(errors='replace') \
+                if (tmp / 'logs' / 'manager.log').exists() else ''
+    lost = re.findall(r'\] (\S+): no heartbeat for ([\d.]+) s: ?([^\n]*)', log)
+    freezes = [{'node': n, 'silent_s': float(s), 'reaction': r.strip() or 'reported'}
+               for n, s, r in lost]
+    for c in calls.values():
+        c['mean_s'] = round(c['seconds'] / c['calls'], 3) if c['calls'] else None
+        c['seconds'] = round(c['seconds'], 1)
+    return {'benchmark': 'cli-soak', 'params': params_file, 'mode': 'realtime', 'rate': 10.0,
+            'minutes': round(elapsed / 60.0, 2),
+            'announce_s': float(announce) if announce is not None else 0.25,
+            'cli_calls': sum(c['calls'] for c in calls.values()), 'by_call': calls,
+            'failed_calls': sum(c['failed'] + c['timed_out'] for c in calls.values()),
+            'failures': failures[:20], 'freezes': len(freezes), 'freeze_events': freezes,
+            'system_stopped_after_s': stopped,
+            'episodes': world.get('episodes_done'), 'world_faults': world.get('faults'),
+            'manager': manager.get('nodes'), 'machine_cpus': os.cpu_count(),
+            'targets': {'freezes': 0}}
+
+
+def _wait_running(tmp: Path, system: System, timeout_s: float = 120.0) -> None:
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        nodes = _read_json(tmp / 'stats' / 'manager.json').get('nodes') or {}
+        if nodes and all(n.get('level') == 'OK' for n in nodes.values()):
+            return
+        if any(p.poll() is not None for p in system.procs.values()):
+            raise UserError(f'a node of the cli-soak stopped at start; logs in {tmp / "logs"}')
+        time.sleep(0.5)
+    raise UserError(f'the system did not come up within {timeout_s:g} s')

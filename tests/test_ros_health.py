@@ -1,0 +1,185 @@
+"""The system's health: every node beats on /diagnostics, the system_manager reports a node that
+falls silent (STALE) within the heartbeat timeout and applies its on_failure policy: an agent
+or a recording controller is restarted (and beats OK again, nothing of the experience lost),
+the world's loss stops the system with a non-zero exit that names it."""
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+pytest.importorskip('rclpy')
+
+from support import children, spin_until, TEST, wait_for  # noqa: E402
+
+pytestmark = pytest.mark.ros
+
+NODES = ('/world_sim', '/uav0/uav_agent', '/uav1/uav_agent', '/central_controller')
+
+
+class Beats:
+    """The statuses a probe node hears on /diagnostics: (monotonic time, name, level, values)."""
+
+    def __init__(self, node):
+        from diagnostic_msgs.msg import DiagnosticArray
+
+        self.got: list[tuple[float, str, int, dict]] = []
+        node.create_subscription(DiagnosticArray, '/diagnostics', self._on, 100)
+
+    def _on(self, msg) -> None:
+        for st in msg.status:
+            self.got.append((time.monotonic(), st.name, st.level[0],
+                             {kv.key: kv.value for kv in st.values}))
+
+    def since(self, t: float, name: str, levels: tuple[int, ...]) -> list:
+        return [g for g in self.got if g[0] >= t and g[1] == name and g[2] in levels]
+
+    def active(self, t: float, name: str) -> list:
+        """The OK beats since ``t`` of ``name`` in its active state."""
+        return [g for g in self.since(t, name, (0,)) if g[3].get('state') == 'active']
+
+
+def _up(tmp_path, *args: str) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, '-m', 'uav_wet.cli', 'up', '--params-file', TEST,
+                             '--log-dir', str(tmp_path / 'logs'), '--policy', 'greedy',
+                             '--mode', 'realtime', '--experience', str(tmp_path / 'x.uwx'),
+                             *args], stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                            text=True, start_new_session=True)
+
+
+def _running(probe, tmp_path) -> tuple[Beats, subprocess.Popen, float]:
+    """``uav-wet up`` with every node active and beating OK (twice) on /diagnostics."""
+    node, ex = probe
+    beats = Beats(node)
+    up = _up(tmp_path)
+    t0 = time.monotonic()
+    try:
+        spin_until(ex, lambda: all(len(beats.active(t0, n)) >= 2 for n in NODES), 60,
+                   'every node active and OK on /diagnostics')
+    except BaseException:
+        _stop(up)
+        raise
+    return beats, up, t0
+
+
+def _pid_of(up: subprocess.Popen, ns: str, exe: str) -> int:
+    from pathlib import Path
+    for p in children(up.pid):
+        cmd = Path(f'/proc/{p}/cmdline').read_bytes().decode(errors='replace')
+        if f'uav_wet_ros/{exe}' in cmd and (not ns or f'__ns:={ns}' in cmd):
+            return p
+    raise AssertionError(f'no {exe} {ns} among the children of up')
+
+
+def _cont(pid: int) -> None:
+    """SIGCONT to ``pid``, unless the manager has killed it already."""
+    try:
+        os.kill(pid, signal.SIGCONT)
+    except ProcessLookupError:
+        pass
+
+
+def _stop(up: subprocess.Popen) -> str:
+    if up.poll() is None:
+        os.killpg(up.pid, signal.SIGINT)
+    out, _ = up.communicate(timeout=60)
+    return out
+
+
+@pytest.mark.slow
+def test_every_node_beats_and_a_stopped_agent_is_reported_and_restarted(probe, tmp_path):
+    """`uav-wet up` (realtime, a recording controller): each node's status on /diagnostics is
+    OK with its figures; UAV 1's agent stopped (SIGSTOP) 10 s: a STALE status for it within
+    the heartbeat timeout (3 s) plus a beat, the manager restarts it (the stopped process
+    killed, a new one started and brought up), and after SIGCONT it beats OK (its new
+    process)."""
+    node, ex = probe
+    beats, up, t0 = _running(probe, tmp_path)
+    try:
+        world = beats.active(t0, '/world_sim')[-1][3]
+        assert float(world['slots_per_s']) > 5.0 and 'last_slot' in world, world
+        ctrl = beats.active(t0, '/central_controller')[-1][3]
+        assert int(ctrl['records_written']) > 0 and 'lag_slots' in ctrl, ctrl
+        agent = beats.active(t0, '/uav0/uav_agent')[-1][3]
+        assert int(agent['decisions']) > 0 and 'decision_time_ms' in agent, agent
+        old = _pid_of(up, '/uav1', 'uav_agent')
+        os.kill(old, signal.SIGSTOP)
+        stopped = time.monotonic()
+        spin_until(ex, lambda: beats.since(stopped, '/uav1/uav_agent', (3,)), 15,
+                   'a STALE status of the stopped agent')
+        stale = beats.since(stopped, '/uav1/uav_agent', (3,))[0][0] - stopped
+        assert stale <= 3.0 + 2.5, stale
+        time.sleep(max(0.0, 10.0 - (time.monotonic() - stopped)))
+        _cont(old)
+        spin_until(ex, lambda: any(int(b[3]['pid']) != old for b in beats.active(
+            stopped, '/uav1/uav_agent')), 30, 'the restarted agent active and OK')
+        assert up.poll() is None
+    finally:
+        out = _stop(up)
+    log = (tmp_path / 'logs' / 'manager.log').read_text()
+    assert '/uav1/uav_agent: no heartbeat for' in log and 'restarting it' in log, log
+    assert 'uav1 exited with status -9; starting it again in 1 s' in out, out
+
+
+@pytest.mark.slow
+def test_a_stopped_recording_controller_is_restarted_and_loses_nothing(probe, tmp_path):
+    """The recording controller stopped (SIGSTOP) 10 s: the manager restarts it, the new one
+    takes the slots it missed from the world's history: the experience file holds every slot
+    of the run, in order, none twice."""
+    import numpy as np
+
+    from uav_wet.records import read_experience
+
+    node, ex = probe
+    beats, up, _ = _running(probe, tmp_path)
+    try:
+        old = _pid_of(up, '', 'central_controller')
+        os.kill(old, signal.SIGSTOP)
+        stopped = time.monotonic()
+        spin_until(ex, lambda: beats.since(stopped, '/central_controller', (3,)), 15,
+                   'a STALE status of the stopped controller')
+        spin_until(ex, lambda: any(int(b[3]['pid']) != old for b in beats.active(
+            stopped, '/central_controller')), 30, 'the restarted controller active and OK')
+        time.sleep(max(0.0, 10.0 - (time.monotonic() - stopped)))
+        _cont(old)
+        written = int(beats.active(stopped, '/central_controller')[-1][3]['records_written'])
+        spin_until(ex, lambda: int(beats.active(stopped, '/central_controller')[-1][3][
+            'records_written']) > written + 20, 30, 'recording going on')
+    finally:
+        out = _stop(up)
+    _, rec = read_experience(tmp_path / 'x.uwx')
+    order = list(zip(*(rec[k].astype(np.int64).tolist() for k in ('run', 'episode', 'slot'))))
+    assert len(set(order)) == len(order), 'a slot written twice'
+    assert len({k[0] for k in order}) == 1, 'one run'
+    slots = [e * 100 + t for _, e, t in order]  # 100 slots an episode (params/paper_test.yaml)
+    assert slots == list(range(slots[0], slots[0] + len(slots))), 'a slot missing or out of order'
+    assert 'controller exited with status' in out, out
+
+
+@pytest.mark.slow
+def test_a_stopped_world_stops_the_system_naming_it(tmp_path):
+    """The world stopped (SIGSTOP): its policy is stop: `uav-wet up` exits non-zero within the
+    heartbeat timeout and a few seconds, and says that /world_sim had no heartbeat."""
+    up = _up(tmp_path)
+    try:
+        wait_for(lambda: (tmp_path / 'logs' / 'manager.log').exists() and 'watching' in (
+            tmp_path / 'logs' / 'manager.log').read_text(), 60, 'the manager')
+        wait_for(lambda: 'first command' in (tmp_path / 'logs' / 'uav1.log').read_text(), 60,
+                 "UAV 1's first command")
+        world = _pid_of(up, '', 'world_sim')
+        os.kill(world, signal.SIGSTOP)
+        stopped = time.monotonic()
+        try:
+            code = up.wait(30)
+        finally:
+            _cont(world)
+        took = time.monotonic() - stopped
+    finally:
+        out = _stop(up)
+    assert code != 0, out
+    assert '/world_sim: no heartbeat for' in out and 'stopping the system' in out, out
+    assert took < 3.0 + 15.0, took  # detection, then every node's stop
