@@ -67,7 +67,7 @@ def test_the_realtime_tour_runs_as_written(sh):
     r = sh.type(state)
     assert r.returncode == 0 and r.stdout.startswith('active'), r
     r = sh.type(health)
-    assert r.returncode == 0 and 'level:' in r.stdout and 'key: state' in r.stdout, r
+    assert r.returncode == 0 and 'level:' in r.stdout and 'key: pid' in r.stdout, r
 
     r = sh.type(echo)
     assert r.returncode == 0 and len(numbers(r.stdout)) == 3, r  # the 3 devices' HoE

@@ -273,6 +273,7 @@ class SystemManager(Node):
 
     def _transitioned(self, w: Watched, label: str, future: Future) -> None:
         w.request = None
+        w.heard = time.monotonic()  # its executor answered: a sign of life as good as a beat
         try:
             ok = bool(future.result().success)
         except Exception:  # noqa: BLE001 (an answer that is no answer: a refusal)
