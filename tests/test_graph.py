@@ -39,7 +39,7 @@ def test_up_train_commands(tmp_path):
                            train_params=['width:=64', 'train-xi2:=1e-6', 'method:=magrl-hoe']))
     assert sorted(cmds) == ['controller', 'manager', 'sim0_uav0', 'sim0_uav1', 'sim1_uav0',
                             'sim1_uav1', 'world0', 'world1']
-    assert 'on_failure.controller:="stop"' in cmds['manager']  # the training controller
+    assert 'on_failure.controller:="continue"' in cmds['manager']  # the training controller
     assert '__ns:=/sim1/uav0' in cmds['sim1_uav0'] and 'mode:="train"' in cmds['sim1_uav0']
     w1 = cmds['world1']
     # The worlds run the scenario file's reward; the controller learns from its training one.

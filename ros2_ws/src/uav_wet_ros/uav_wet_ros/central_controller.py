@@ -265,6 +265,7 @@ class CentralController(node.Managed, LifecycleNode):
             return
         if written and self.trainer is not None:
             self.queue.put(rec)  # committed to the file first: a restart replays it
+        self.health.maybe_beat()  # its timers may run late behind the learner
 
     # -- learning (learner thread) ---------------------------------------------------------------
     def _learn(self) -> None:

@@ -56,8 +56,12 @@ class Rate:
 
 class Health:
     """``node``'s heartbeat: ``report()`` gives (level, message, key-values) once per
-    ``period_s`` of steady (wall) time, also under ``use_sim_time``. An exception in ``report``
-    is an ERROR beat naming it, never an exception out of the node."""
+    ``period_s`` of steady (wall) time, also under ``use_sim_time``. The beat comes from a timer
+    of the node's executor, and from the node's own work (:meth:`maybe_beat`, called per slot or
+    decision): a node whose timers run late behind its work (a controller whose learner holds
+    the interpreter) still beats while its executor makes progress, and says how late its timer
+    is (``timer_lag_ms``, WARN past :data:`LAG_WARN_S`). An exception in ``report`` is an ERROR
+    beat naming it, never an exception out of the node."""
 
     def __init__(self, node, report: Report, period_s: float = PERIOD_S):
         from diagnostic_msgs.msg import DiagnosticArray
@@ -68,19 +72,33 @@ class Health:
         self.host = socket.gethostname()
         self.pid = os.getpid()
         self.beats = 0
-        self.last = time.monotonic()
-        self.max_lag_s = 0.0
+        self.last = self.last_tick = time.monotonic()
+        self.ticks = 0
+        self.lag_s = self.max_lag_s = 0.0
         self.pub = node.create_publisher(DiagnosticArray, TOPIC, 10)
-        self.timer = node.create_timer(self.period_s, self.beat,
+        self.timer = node.create_timer(self.period_s, self._on_timer,
                                        clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.beat()  # at once: a restarted node is seen a period sooner
+
+    def _on_timer(self) -> None:
+        now = time.monotonic()
+        self.lag_s = max(0.0, now - self.last_tick - self.period_s) if self.ticks else 0.0
+        self.last_tick, self.ticks = now, self.ticks + 1
+        if now - self.last >= 0.5 * self.period_s:
+            self.beat()
+
+    def maybe_beat(self) -> None:
+        """A beat if a period has passed since the last: cheap, for a node's hot path."""
+        if time.monotonic() - self.last >= self.period_s:
+            self.beat()
 
     def beat(self) -> None:
         from diagnostic_msgs.msg import DiagnosticArray
 
         now = time.monotonic()
-        lag = max(0.0, now - self.last - self.period_s) if self.beats else 0.0
         self.last = now
+        # how late the timer is now, or was at its last tick
+        lag = max(self.lag_s, now - self.last_tick - self.period_s) if self.ticks else 0.0
         self.max_lag_s = max(self.max_lag_s, lag)
         try:
             level, message, values = self.report()
@@ -96,7 +114,6 @@ class Health:
         msg.header.stamp = self.node.get_clock().now().to_msg()
         msg.status = [status(level, self.name, message, self.host, values)]
         self.pub.publish(msg)
-
 
     def farewell(self, why: str) -> None:
         """The last beat, as the node stops (``state`` ``finalized``): the manager stops

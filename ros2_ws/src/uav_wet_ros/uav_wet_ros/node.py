@@ -221,6 +221,7 @@ STOP_SIGNALS = ('SIGINT', 'SIGTERM', 'SIGHUP')  # SIGHUP: the terminal closed
 STOP_DEADLINE_S = 10.0  # from the first stop request to the end of the clean-up
 DEADLINE_ENV = 'UAV_WET_STOP_DEADLINE_S'
 DEADLINE_STATUS = 3  # the exit status of a node that missed its stop deadline
+HARD_DEADLINE_EXTRA_S = 2.0  # then SIGALRM ends it, whatever holds the interpreter
 HANG_ENV = 'UAV_WET_TEST_HANG_AFTER_S'  # a test hook: block the callback thread after N s
 
 
@@ -233,7 +234,7 @@ class Stopper:
     process that started it (``uav-wet up``, ``ros2 launch``, ``ros2 run``) is gone (the
     process was reparented), and, :attr:`deadline_s` after the first request, ends the process
     with :data:`DEADLINE_STATUS` and one line on stderr if the clean-up has not finished by
-    then.
+    then (:data:`HARD_DEADLINE_EXTRA_S` later SIGALRM ends it, should the interpreter be held).
 
     ``requests`` lists the requests (signal names, ``parent exited``) in order; the spin loop
     stops at the first. Construct in the main thread."""
@@ -256,7 +257,12 @@ class Stopper:
 
     def request(self, why: str) -> None:
         if self.first_at is None:
+            import signal
+
             self.first_at = time.monotonic()
+            # A backstop this thread needs no interpreter for: should the main thread hold the
+            # GIL inside a C call past the deadline, SIGALRM's default action ends the process.
+            signal.setitimer(signal.ITIMER_REAL, self.deadline_s + HARD_DEADLINE_EXTRA_S)
         self.requests.append(why)
 
     def _watch(self) -> None:

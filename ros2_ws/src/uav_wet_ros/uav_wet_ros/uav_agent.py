@@ -383,6 +383,7 @@ class UavAgent(node.Managed, LifecycleNode):
         action = self.decide(obs_u, self.devices[tag[:2]], tag[2], self.teams.get(tag))
         self.decision_s.append(time.perf_counter() - t0)
         self.decisions += 1
+        self.health.maybe_beat()
         self.pub_command.publish(arrays.packed(action, ('action',), tag))
         self.last = tag
         if self.first_command_wall is None:

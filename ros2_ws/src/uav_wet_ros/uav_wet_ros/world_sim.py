@@ -379,6 +379,7 @@ class WorldSim(node.Managed, LifecycleNode):
         self.last_wet = res.wet[0]
         self.t += 1
         self.slots_done += 1
+        self.health.maybe_beat()
         if self.t < self.n_slots:
             self._begin_slot()
         else:

@@ -188,8 +188,11 @@ def training_nodes(params_file: str, *, sims: int = 1, n_uavs: int | None = None
     ctrl.update(controller_parameters or {})
     nodes.append(NodeSpec('controller', CONTROLLER, '', (params_file, *train_files), ctrl,
                           ends_system=True))
-    if manager:  # the training controller ends the system: its loss stops it
-        nodes.insert(0, manager_node(nodes, {'on_failure.controller': 'stop',
+    # The training controller ends the system when it exits; silent, it is reported only: its
+    # learner can starve its executor for seconds on a loaded machine (4 simulators on 2
+    # cores: 3.1 s without a beat), which is no reason to end a training run.
+    if manager:
+        nodes.insert(0, manager_node(nodes, {'on_failure.controller': 'continue',
                                              **_manager_stats(stats_dir, manager_parameters)}))
     return nodes
 
