@@ -108,8 +108,10 @@ class Watched:
 
 
 class SystemManager(Node):
-    """The manager node; see the module docstring."""
-    EVENTS_EXECUTOR = True
+    """The manager node; see the module docstring. rclpy's Python executor (a beat a second
+    per node is little work): the events executor took SIGSEGV once at start (1 of ~40 starts),
+    with this node's clients made while it spun; they are made before now."""
+    EVENTS_EXECUTOR = False
 
     def __init__(self):
         super().__init__(itf.MANAGER, **prm.NODE_OPTIONS)
@@ -156,6 +158,9 @@ class SystemManager(Node):
         self.phase = 'configure' if self.manage and self.fixed else 'running'
         self.clients_of: dict[str, Any] = {}
         if self.manage:
+            from lifecycle_msgs.srv import ChangeState
+            for name in self.fixed:
+                self.clients_of[name] = self.create_client(ChangeState, f'{name}/change_state')
             self.create_timer(0.1, self._bring_up, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(
             f'watching {", ".join(self.fixed) if self.fixed else "every node heard"}; '
