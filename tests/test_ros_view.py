@@ -49,9 +49,13 @@ def live_system(tmp_path):
     try:
         deadline = time.monotonic() + 60
         viz = logs / 'viz.log'
-        while 'live view: open' not in (viz.read_text() if viz.exists() else ''):
+        world = logs / 'world.log'
+        # the viz node ready, and the world active (brought up by the system manager): a
+        # process that publishes before the world does would be the publisher trusted
+        while 'live view: open' not in (viz.read_text() if viz.exists() else '') or \
+                '[world_sim]: active' not in (world.read_text() if world.exists() else ''):
             assert proc.poll() is None, proc.communicate()[1]
-            assert time.monotonic() < deadline, 'the viz node did not start'
+            assert time.monotonic() < deadline, 'the viz node or the world did not start'
             time.sleep(0.2)
         yield ws, page, logs
     finally:
