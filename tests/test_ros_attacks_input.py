@@ -300,7 +300,8 @@ def test_a_flooder_is_ignored_and_the_uav_it_targets_still_acts(procs, domain, t
     """A realtime world at 20 slots/s; one local process floods UAV 0's observation topic with
     forged samples as fast as it can from slot ~20 on. UAV 0's agent ignores the flooder's
     process inside DDS once it has refused FLOOD_PER_S of its samples within a second (one log
-    line) and misses at most 5 % of the 200 slots."""
+    line) and misses at most 5 % of the 420 slots (a 20 s flood at 20 Hz, as the requirement
+    says; the onset, before the ignore, costs up to ~1 s of slots on a loaded 2-core machine)."""
     import json
     import signal
     import sys
@@ -308,7 +309,7 @@ def test_a_flooder_is_ignored_and_the_uav_it_targets_still_acts(procs, domain, t
     from support import wait_for
 
     stats = tmp_path / 'world.json'
-    slots = ('-p', 'scenario.n_slots:=200')  # 10 s: the flood lasts for most of them
+    slots = ('-p', 'scenario.n_slots:=420')  # 21 s: the flood lasts for 20 of them
     world = procs.start('world_sim', '--params-file', TEST, '-p', 'mode:=realtime', *slots,
                         '-p', 'rate:=20.0', '-p', 'exit_after_episode:=true',
                         '-p', 'markers:=false', '-p', f'stats_path:={stats}')
@@ -328,7 +329,7 @@ def test_a_flooder_is_ignored_and_the_uav_it_targets_still_acts(procs, domain, t
     missing = json.loads(stats.read_text())['faults']['missing']
     assert sent['sent'] > 20000, sent  # a flood: thousands per second for seconds
     assert log.count('ignored from now on') == 1, log
-    assert missing[0] <= 10 and missing[1] <= 10, (missing, log)  # 5 % of the slots
+    assert missing[0] <= 21 and missing[1] <= 21, (missing, log)  # 5 % of the slots
 
 
 @pytest.mark.slow
