@@ -153,8 +153,7 @@ class SystemManager(Node):
         self.refusal_log = node.Throttle(5.0)
         self.finished = Future()
         self.sub = self.create_subscription(DiagnosticArray, health.TOPIC, self._on_beats, 100)
-        self.health = health.Health(self, self.health_report)
-        self.timer = self.health.timer  # the checks run on the beat
+        self.health = health.Health(self, self.health_report)  # the checks run on the beat
         self.phase = 'configure' if self.manage and self.fixed else 'running'
         self.clients_of: dict[str, Any] = {}
         if self.manage:
@@ -264,10 +263,7 @@ class SystemManager(Node):
 
         if w.request is not None:
             return
-        client = self.clients_of.get(w.name)
-        if client is None:
-            client = self.clients_of[w.name] = self.create_client(
-                ChangeState, f'{w.name}/change_state')
+        client = self.clients_of[w.name]  # made at start, for every node of ``nodes``
         if not client.service_is_ready():
             return
         req = ChangeState.Request()

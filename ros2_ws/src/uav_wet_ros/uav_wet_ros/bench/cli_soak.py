@@ -46,7 +46,7 @@ def _profile(tmp: Path, announce_s: float) -> dict[str, str]:
     announcement period."""
     from uav_wet_ros.wire import dds
 
-    env = dds.dds_environment({k: v for k, v in os.environ.items()})
+    env = dds.dds_environment(dict(os.environ))
     var = dds.profile_var(dict(os.environ))
     src = Path(env.get(var) or dds.FASTDDS_LOOPBACK)
     text = src.read_text()
