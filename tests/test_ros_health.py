@@ -183,3 +183,66 @@ def test_a_stopped_world_stops_the_system_naming_it(tmp_path):
     assert code != 0, out
     assert '/world_sim: no heartbeat for' in out and 'stopping the system' in out, out
     assert took < 3.0 + 15.0, took  # detection, then every node's stop
+
+
+class _Log:
+    def info(self, *_):
+        pass
+
+    error = warning = info
+
+
+class _Bringing:
+    """What ``SystemManager._bring_up`` reads of its node, without DDS: the transitions it asks
+    for are recorded and answered (success) before its next step."""
+
+    def __init__(self, names):
+        from rclpy.task import Future
+
+        from uav_wet_ros import system_manager as sm
+
+        self.watched = {n: sm.Watched(n, 0.0) for n in names}
+        for w in self.watched.values():
+            w.state, w.pid = 'unconfigured', 100
+        self.fixed, self.phase, self.started = list(names), 'configure', 0.0
+        self.finished, self.asked, self.pending = Future(), [], []
+        self._sm = sm
+
+    def get_logger(self):
+        return _Log()
+
+    def _failed(self, w, now):
+        raise AssertionError(f'{w.name} refused')
+
+    def _transition(self, w, label):
+        self.asked.append((w.name, label))
+        self.pending.append((w, label))
+
+    def answer(self):
+        for w, label in self.pending:
+            w.state = {'configure': 'inactive', 'activate': 'active'}[label]
+        self.pending = []
+
+    def step(self):
+        self.answer()
+        self._sm.SystemManager._bring_up(self)
+
+
+def test_bring_up_configures_again_a_process_that_restarted_while_the_others_activate():
+    """An agent killed between its activate and the others' (its new process beats
+    'unconfigured') is configured and activated, and the system comes up."""
+    m = _Bringing(['/world_sim', '/uav0/uav_agent', '/uav1/uav_agent'])
+    m.step()  # configure asked of all
+    m.step()  # all answered: activate asked of all
+    assert m.phase == 'activate' and len(m.asked) == 6
+    w = m.watched['/uav1/uav_agent']
+    m.answer()  # every one answered ...
+    w.state, w.pid = 'unconfigured', 101  # ... and uav1 died: its new process beats
+    m.watched['/world_sim'].state = 'inactive'  # the world's answer not seen yet
+    m.pending = [(m.watched['/world_sim'], 'activate')]
+    for _ in range(4):
+        m.step()
+    assert m.phase == 'running', [(n, x.state) for n, x in m.watched.items()]
+    assert ('/uav1/uav_agent', 'configure') in m.asked[3:]
+    assert all(x.state == 'active' for x in m.watched.values())
+    assert w.up_pid == 101

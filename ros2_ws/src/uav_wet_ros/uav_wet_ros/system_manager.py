@@ -238,7 +238,9 @@ class SystemManager(Node):
                                        f'{now - self.started:.1f} s; activating')
         if self.phase == 'activate':
             for w in nodes:
-                if w.state == 'inactive':
+                if w.state == 'unconfigured':  # a process that started again meanwhile
+                    self._transition(w, 'configure')
+                elif w.state == 'inactive':
                     self._transition(w, 'activate')
             if all(w.state == 'active' for w in nodes):
                 self.phase = 'running'

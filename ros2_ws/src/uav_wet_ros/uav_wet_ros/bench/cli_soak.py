@@ -5,10 +5,13 @@ agents, a recording controller, the system manager) hammered with ``ros2`` CLI c
 
 Reports every call's count, failures and time, and the freezes: a node the system manager
 lost (no heartbeat for its ``heartbeat_timeout``, from its log) with the manager's reaction
-(restart, or the system stopped); the target is no freeze. ``--announce-s`` runs the nodes and
-the CLI with another Fast DDS announcement period than the shipped profiles' 0.25 s (a copy of
-the profile in a temporary folder), to compare. Needs the ``ros2`` command line on PATH (``make
-ros2cli && . .ros2cli/env.sh``)."""
+(restart, or the system stopped); the target is no freeze. Every ``--rejoin-every-min``
+(default 5) UAV 1's agent is killed (SIGKILL) and started again by the supervisor: how long its
+new process takes from start to its first command (discovery of the running system, the
+manager's configure and activate) is the joining time the announcement period is for.
+``--announce-s`` runs the nodes and the CLI with another Fast DDS announcement period than the
+shipped profiles' (a copy of the profile in a temporary folder), to compare. Needs the
+``ros2`` command line on PATH (``make ros2cli && . .ros2cli/env.sh``)."""
 from __future__ import annotations
 
 import argparse
@@ -16,6 +19,7 @@ import os
 from pathlib import Path
 import re
 import shutil
+import signal
 import subprocess
 import tempfile
 import time
@@ -39,6 +43,7 @@ CALLS = (
     ('service list', ['service', 'list']),
 )
 CALL_TIMEOUT_S = 30.0
+FIRST_COMMAND = re.compile(r'first command \(slot \d+\) ([\d.]+) s after process start')
 
 
 def _profile(tmp: Path, announce_s: float) -> dict[str, str]:
@@ -70,6 +75,9 @@ def bench_cli_soak(args: argparse.Namespace | None = None) -> dict:
                            or REPO / 'params' / 'paper_test.yaml').resolve())
     minutes = float(getattr(args, 'minutes', 30.0) or 30.0)
     announce = getattr(args, 'announce_s', None)
+    rejoin_every = float(getattr(args, 'rejoin_every_min', 5.0) or 0.0)
+    if rejoin_every < 0:
+        raise UserError(f'--rejoin-every-min {rejoin_every}: allowed 0 (never) or more')
     if announce is not None and not 0.05 <= float(announce) <= 30.0:
         raise UserError(f'--announce-s {announce}: allowed 0.05 .. 30 s')
     env = ros_env(os.getpid() % 100 + 1 if 'ROS_DOMAIN_ID' not in os.environ else None)
@@ -87,6 +95,7 @@ def bench_cli_soak(args: argparse.Namespace | None = None) -> dict:
                  for name, _ in CALLS}
         failures: list[str] = []
         stopped = None
+        kills = 0
         start = time.monotonic()
         try:
             _wait_running(tmp, system)
@@ -95,6 +104,9 @@ def bench_cli_soak(args: argparse.Namespace | None = None) -> dict:
                 if system.check() is not None:  # the world or a node that failed
                     stopped = round(time.monotonic() - start, 1)
                     break
+                if rejoin_every and time.monotonic() > start + 60.0 * rejoin_every * (kills + 1):
+                    kills += 1
+                    os.kill(system.procs['uav1'].pid, signal.SIGKILL)  # started again by check()
                 name, argv = CALLS[k % len(CALLS)]
                 k += 1
                 c = calls[name]
@@ -116,8 +128,9 @@ def bench_cli_soak(args: argparse.Namespace | None = None) -> dict:
             world = _read_json(tmp / 'stats' / 'world.json')
             manager = _read_json(tmp / 'stats' / 'manager.json')
             system.stop()
-            log = (tmp / 'logs' / 'manager.log').read_text(errors='replace') \
-                if (tmp / 'logs' / 'manager.log').exists() else ''
+            log = _text(tmp / 'logs' / 'manager.log')
+            agent = _text(tmp / 'logs' / 'uav1.log')
+    joins = [float(x) for x in FIRST_COMMAND.findall(agent)]
     lost = re.findall(r'\] (\S+): no heartbeat for ([\d.]+) s: ?([^\n]*)', log)
     freezes = [{'node': n, 'silent_s': float(s), 'reaction': r.strip() or 'reported'}
                for n, s, r in lost]
@@ -132,8 +145,16 @@ def bench_cli_soak(args: argparse.Namespace | None = None) -> dict:
             'failures': failures[:20], 'freezes': len(freezes), 'freeze_events': freezes,
             'system_stopped_after_s': stopped,
             'episodes': world.get('episodes_done'), 'world_faults': world.get('faults'),
-            'manager': manager.get('nodes'), 'machine_cpus': os.cpu_count(),
+            'manager': manager.get('nodes'),
+            'first_command_s': joins[:1], 'agent_kills': kills,
+            'rejoin_first_command_s': joins[1:],
+            'rejoin_max_s': max(joins[1:]) if joins[1:] else None,
+            'machine_cpus': os.cpu_count(),
             'targets': {'freezes': 0}}
+
+
+def _text(path: Path) -> str:
+    return path.read_text(errors='replace') if path.exists() else ''
 
 
 def _wait_running(tmp: Path, system: System, timeout_s: float = 120.0) -> None:
