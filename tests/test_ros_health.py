@@ -246,3 +246,77 @@ def test_bring_up_configures_again_a_process_that_restarted_while_the_others_act
     assert ('/uav1/uav_agent', 'configure') in m.asked[3:]
     assert all(x.state == 'active' for x in m.watched.values())
     assert w.up_pid == 101
+
+
+class _Answering(_Bringing):
+    """``_Bringing`` that hears beats (``SystemManager._on_beats``) and whose requests are
+    answered only when the test says."""
+
+    def __init__(self, names):
+        super().__init__(names)
+        self.refused, self.warned = 0, []
+        mgr = self
+
+        class Log(_Log):
+            def warning(self, text):
+                mgr.warned.append(text)
+
+        self._log = Log()
+
+    def get_logger(self):
+        return self._log
+
+    def get_fully_qualified_name(self):
+        return '/system_manager'
+
+    def _refuse(self, what):
+        self.refused += 1
+
+    def _transition(self, w, label):
+        import time
+
+        self.asked.append((w.name, label))
+        w.request, w.asked_at, w.asked = label, time.monotonic(), w.asked + 1
+
+    def _forget(self, w):
+        w.request, w.future = None, None
+
+    def beat(self, name, state, pid=100):
+        from diagnostic_msgs.msg import DiagnosticArray
+
+        from uav_wet_ros import health
+
+        msg = DiagnosticArray()
+        msg.status.append(health.status(health.OK, name, state, 'host',
+                                        {'pid': pid, 'state': state}))
+        self._sm.SystemManager._on_beats(self, msg)
+
+
+def test_a_transition_whose_answer_is_lost_is_taken_as_done_from_the_nodes_beat():
+    """A DDS service answer can be lost (the answer's writer not yet matched with a reader just
+    made); the node's beat says the state it reached, and the manager goes on."""
+    m = _Answering(['/world_sim'])
+    w = m.watched['/world_sim']
+    m._transition(w, 'configure')
+    m.beat('/world_sim', 'configuring')  # in a transition: the request stays
+    assert w.request == 'configure'
+    m.beat('/world_sim', 'inactive')
+    assert w.request is None and w.state == 'inactive'
+    assert any('without an answer to its configure' in t for t in m.warned)
+
+
+def test_a_transition_request_that_never_arrived_is_asked_again_and_its_refusal_ignored():
+    m = _Answering(['/world_sim'])
+    w = m.watched['/world_sim']
+    m._transition(w, 'configure')
+    m.beat('/world_sim', 'unconfigured')  # just asked: it may not have reached the node yet
+    assert m.asked == [('/world_sim', 'configure')]
+    w.asked_at -= 3.5  # 3.5 s later, still beating unconfigured
+    m.beat('/world_sim', 'unconfigured')
+    assert m.asked == [('/world_sim', 'configure')] * 2 and w.resent == 1
+    assert any('asked again' in t for t in m.warned)
+    # the first request did arrive after all: the second is refused, the node is inactive
+    w.request, w.failed_at, w.failed = None, 0.0, 'configure'
+    m.beat('/world_sim', 'inactive')
+    m._sm.SystemManager._failed(m, w, 10.0)
+    assert not m.finished.done() and w.failed_at is None

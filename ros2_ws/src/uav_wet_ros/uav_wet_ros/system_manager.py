@@ -46,6 +46,9 @@ ROLES = {'world': (itf.WORLD, 'stop'), 'agent': (itf.AGENT, 'restart'),
          'controller': (itf.CONTROLLER, 'restart'), 'other': ('', 'continue')}
 TRANSITIONS = ('configuring', 'activating', 'deactivating', 'cleaningup', 'shuttingdown',
                'errorprocessing')  # lifecycle transition states
+TARGET = {'configure': 'inactive', 'activate': 'active'}  # a transition's end state
+SOURCE = {'configure': 'unconfigured', 'activate': 'inactive'}  # and its start
+RESEND_S = 3.0  # a node beating in the start state this long after a request never got it
 FAILED_STATUS = 4  # the manager's exit status when a node with on_failure stop is lost
 MAX_NAME = 256  # a status name longer than this is refused
 MAX_BACKOFF_S = 60.0
@@ -100,6 +103,10 @@ class Watched:
         self.kill_at: float | None = None  # SIGKILL then, if the process is still there
         self.state = ''  # its lifecycle state, as its beats say
         self.request: str | None = None  # a lifecycle transition the manager asked for
+        self.asked_at = 0.0  # when (monotonic)
+        self.asked = 0  # requests made, to tell a late answer from the current one
+        self.future: Future | None = None
+        self.resent = 0  # requests asked again (no answer, the node beating as before)
         self.up_pid: int | None = None  # the process the manager brought up last
         self.failed_at: float | None = None  # a transition refused then
         self.failed = ''  # which transition
@@ -213,8 +220,23 @@ class SystemManager(Node):
                 w.lost, w.kill_at = False, None
             w.heard, w.level, w.message = now, level, str(st.message)[:200]
             w.pid, w.last_pid, w.host = pid, pid, str(st.hardware_id)[:256]
+            state = values.get('state', w.state)[:32]
             if w.request is None:  # a transition in flight knows better
-                w.state = values.get('state', w.state)[:32]
+                w.state = state
+            elif state == TARGET[w.request]:  # done, its answer lost on the way (or late)
+                self.get_logger().warning(f'{name}: {state} without an answer to its '
+                                          f'{w.request} (lost): taken as done')
+                self._forget(w)
+                w.state = state
+            elif state == SOURCE[w.request] and now - w.asked_at > RESEND_S:
+                # beating as before, RESEND_S after the request: it never reached the node
+                self.get_logger().warning(f'{name}: no answer to its {w.request} in '
+                                          f'{now - w.asked_at:.1f} s, still {state}: asked '
+                                          'again')
+                label = w.request
+                self._forget(w)
+                w.state, w.resent = state, w.resent + 1
+                self._transition(w, label)
 
     # -- bring-up (manage) ----------------------------------------------------------------------
     def _bring_up(self) -> None:
@@ -270,19 +292,28 @@ class SystemManager(Node):
             return
         req = ChangeState.Request()
         req.transition.label = label
-        w.request = label
-        future = client.call_async(req)
-        future.add_done_callback(partial(self._transitioned, w, label))
+        w.request, w.asked_at, w.asked = label, time.monotonic(), w.asked + 1
+        w.future = client.call_async(req)
+        w.future.add_done_callback(partial(self._transitioned, w, label, w.asked))
 
-    def _transitioned(self, w: Watched, label: str, future: Future) -> None:
-        w.request = None
+    def _forget(self, w: Watched) -> None:
+        """No more waiting for the answer to the transition in flight (its answer, if it comes,
+        is ignored)."""
+        if w.future is not None:
+            self.clients_of[w.name].remove_pending_request(w.future)
+        w.request, w.future = None, None
+
+    def _transitioned(self, w: Watched, label: str, asked: int, future: Future) -> None:
+        if asked != w.asked or w.request is None:
+            return  # the answer to a request given up (asked again, or taken as done)
+        w.request, w.future = None, None
         w.heard = time.monotonic()  # its executor answered: a sign of life as good as a beat
         try:
             ok = bool(future.result().success)
         except Exception:  # noqa: BLE001 (an answer that is no answer: a refusal)
             ok = False
         if ok:
-            w.state = {'configure': 'inactive', 'activate': 'active'}[label]
+            w.state = TARGET[label]
         elif w.failed_at is None:
             w.failed_at = time.monotonic()
             w.failed = label
@@ -290,6 +321,9 @@ class SystemManager(Node):
     def _failed(self, w: Watched, now: float) -> None:
         """A refused transition: the system stops, with the node's own reason (its next beat's
         message) when it comes within 2 s."""
+        if w.state == TARGET.get(w.failed) and w.resent:
+            w.failed_at, w.failed = None, ''  # a request asked again, refused as done already
+            return
         if self.finished.done() or (now - w.failed_at < 2.0
                                     and not w.message.startswith(f'{w.failed} failed')):
             return
@@ -355,6 +389,12 @@ class SystemManager(Node):
             if not self.finished.done():
                 self.finished.set_result(FAILED_STATUS)
         elif policy == 'restart':
+            if w.pid is not None and w.host == self.host and not os.path.exists(
+                    f'/proc/{w.pid}'):
+                w.level = health.ERROR
+                log.error(f'{w.name}: {what}; its process (pid {w.pid}) has exited (uav-wet up '
+                          'and the launch files start it again)')
+                return
             if w.pid is None or w.host != self.host or not node_process(w.pid, w.name):
                 w.level = health.ERROR
                 log.error(f'{w.name}: {what}; cannot restart it (pid {w.pid} on host '
@@ -407,7 +447,8 @@ class SystemManager(Node):
         return {'nodes': {w.name: {
             'level': health.LEVEL_NAMES[health.STALE if w.lost else w.level],
             'since_beat_s': None if w.heard is None else round(now - w.heard, 2),
-            'lost': w.lost, 'restarts': w.restarts, 'pid': w.pid, 'message': w.message}
+            'lost': w.lost, 'restarts': w.restarts, 'asked_again': w.resent, 'pid': w.pid,
+            'message': w.message}
             for w in self.watched.values()}, 'refused': self.refused}
 
 

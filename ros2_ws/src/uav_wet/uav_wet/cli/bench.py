@@ -50,10 +50,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help='soak, cli-soak: how long uav-wet up runs (default 30)')
     p.add_argument('--announce-s', type=float, default=None,
                    help="cli-soak: the Fast DDS announcement period of the nodes and the CLI "
-                   "(default: the shipped profiles' 0.25 s)")
+                   "(default: the shipped profiles' 1 s)")
     p.add_argument('--rejoin-every-min', type=float, default=5.0,
                    help="cli-soak: kill UAV 1's agent every this many minutes and time its "
                    'new process to its first command (default 5; 0: never)')
+    p.add_argument('--log-dir', default='', help="cli-soak: keep the nodes' logs here")
     p.add_argument('--rate', type=float, default=20.0,
                    help='flood: slots per second of the realtime world (default 20)')
     p.add_argument('--flood-seconds', type=float, default=20.0,

@@ -9,12 +9,14 @@ lost (no heartbeat for its ``heartbeat_timeout``, from its log) with the manager
 (default 5) UAV 1's agent is killed (SIGKILL) and started again by the supervisor: how long its
 new process takes from start to its first command (discovery of the running system, the
 manager's configure and activate) is the joining time the announcement period is for.
-``--announce-s`` runs the nodes and the CLI with another Fast DDS announcement period than the
-shipped profiles' (a copy of the profile in a temporary folder), to compare. Needs the
-``ros2`` command line on PATH (``make ros2cli && . .ros2cli/env.sh``)."""
+``--log-dir`` keeps the nodes' logs. ``--announce-s`` runs the nodes and the CLI with another
+Fast DDS announcement period than the shipped profiles' (a copy of the profile in a temporary
+folder, its lease duration at least 3 periods), to compare. Needs the ``ros2`` command line on
+PATH (``make ros2cli && . .ros2cli/env.sh``)."""
 from __future__ import annotations
 
 import argparse
+import math
 import os
 from pathlib import Path
 import re
@@ -43,6 +45,7 @@ CALLS = (
     ('service list', ['service', 'list']),
 )
 CALL_TIMEOUT_S = 30.0
+LEASE_S, ANNOUNCE_S = 3, 1.0  # the shipped profiles' lease duration and announcement period
 FIRST_COMMAND = re.compile(r'first command \(slot \d+\) ([\d.]+) s after process start')
 
 
@@ -56,12 +59,15 @@ def _profile(tmp: Path, announce_s: float) -> dict[str, str]:
     src = Path(env.get(var) or dds.FASTDDS_LOOPBACK)
     text = src.read_text()
     sec, nsec = int(announce_s), int(round((announce_s - int(announce_s)) * 1e9))
+    lease = max(LEASE_S, int(math.ceil(3 * announce_s)))  # 3 announcements per lease at least
+    text, m = re.subn(r'<leaseDuration>\s*<sec>\d+</sec>\s*</leaseDuration>',
+                      f'<leaseDuration><sec>{lease}</sec></leaseDuration>', text)
     text, n = re.subn(r'<leaseAnnouncement>\s*<sec>\d+</sec>\s*<nanosec>\d+</nanosec>\s*'
                       r'</leaseAnnouncement>',
                       f'<leaseAnnouncement><sec>{sec}</sec><nanosec>{nsec}</nanosec>'
                       '</leaseAnnouncement>', text)
-    if n != 1:
-        raise UserError(f'{src}: no leaseAnnouncement to change')
+    if n != 1 or m != 1:
+        raise UserError(f'{src}: no leaseAnnouncement or leaseDuration to change')
     out = tmp / src.name
     out.write_text(text)
     return {**env, var: str(out)}
@@ -75,6 +81,7 @@ def bench_cli_soak(args: argparse.Namespace | None = None) -> dict:
                            or REPO / 'params' / 'paper_test.yaml').resolve())
     minutes = float(getattr(args, 'minutes', 30.0) or 30.0)
     announce = getattr(args, 'announce_s', None)
+    log_dir = getattr(args, 'log_dir', '') or ''
     rejoin_every = float(getattr(args, 'rejoin_every_min', 5.0) or 0.0)
     if rejoin_every < 0:
         raise UserError(f'--rejoin-every-min {rejoin_every}: allowed 0 (never) or more')
@@ -89,13 +96,15 @@ def bench_cli_soak(args: argparse.Namespace | None = None) -> dict:
                      seed=int(getattr(args, 'seed', 0) or 0),
                      experience=str(tmp / 'experience.uwx'), stats_dir=str(tmp / 'stats'),
                      controller_params=['experience_segment_mb:=8', 'experience_keep:=1'])
-        system = System(commands(cfg), env, tmp / 'logs',
+        logs = Path(log_dir) if log_dir else tmp / 'logs'
+        logs.mkdir(parents=True, exist_ok=True)
+        system = System(commands(cfg), env, logs,
                         restart={'uav0', 'uav1', 'controller'})
         calls = {name: {'calls': 0, 'failed': 0, 'timed_out': 0, 'seconds': 0.0}
                  for name, _ in CALLS}
         failures: list[str] = []
         stopped = None
-        kills = 0
+        kills, kill_times = 0, []
         start = time.monotonic()
         try:
             _wait_running(tmp, system)
@@ -104,23 +113,24 @@ def bench_cli_soak(args: argparse.Namespace | None = None) -> dict:
                 if system.check() is not None:  # the world or a node that failed
                     stopped = round(time.monotonic() - start, 1)
                     break
-                if rejoin_every and time.monotonic() > start + 60.0 * rejoin_every * (kills + 1):
+                agent = system.procs['uav1']
+                if (rejoin_every and agent.poll() is None
+                        and time.monotonic() > start + 60.0 * rejoin_every * (kills + 1)):
                     kills += 1
-                    os.kill(system.procs['uav1'].pid, signal.SIGKILL)  # started again by check()
+                    agent.send_signal(signal.SIGKILL)  # started again by check()
+                    kill_times.append(round(time.monotonic() - start, 1))
                 name, argv = CALLS[k % len(CALLS)]
                 k += 1
                 c = calls[name]
                 t0 = time.monotonic()
-                try:
-                    r = subprocess.run(['ros2', *argv], env=env, capture_output=True,
-                                       text=True, timeout=CALL_TIMEOUT_S)
-                    if r.returncode != 0:
-                        c['failed'] += 1
-                        failures.append(f'{name}: status {r.returncode}: '
-                                        f'{(r.stderr or r.stdout).strip()[-200:]}')
-                except subprocess.TimeoutExpired:
+                code, out, hung = _call(['ros2', *argv], env)
+                if hung:
                     c['timed_out'] += 1
-                    failures.append(f'{name}: no answer in {CALL_TIMEOUT_S:g} s')
+                    failures.append(f'{name} at {t0 - start:.0f} s: no answer in '
+                                    f'{CALL_TIMEOUT_S:g} s; where it waited: {out}')
+                elif code != 0:
+                    c['failed'] += 1
+                    failures.append(f'{name} at {t0 - start:.0f} s: status {code}: {out}')
                 c['calls'] += 1
                 c['seconds'] += time.monotonic() - t0
         finally:
@@ -128,8 +138,8 @@ def bench_cli_soak(args: argparse.Namespace | None = None) -> dict:
             world = _read_json(tmp / 'stats' / 'world.json')
             manager = _read_json(tmp / 'stats' / 'manager.json')
             system.stop()
-            log = _text(tmp / 'logs' / 'manager.log')
-            agent = _text(tmp / 'logs' / 'uav1.log')
+            log = _text(logs / 'manager.log')
+            agent = _text(logs / 'uav1.log')
     joins = [float(x) for x in FIRST_COMMAND.findall(agent)]
     lost = re.findall(r'\] (\S+): no heartbeat for ([\d.]+) s: ?([^\n]*)', log)
     freezes = [{'node': n, 'silent_s': float(s), 'reaction': r.strip() or 'reported'}
@@ -139,7 +149,9 @@ def bench_cli_soak(args: argparse.Namespace | None = None) -> dict:
         c['seconds'] = round(c['seconds'], 1)
     return {'benchmark': 'cli-soak', 'params': params_file, 'mode': 'realtime', 'rate': 10.0,
             'minutes': round(elapsed / 60.0, 2),
-            'announce_s': float(announce) if announce is not None else 0.25,
+            'announce_s': float(announce) if announce is not None else ANNOUNCE_S,
+            'lease_s': LEASE_S if announce is None else max(LEASE_S,
+                                                            math.ceil(3 * float(announce))),
             'cli_calls': sum(c['calls'] for c in calls.values()), 'by_call': calls,
             'failed_calls': sum(c['failed'] + c['timed_out'] for c in calls.values()),
             'failures': failures[:20], 'freezes': len(freezes), 'freeze_events': freezes,
@@ -147,10 +159,32 @@ def bench_cli_soak(args: argparse.Namespace | None = None) -> dict:
             'episodes': world.get('episodes_done'), 'world_faults': world.get('faults'),
             'manager': manager.get('nodes'),
             'first_command_s': joins[:1], 'agent_kills': kills,
+            'agent_killed_at_s': kill_times,
             'rejoin_first_command_s': joins[1:],
             'rejoin_max_s': max(joins[1:]) if joins[1:] else None,
             'machine_cpus': os.cpu_count(),
             'targets': {'freezes': 0}}
+
+
+def _call(argv: list[str], env: dict[str, str]) -> tuple[int, str, bool]:
+    """One CLI call: (status, the end of its output, whether it hung). A call that does not
+    answer within ``CALL_TIMEOUT_S`` gets SIGINT, so that its Python traceback says where it
+    waited, then SIGKILL."""
+    proc = subprocess.Popen(argv, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)
+    try:
+        out, err = proc.communicate(timeout=CALL_TIMEOUT_S)
+        return proc.returncode, (err or out).strip()[-200:], False
+    except subprocess.TimeoutExpired:
+        proc.send_signal(signal.SIGINT)
+        try:
+            out, err = proc.communicate(timeout=5.0)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            out, err = proc.communicate()
+        frames = re.findall(r'File "([^"]+)", line (\d+), in (\S+)', err or '')
+        where = ' <- '.join(f'{Path(f).name}:{n} {fn}' for f, n, fn in frames[::-1][:6])
+        return proc.returncode, where or (err or '').strip()[-200:], True
 
 
 def _text(path: Path) -> str:

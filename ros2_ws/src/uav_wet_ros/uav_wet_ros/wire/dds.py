@@ -5,8 +5,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-# Participant announcements every 0.25 s instead of Fast DDS's 3 s: a node joining a running
-# system is discovered in well under a second (the file says why).
+# Participant announcements every 1 s instead of Fast DDS's 3 s: a node joining a running
+# system is discovered at once, not at the next announcement (the file says why).
 FASTDDS_PROFILES = Path(__file__).with_name('fastdds_profiles.xml')
 FASTDDS_PROFILES_ENV = 'FASTDDS_DEFAULT_PROFILES_FILE'
 # Fast DDS 3 (Kilted) reads the first (and warns at the second), Fast DDS 2 (Jazzy) only the

@@ -11,8 +11,8 @@
   127.0.0.1 (the participants of this host, as LOCALHOST does), no multicast. Nodes in LOCALHOST
   mode (a ros2 CLI, rclpy scripts) discover these nodes and are discovered by them.
 
-  Discovery timing as in fastdds_profiles.xml: announcements every 0.25 s (a node joining a
-  running system is found in ~0.7 s, not 0-3 s), lease 3 s (a SIGKILLed process leaves the
+  Discovery timing as in fastdds_profiles.xml: announcements every 1 s (a node joining a
+  running system is found at once, not at the next announcement of Fast DDS's 3 s), lease 3 s (a SIGKILLed process leaves the
   graph within 3 s: uav_wet_ros.wire.trust re-pins to its restarted successor then).
 -->
 <dds xmlns="http://www.eprosima.com">
@@ -44,8 +44,8 @@
               <sec>3</sec>
             </leaseDuration>
             <leaseAnnouncement>
-              <sec>0</sec>
-              <nanosec>250000000</nanosec>
+              <sec>1</sec>
+              <nanosec>0</nanosec>
             </leaseAnnouncement>
           </discovery_config>
           <metatrafficUnicastLocatorList>

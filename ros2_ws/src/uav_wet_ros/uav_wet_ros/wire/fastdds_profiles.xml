@@ -3,11 +3,14 @@
   Fast DDS defaults of the uav-wet nodes (uav_wet_ros.wire.topics.run_node points
   FASTDDS_DEFAULT_PROFILES_FILE here unless the user already set it).
 
-  A running participant answers a newly started one only with its next periodic announcement
-  (Fast DDS default period 3 s), so a node that joins a running system (an agent restarted
-  mid-episode, or started after the others) waited 0 to 3 s for discovery: measured 0.6 s or
-  3.4-3.6 s from process start to first command, at random. Announcing every 0.25 s: 0.6-0.8 s
-  in 5 of 5 tries (0.5 s: 0.5-1.6 s), for a few hundred small loopback datagrams per second.
+  Announcements every 1 s (Fast DDS default 3 s). A node that joins a running system (an agent
+  restarted mid-episode, or started after the others) is often found at once, but sometimes
+  only at the running participants' next announcement: with the default 3 s, a restarted
+  agent's first command came 1.7-3.8 s after its process started (uav-wet bench cli-soak, 5
+  rejoins: 1.68, 1.95, 2.64, 3.54, 3.79 s); every 1 s: 1.51-1.68 s (5 of 5), the same as every
+  0.25 s (1.65-1.86 s, 4 of 4), with a quarter of the announcements (each takes the
+  participant's discovery lock, which a discovery freeze of Fast DDS was seen holding;
+  docs/performance.md, "Health, restarts and the CLI soak").
 
   A participant that stops announcing (a process killed with SIGKILL) leaves the graph after the
   lease duration: 3 s here (Fast DDS default 20 s), so that a node restarted after a crash is
@@ -23,8 +26,8 @@
               <sec>3</sec>
             </leaseDuration>
             <leaseAnnouncement>
-              <sec>0</sec>
-              <nanosec>250000000</nanosec>
+              <sec>1</sec>
+              <nanosec>0</nanosec>
             </leaseAnnouncement>
           </discovery_config>
         </builtin>
