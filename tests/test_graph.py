@@ -79,7 +79,8 @@ def test_launch_files_compile_and_build_their_nodes_from_the_graph():
     for name, fn in (('system.launch.py', 'system_nodes'), ('train.launch.py', 'training_nodes')):
         text = (launch / name).read_text()
         compile(text, name, 'exec')
-        assert f'graph.launch_nodes(graph.{fn}(' in text, name
+        assert f'graph.launch_nodes(graph.split_nodes(graph.{fn}(' in text, name
+        assert "graph.parse_parts(arg('nodes')" in text, name
 
 
 def test_graph_describes_the_system_and_training_nodes(tmp_path):
@@ -184,3 +185,101 @@ def test_the_joiner_counts_and_names_a_gap_in_a_runs_slots():
     assert 'episode 0 slot 7 to episode 0 slot 8' in logged[0]
     assert '11 slots of run 7 never arrived (episode 1 slot 0 to episode 2 slot 0)' in logged[1]
     assert j.handed_on == {7: (2, 4), 9: (3, 2)}
+
+
+def test_up_nodes_splits_one_graph_over_hosts(tmp_path):
+    """--nodes: each host starts its parts of the same graph, with a manager of its own (named
+    apart) that watches and brings up only those; a world whose controller runs elsewhere waits
+    for it; a host without the world ends with Ctrl-C only."""
+    from uav_wet_ros.system import graph
+
+    x = str(tmp_path / 'x.uwx')
+    ctrl = commands(Config(params_file=TEST_PARAMS, policy='', experience=x,
+                           parts=graph.parse_parts('controller')))
+    assert list(ctrl) == ['manager', 'controller']
+    assert '__ns:=/controller' in ctrl['manager']
+    assert 'nodes:=["/central_controller"]' in ctrl['manager']
+    sim = commands(Config(params_file=TEST_PARAMS, policy='greedy', experience='',
+                          exit_after_episode=True, episodes=3,
+                          parts=graph.parse_parts('agents, world')))
+    assert list(sim) == ['manager', 'world', 'uav0', 'uav1']
+    assert '__ns:=/world_agents' in sim['manager']
+    assert 'nodes:=["/world_sim", "/uav0/uav_agent", "/uav1/uav_agent"]' in sim['manager']
+    assert 'wait_for_controller:=true' in sim['world']
+    specs = graph.split_nodes(graph.system_nodes(TEST_PARAMS, 'greedy', experience_path=x),
+                              ('agents',))
+    assert [s.key for s in specs] == ['manager', 'uav0', 'uav1']
+    assert not any(s.ends_system for s in specs)
+    whole = graph.system_nodes(TEST_PARAMS, 'greedy', experience_path=x)
+    assert graph.split_nodes(whole, graph.PARTS) is whole
+    train = commands(Config(params_file=TEST_PARAMS, policy='', train=True, sims=2,
+                            out=str(tmp_path / 'r'), parts=('world', 'agents')))
+    assert sorted(train) == ['manager', 'sim0_uav0', 'sim0_uav1', 'sim1_uav0', 'sim1_uav1',
+                             'world0', 'world1']
+    assert 'on_failure.controller:="continue"' in train['manager']
+    for bad in ('', 'worlds', 'world,brain'):
+        with pytest.raises(UserError, match='allowed: a comma-separated list of world, agents, '
+                                            'controller'):
+            graph.parse_parts(bad)
+
+
+def test_up_discovery_sets_the_range_and_an_interface_profile(tmp_path):
+    from uav_wet_ros.wire import dds
+
+    env = {}
+    assert dds.discovery_environment(env, None) == {}
+    assert dds.discovery_environment(env, 'localhost') == {dds.RANGE_ENV: 'LOCALHOST'}
+    assert dds.discovery_environment(env, 'subnet') == {dds.RANGE_ENV: 'SUBNET'}
+    out = dds.discovery_environment(env, None, 'lo', tmp_path)
+    assert out[dds.RANGE_ENV] == 'SUBNET' and out[dds.QOS_FROM_XML_ENV] == '1'
+    text = Path(out[dds.profile_var(env)]).read_text()
+    assert '<address>127.0.0.1</address>' in text
+    assert '<useBuiltinTransports>false</useBuiltinTransports>' in text
+    assert '<leaseAnnouncement>' in text and 'DYNAMIC' in text
+    with pytest.raises(UserError, match="--interface 'nope0': no such network interface here; "
+                                        'there are: .*lo'):
+        dds.discovery_environment(env, 'subnet', 'nope0', tmp_path)
+    with pytest.raises(UserError, match='--interface: only with --discovery subnet'):
+        dds.discovery_environment(env, 'localhost', 'lo', tmp_path)
+    with pytest.raises(UserError, match="--discovery 'wan': allowed: localhost, subnet"):
+        dds.discovery_environment(env, 'wan')
+
+
+def test_discovery_server_command_and_its_errors():
+    """uav-wet discovery-server starts the wheels' fast-discovery-server (with their libraries
+    on the library path); a bad address, port or id is a one-line error."""
+    from uav_wet_ros.system import discovery
+
+    try:
+        argv, env = discovery.server_command('10.0.0.1', 11811, 0)
+    except UserError as exc:  # no server binary in this environment
+        assert 'fast-discovery-server' in str(exc)
+    else:
+        assert Path(argv[0]).name == 'fast-discovery-server'
+        assert argv[-6:] == ['-i', '0', '-l', '10.0.0.1', '-p', '11811']
+        assert any(Path(d).name.startswith('ros_fast') for d in
+                   env['LD_LIBRARY_PATH'].split(':'))
+    for args, what in ((('ten', 11811, 0), 'an IPv4 address'), (('0.0.0.0', 0, 0), '1..65535'),
+                       (('0.0.0.0', 11811, 256), 'allowed 0..255')):
+        with pytest.raises(UserError, match=what):
+            discovery.server_command(*args)
+
+
+def test_up_sims_here_shares_the_simulators_of_a_training_run_between_hosts(tmp_path):
+    from uav_wet_ros.system import graph
+
+    def keys(parts, sims):
+        return sorted(commands(Config(params_file=TEST_PARAMS, policy='', train=True, sims=3,
+                                      out=str(tmp_path / 'r'), parts=parts, sims_here=sims)))
+
+    assert keys(('world', 'agents'), (1,)) == ['manager', 'sim1_uav0', 'sim1_uav1', 'world1']
+    assert keys(graph.PARTS, (0, 2)) == ['controller', 'manager', 'sim0_uav0', 'sim0_uav1',
+                                         'sim2_uav0', 'sim2_uav1', 'world0', 'world2']
+    cmd = commands(Config(params_file=TEST_PARAMS, policy='', train=True, sims=3,
+                          out=str(tmp_path / 'r'), parts=('world', 'agents'),
+                          sims_here=(1,)))['manager']
+    assert '__ns:=/world_agents_sim1' in cmd
+    assert graph.parse_sims('2, 0', 3) == (0, 2)
+    for bad in ('3', 'a', ''):
+        with pytest.raises(UserError, match='allowed: comma-separated simulator numbers 0 .. 2'):
+            graph.parse_sims(bad, 3)

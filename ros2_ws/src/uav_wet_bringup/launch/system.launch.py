@@ -19,14 +19,14 @@ from uav_wet_ros.system import graph
 
 def nodes(context):
     arg = graph.launch_reader(context)
-    return graph.launch_nodes(graph.system_nodes(
+    return graph.launch_nodes(graph.split_nodes(graph.system_nodes(
         arg('params_file'), arg('policy'), n_agents=graph.launch_int(arg('n_uavs'), 'n_uavs'),
         seed=graph.launch_int(arg('seed'), 'seed'), mode=arg('mode'),
         record_path=arg('record_path'),
         exit_after_episode=graph.launch_bool(arg('exit_after_episode'), 'exit_after_episode'),
         episodes=graph.launch_int(arg('episodes'), 'episodes'),
         experience_path=arg('experience_path'), stats_dir=arg('stats_dir'),
-        **graph.observer_launch_values(arg)),
+        **graph.observer_launch_values(arg)), graph.parse_parts(arg('nodes'), 'nodes:=')),
         arg('enclave_root'))
 
 

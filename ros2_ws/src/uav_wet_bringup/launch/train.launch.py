@@ -24,12 +24,13 @@ def nodes(context):
     def files(name: str) -> tuple[str, ...]:
         return (arg(name),) if arg(name) else ()
 
-    return graph.launch_nodes(graph.training_nodes(
+    return graph.launch_nodes(graph.split_nodes(graph.training_nodes(
         arg('params_file'), sims=graph.launch_int(arg('sims'), 'sims'),
         n_uavs=graph.launch_int(arg('n_uavs'), 'n_uavs'),
         seed=graph.launch_int(arg('seed'), 'seed'), out=arg('out'),
         stats_dir=arg('stats_dir'), world_files=files('world_params_file'),
         train_files=files('train_params_file'), **graph.observer_launch_values(arg)),
+        graph.parse_parts(arg('nodes'), 'nodes:=')),
         arg('enclave_root'))
 
 

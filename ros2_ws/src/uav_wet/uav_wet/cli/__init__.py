@@ -24,6 +24,7 @@ SUBCOMMANDS = {
     'replay': 'uav_wet.cli.replay',
     'sweep': 'uav_wet.cli.sweep',
     'up': 'uav_wet_ros.system.up',
+    'discovery-server': 'uav_wet_ros.system.discovery',
     'bag': 'uav_wet.cli.bag',
     'bench': 'uav_wet.cli.bench',
 }

@@ -8,7 +8,7 @@ both callers and the tests can read it.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 import json
 from pathlib import Path
 from typing import Any
@@ -54,6 +54,76 @@ def manager_node(specs: list[NodeSpec], parameters: dict[str, Any] | None = None
             s.parameters['autostart'] = False  # the manager brings them up: all configured first
     return NodeSpec('manager', MANAGER, '', (), {'nodes': watched, 'manage': True,
                                                  **(parameters or {})})
+
+
+PARTS = ('world', 'agents', 'controller')  # what ``uav-wet up --nodes`` starts of a graph
+
+
+def parse_parts(text: str, flag: str = '--nodes') -> tuple[str, ...]:
+    """``world,agents`` -> the parts of the graph named, in :data:`PARTS` order."""
+    items = [p.strip() for p in str(text).split(',') if p.strip()]
+    bad = [p for p in items if p not in PARTS]
+    if bad or not items:
+        raise UserError(f'{flag} {text!r}: {repr(bad[0]) + " is no part" if bad else "empty"}; '
+                        f'allowed: a comma-separated list of {", ".join(PARTS)}')
+    return tuple(p for p in PARTS if p in items)
+
+
+def part_of(spec: NodeSpec) -> str | None:
+    """The part a node belongs to: the observers (recorder, live view) go with the world;
+    the system_manager with every part (``None``)."""
+    if spec.executable == MANAGER:
+        return None
+    if spec.executable == AGENT:
+        return 'agents'
+    if spec.executable == CONTROLLER:
+        return 'controller'
+    return 'world'
+
+
+def parse_sims(text: str, sims: int, flag: str = '--sims-here') -> tuple[int, ...]:
+    """``0,2`` -> the simulators named (each 0 .. sims-1)."""
+    try:
+        out = sorted({int(x) for x in str(text).split(',') if x.strip()})
+    except ValueError:
+        out = []
+    if not out or not all(0 <= j < sims for j in out):
+        raise UserError(f'{flag} {text!r}: allowed: comma-separated simulator numbers 0 .. '
+                        f'{sims - 1} (of --sims {sims})')
+    return tuple(out)
+
+
+def split_nodes(specs: list[NodeSpec], parts: tuple[str, ...],
+                sims: tuple[int, ...] | None = None) -> list[NodeSpec]:
+    """The nodes of ``specs`` that run on this host, for the graph split across hosts (each
+    host starts some ``parts`` of the same description; DDS joins them). The host's own
+    system_manager (namespace ``/<part>_<part>``, so that two hosts' managers differ by name)
+    watches and brings up only the nodes here, with the graph manager's parameters. A world
+    whose controller runs elsewhere waits for it before slot 0 (its ``wait_for_controller``,
+    up to its ``startup_timeout``), as when both run on one host. The node that ends the
+    system (the world; in training the controller) ends its host's part; a host without it
+    runs until stopped. In training ``sims`` keeps the worlds and agents of those simulators
+    only (their namespaces ``/sim<j>``), so that several hosts share the simulators."""
+    if set(parts) == set(PARTS) and sims is None:
+        return specs
+    mine = [s for s in specs if part_of(s) in parts]
+    if sims is not None:
+        mine = [s for s in mine if part_of(s) == 'controller' or not s.namespace.startswith('sim')
+                or int(s.namespace.split('/')[0][3:]) in sims]
+    if 'world' in parts and 'controller' not in parts:
+        for s in mine:
+            if s.executable == WORLD:
+                s.parameters['wait_for_controller'] = True
+    old = next((s for s in specs if s.executable == MANAGER), None)
+    if old is None:
+        return mine
+    params = {k: v for k, v in old.parameters.items() if k not in ('nodes', 'manage')}
+    manager = manager_node(mine, params)
+    tag = '_'.join(parts) + ('_sim' + '_'.join(map(str, sims)) if sims is not None else '')
+    if manager.parameters.get('stats_path'):  # hosts may share the statistics folder
+        path = Path(manager.parameters['stats_path'])
+        manager.parameters['stats_path'] = str(path.with_name(f'{path.stem}_{tag}{path.suffix}'))
+    return [replace(manager, namespace=tag), *mine]
 
 
 def _manager_stats(stats_dir: str, parameters: dict[str, Any] | None) -> dict[str, Any]:
@@ -363,9 +433,14 @@ def node_exited(key: str, ends_system: bool, restart: bool, context) -> list:
 
 
 def observer_launch_arguments() -> list:
-    """The launch arguments of the observers (both launch files)."""
+    """The launch arguments of the observers (both launch files), and ``nodes``."""
     from launch.actions import DeclareLaunchArgument
     return [
+        DeclareLaunchArgument(
+            'nodes', default_value=','.join(PARTS),
+            description='the parts of the graph to start here, comma-separated of '
+            f'{", ".join(PARTS)} (default: all): the other hosts start the rest of the same '
+            'graph (with ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET and the same ROS_DOMAIN_ID)'),
         DeclareLaunchArgument(
             'record', default_value='',
             description='record every topic to this rosbag2 directory (MCAP; it must not exist '

@@ -15,6 +15,7 @@ import os
 from pathlib import Path
 import signal
 import sys
+import tempfile
 
 from uav_wet.cli.common import POLICY_HELP
 from uav_wet.errors import UserError
@@ -22,6 +23,7 @@ from uav_wet.paths import REPO
 from uav_wet_ros.system import graph
 from uav_wet_ros.system.graph import NodeSpec, parse_assignment
 from uav_wet_ros.system.supervisor import command, pick_domain, ros_env, System
+from uav_wet_ros.wire.dds import DISCOVERY, discovery_environment
 from uav_wet_ros.world.slot_gate import MODES
 
 HELP = 'Start the ROS 2 system: world_sim, one uav_agent per UAV, central_controller.'
@@ -54,6 +56,8 @@ class Config:
     view: bool = False  # the live view (viz node): Foxglove WebSocket and a browser page
     view_port: int = graph.VIEW_PORT
     page_port: int = graph.PAGE_PORT
+    parts: tuple[str, ...] = graph.PARTS  # what runs on this host (--nodes)
+    sims_here: tuple[int, ...] | None = None  # with train: these simulators only (--sims-here)
 
     def manager_parameters(self) -> dict:
         """The ``--manager-param`` items."""
@@ -108,9 +112,9 @@ def nodes(cfg: Config) -> list[NodeSpec]:
     params_file = str(Path(cfg.params_file).resolve())
     params = load_params(params_file)  # a bad file fails here, before anything starts
     if cfg.train:
-        return training_nodes(cfg, params_file)
+        return graph.split_nodes(training_nodes(cfg, params_file), cfg.parts, cfg.sims_here)
     u = params.scenario.n_uavs
-    policy = cfg.policy
+    policy = cfg.policy or ('hover' if 'agents' not in cfg.parts else '')  # no agent here
     if Path(policy).exists():
         policy = str(Path(policy).resolve())
     specs = graph.system_nodes(
@@ -129,6 +133,10 @@ def nodes(cfg: Config) -> list[NodeSpec]:
         if s.executable == graph.CONTROLLER:
             s.parameters.update(parse_assignment(x, '--controller-param')
                                 for x in cfg.controller_params)
+    specs = graph.split_nodes(specs, cfg.parts)
+    for s in specs:  # --world-param has the last word (over split_nodes' wait_for_controller)
+        if s.executable == graph.WORLD:
+            s.parameters.update(parse_assignment(x, '--world-param') for x in cfg.extra_world)
     return specs
 
 
@@ -218,6 +226,21 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument('--manager-param', action='append', default=[], metavar='NAME:=VALUE',
                    help='a system_manager parameter, e.g. heartbeat_timeout:=5.0 or '
                    'on_failure.agent:=stop (repeatable; docs/ros2.md, "Health")')
+    h = p.add_argument_group('several hosts (docs/ros2.md, "Several machines")')
+    h.add_argument('--nodes', default=','.join(graph.PARTS), metavar='PARTS',
+                   help='the parts of the graph this host runs, comma-separated of '
+                   f'{", ".join(graph.PARTS)} (default: all); the other hosts run the rest of '
+                   'the same graph, with the same --params and --domain-id')
+    h.add_argument('--discovery', choices=DISCOVERY, default=None,
+                   help='localhost: the nodes see this host only (the default, unless '
+                   'ROS_AUTOMATIC_DISCOVERY_RANGE says otherwise); subnet: every other host '
+                   'of the local network too (multicast discovery)')
+    h.add_argument('--sims-here', default='', metavar='J,K',
+                   help='with --train: the simulators whose worlds and agents run here (default '
+                   'all), so that several simulator hosts share them')
+    h.add_argument('--interface', default='', metavar='NAME',
+                   help='with --discovery subnet: DDS over this network interface only '
+                   '(e.g. eth1)')
     o = p.add_argument_group('recording and live view')
     o.add_argument('--bag', default='', metavar='DIR',
                    help='record every topic to this rosbag2 directory (metadata.yaml + MCAP; '
@@ -247,9 +270,19 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    'experience_keep:=4 (also without --train)')
 
 
+def _sims_here(args: argparse.Namespace) -> tuple[int, ...] | None:
+    if not args.sims_here:
+        return None
+    if not args.train:
+        raise UserError('--sims-here: only with --train (the simulators of a training run)')
+    return graph.parse_sims(args.sims_here, args.sims)
+
+
 def run(args: argparse.Namespace) -> int:
-    if not args.train and not args.policy:
-        raise UserError(f'--policy is required ({POLICY_HELP}), unless --train')
+    parts = graph.parse_parts(args.nodes)
+    if not args.train and not args.policy and 'agents' in parts:
+        raise UserError(f'--policy is required ({POLICY_HELP}), unless --train or --nodes '
+                        'without agents')
     cfg = Config(params_file=args.params_file, policy=args.policy, n_uavs=args.n_uavs,
                  seed=args.seed, mode=args.mode, record=args.record,
                  exit_after_episode=args.exit_after_episode, episodes=args.episodes,
@@ -258,7 +291,8 @@ def run(args: argparse.Namespace) -> int:
                  train_params=args.train_param, recipe=args.recipe,
                  controller_params=args.controller_param,
                  manager_params=args.manager_param, bag=args.bag, view=args.view,
-                 view_port=args.view_port, page_port=args.page_port)
+                 view_port=args.view_port, page_port=args.page_port, parts=parts,
+                 sims_here=_sims_here(args))
     if cfg.bag and Path(cfg.bag).exists():
         raise UserError(f'--bag {cfg.bag}: exists; a bag is written into a new directory')
     for flag, port in (('--view-port', cfg.view_port), ('--page-port', cfg.page_port)):
@@ -274,6 +308,11 @@ def run(args: argparse.Namespace) -> int:
         print(f'SROS2 policy of {len(specs)} enclaves written to {args.sros2_policy}')
         return 0
     given = args.domain_id if args.domain_id is not None else os.environ.get('ROS_DOMAIN_ID')
+    beyond = parts != graph.PARTS or args.discovery == 'subnet' or bool(args.interface)
+    if beyond and given in (None, ''):
+        given = '0'  # every host must agree, and a random one would differ: ROS 2's default
+        print("uav-wet up: ROS_DOMAIN_ID=0 (ROS 2's default: a graph over several hosts needs "
+              'the same domain on each; --domain-id N chooses another)', file=sys.stderr)
     domain, chosen = pick_domain(given)
     if chosen:
         print(f'uav-wet up: ROS_DOMAIN_ID={domain} (a free one, at random; to reach this '
@@ -282,7 +321,12 @@ def run(args: argparse.Namespace) -> int:
         print(f'uav-wet up: live view: open http://127.0.0.1:{cfg.page_port}/ in a browser, or '
               f'connect Foxglove to ws://127.0.0.1:{cfg.view_port}', file=sys.stderr)
     cmds = {s.key: command(s, cfg.install, args.enclave_root) for s in specs}
-    main = next(s.key for s in specs if s.ends_system)
+    # the world (training: the controller) ends the system; a host without it runs until
+    # stopped, or until its manager stops it (a lost node whose policy is stop)
+    main = next((s.key for s in specs if s.ends_system), specs[0].key)
+    env = ros_env(domain)
+    tmp = tempfile.TemporaryDirectory(prefix='uav-wet-up-')
+    env.update(discovery_environment(env, args.discovery, args.interface, Path(tmp.name)))
     # Ctrl-C, SIGTERM (docker, systemd) and SIGHUP (the terminal closed) stop the system
     # cleanly, also when started in the background of a script, where SIGINT arrives ignored;
     # SIGKILL leaves the nodes their parent-death signal (supervisor.die_with_parent).
@@ -291,7 +335,7 @@ def run(args: argparse.Namespace) -> int:
         signal.signal(getattr(signal, name), interrupt)
     system = None
     try:
-        system = System(cmds, ros_env(domain), args.log_dir or None,
+        system = System(cmds, env, args.log_dir or None,
                         restart={s.key for s in specs if s.restart})
         code = system.wait(main=main)
     except KeyboardInterrupt:
@@ -299,6 +343,7 @@ def run(args: argparse.Namespace) -> int:
     finally:
         interrupt.stopping = True
         codes = system.stop() if system is not None else {}
+        tmp.cleanup()
     bad = {n: c for n, c in codes.items() if c not in (0, None) and n != main}
     if bad:
         print(f'uav-wet up: exit status {bad}', file=sys.stderr)

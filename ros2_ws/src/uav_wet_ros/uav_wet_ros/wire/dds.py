@@ -5,6 +5,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from uav_wet.errors import UserError
+
 # Participant announcements every 1 s instead of Fast DDS's 3 s: a node joining a running
 # system is discovered at once, not at the next announcement (the file says why).
 FASTDDS_PROFILES = Path(__file__).with_name('fastdds_profiles.xml')
@@ -52,4 +54,86 @@ def dds_environment(env: dict[str, str], var: str | None = None) -> dict[str, st
         out[var or profile_var(env)] = str(path)
         if fastdds and not env.get(QOS_FROM_XML_ENV):
             out[QOS_FROM_XML_ENV] = '1'  # the profile's reader memory policy (it says why)
+    return out
+
+
+DISCOVERY = ('localhost', 'subnet')  # uav-wet up --discovery
+
+
+def interface_address(name: str) -> str:
+    """The IPv4 address of network interface ``name`` (a clear error naming the interfaces
+    there are, if it has none)."""
+    import fcntl
+    import socket
+    import struct
+
+    names = [n for _, n in socket.if_nameindex()]
+    if name not in names:
+        raise UserError(f'--interface {name!r}: no such network interface here; there are: '
+                        f'{", ".join(names)}')
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
+        try:
+            raw = fcntl.ioctl(sock.fileno(), 0x8915,  # SIOCGIFADDR
+                              struct.pack('256s', name.encode()[:15]))
+        except OSError as exc:
+            raise UserError(f'--interface {name!r}: it has no IPv4 address ({exc.strerror})') \
+                from None
+    return socket.inet_ntoa(raw[20:24])
+
+
+def interface_profile(address: str) -> str:
+    """The shipped profile (``FASTDDS_PROFILES``: its discovery timing and memory policies)
+    with UDPv4 on ``address`` only as the participants' transport: discovery and data go over
+    that interface, nothing over loopback or shared memory."""
+    import re
+
+    text = FASTDDS_PROFILES.read_text()
+    text = text.replace('<profiles>', f"""<profiles>
+    <transport_descriptors>
+      <transport_descriptor>
+        <transport_id>uav_wet_interface</transport_id>
+        <type>UDPv4</type>
+        <interfaceWhiteList>
+          <address>{address}</address>
+        </interfaceWhiteList>
+      </transport_descriptor>
+    </transport_descriptors>""", 1)
+    text, n = re.subn(r'(<participant [^>]*>\s*<rtps>)', r"""\1
+        <userTransports>
+          <transport_id>uav_wet_interface</transport_id>
+        </userTransports>
+        <useBuiltinTransports>false</useBuiltinTransports>""", text, count=1)
+    if n != 1:
+        raise UserError(f'{FASTDDS_PROFILES}: no participant profile to extend')
+    return text
+
+
+def discovery_environment(env: dict[str, str], discovery: str | None, interface: str = '',
+                          folder: Path | None = None) -> dict[str, str]:
+    """The variables ``uav-wet up --discovery`` sets for its nodes: ``localhost`` (the
+    default: this host only, :func:`dds_environment`), ``subnet`` (every non-loopback
+    interface, multicast discovery: Fast DDS's own, with the shipped timing), or with
+    ``interface`` one network interface (a profile written into ``folder``)."""
+    if discovery is not None and discovery not in DISCOVERY:
+        raise UserError(f'--discovery {discovery!r}: allowed: {", ".join(DISCOVERY)}')
+    if interface:
+        if discovery == 'localhost':
+            raise UserError('--interface: only with --discovery subnet (localhost stays on '
+                            'this host)')
+        discovery = 'subnet'
+    if discovery is None:
+        return {}
+    if discovery == 'localhost':
+        return {RANGE_ENV: 'LOCALHOST'}
+    out = {RANGE_ENV: 'SUBNET'}
+    if interface:
+        if folder is None:
+            raise ValueError('an interface profile needs a folder to be written to')
+        path = Path(folder) / 'fastdds_interface.xml'
+        path.write_text(interface_profile(interface_address(interface)))
+        var = profile_var(env)
+        out.update({var: str(path), QOS_FROM_XML_ENV: '1'})
+        other = [v for v in PROFILE_VARS if v != var and env.get(v)]
+        for v in other:
+            out[v] = str(path)
     return out
