@@ -170,6 +170,14 @@ def wait_for(cond, timeout: float, what: str, poll: float = 0.2):
     raise AssertionError(f'timed out after {timeout} s waiting for {what}')
 
 
+def _terminal_signals() -> None:
+    """A command typed in a terminal starts with SIGHUP and SIGINT at their default actions,
+    whatever this test process inherited (``nohup`` ignores SIGHUP, a shell's background job
+    SIGINT), so that a hung-up terminal and Ctrl-C do to it what they do to a user's."""
+    signal.signal(signal.SIGHUP, signal.SIG_DFL)
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 class Shell:
     """Commands of one test as a user types them, in the repository root: ``run``/``start``
     take an argument list, ``type``/``type_bg`` a command line as a shell reads it (``sh -c``).
@@ -190,7 +198,8 @@ class Shell:
     def start(self, *cmd: str, name: str) -> subprocess.Popen:
         out = open(self.tmp / f'{name}.log', 'w')
         proc = subprocess.Popen(cmd, env=self.env, cwd=REPO, stdout=out,
-                                stderr=subprocess.STDOUT, start_new_session=True)
+                                stderr=subprocess.STDOUT, start_new_session=True,
+                                preexec_fn=_terminal_signals)
         proc.log_path = out.name
         out.close()
         self.bg.append(proc)

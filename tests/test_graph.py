@@ -283,3 +283,36 @@ def test_up_sims_here_shares_the_simulators_of_a_training_run_between_hosts(tmp_
     for bad in ('3', 'a', ''):
         with pytest.raises(UserError, match='allowed: comma-separated simulator numbers 0 .. 2'):
             graph.parse_sims(bad, 3)
+
+
+def test_launch_takes_a_lost_exit_status_during_the_stop_for_no_failure():
+    """launch reports 255 for a child whose status asyncio lost; while the system stops that is
+    no failure, otherwise it is; a refused configuration always is. Run by the interpreter of
+    the ros2 CLI (the launch tools are not on PyPI: ``make ros2cli``)."""
+    import shutil
+    import subprocess
+
+    ros2 = shutil.which('ros2')
+    if ros2 is None:
+        pytest.skip('no ros2 command line on PATH (make ros2cli && . .ros2cli/env.sh)')
+    code = """
+from types import SimpleNamespace as N
+from uav_wet_ros.system.graph import node_exited, NodeFailedError
+def ctx(code, stopping):
+    return N(locals=N(event=N(returncode=code)), is_shutdown=stopping)
+said = node_exited('manager', False, False, ctx(255, True))
+assert len(said) == 1 and type(said[0]).__name__ == 'LogInfo', said
+for args in (('manager', False, False, ctx(255, False)), ('uav0', False, True, ctx(2, True))):
+    try:
+        node_exited(*args)
+    except NodeFailedError as exc:
+        print('refused:', exc)
+    else:
+        raise AssertionError(args)
+"""
+    python = Path(ros2).parent / 'python3'
+    r = subprocess.run([str(python if python.exists() else ros2), '-c', code],
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.splitlines() == ['refused: manager exited with status 255: the system stops',
+                                     'refused: uav0 exited with status 2: the system stops']

@@ -184,11 +184,13 @@ def test_what_acts_never_imports_what_learns():
 
 
 def test_argparse_only_in_the_cli():
-    """Every subcommand's parser lives in uav_wet.cli (``up``'s in the ROS package's
-    ``system.up``, which the core may not import); libraries take values, not parsers."""
+    """Every subcommand's parser lives in uav_wet.cli (``up``'s and ``discovery-server``'s in
+    the ROS package's ``system.up`` and ``system.discovery``, which the core may not import);
+    libraries take values, not parsers."""
     users = sorted(str(p.relative_to(SRC)) for p in SRC.rglob('*.py')
                    if '/build/' not in str(p) and 'add_argument(' in p.read_text())
-    allowed = [u for u in users if '/cli/' in u or u.endswith('system/up.py')]
+    allowed = [u for u in users if '/cli/' in u or u.endswith(('system/up.py',
+                                                                'system/discovery.py'))]
     assert users == allowed
 
 

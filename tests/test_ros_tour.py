@@ -64,7 +64,10 @@ def test_the_realtime_tour_runs_as_written(sh):
         assert time.monotonic() < end, sh.type(node_list)
         time.sleep(0.5)
 
-    r = sh.type(state)
+    r = sh.type(state)  # the daemon may list the node before its services: typed again
+    while r.returncode != 0 and 'Node not found' in r.stderr and time.monotonic() < end:
+        time.sleep(0.5)
+        r = sh.type(state)
     assert r.returncode == 0 and r.stdout.startswith('active'), r
     r = sh.type(health)
     assert r.returncode == 0 and 'level:' in r.stdout and 'key: pid' in r.stdout, r

@@ -97,10 +97,11 @@ def _ros_distro() -> str:
 
 
 def test_fastdds_profiles_announce_often_and_are_the_nodes_defaults(monkeypatch):
-    """The nodes' Fast DDS profiles (a joining node is discovered in < 1 s, not up to 3 s; a
-    killed one leaves the graph in 3 s), set by ``run_node`` unless the user named a profile
-    file of their own: with discovery on this host (LOCALHOST, the default) the loopback-only
-    one, with range SYSTEM_DEFAULT so that the rmw keeps its transports."""
+    """The nodes' Fast DDS profiles (announcements every 1 s, not 3 s: a joining node is
+    discovered within about a second; a killed one leaves the graph in 3 s), set by
+    ``run_node`` unless the user named a profile file of their own: with discovery on this
+    host (LOCALHOST, the default) the loopback-only one, with range SYSTEM_DEFAULT so that the
+    rmw keeps its transports."""
     import xml.etree.ElementTree as ET
 
     from uav_wet_ros.node import run_node
@@ -112,7 +113,7 @@ def test_fastdds_profiles_announce_often_and_are_the_nodes_defaults(monkeypatch)
         disc = part.find('d:rtps/d:builtin/d:discovery_config', ns)
         period = disc.find('d:leaseAnnouncement', ns)
         assert (int(period.find('d:sec', ns).text), int(period.find('d:nanosec', ns).text)) == (
-            0, 250_000_000)
+            1, 0)
         assert int(disc.find('d:leaseDuration/d:sec', ns).text) == 3
     loop = ET.parse(itf.FASTDDS_LOOPBACK).getroot()
     assert [a.text for a in loop.iter('{http://www.eprosima.com}address')] == ['127.0.0.1'] * 3

@@ -138,6 +138,11 @@ def bench_cli_soak(args: argparse.Namespace | None = None) -> dict:
             world = _read_json(tmp / 'stats' / 'world.json')
             manager = _read_json(tmp / 'stats' / 'manager.json')
             system.stop()
+            try:  # the CLI's daemon of this domain, which the first call started
+                subprocess.run(['ros2', 'daemon', 'stop'], env=env, capture_output=True,
+                               timeout=30)
+            except subprocess.TimeoutExpired:
+                pass
             log = _text(logs / 'manager.log')
             agent = _text(logs / 'uav1.log')
     joins = [float(x) for x in FIRST_COMMAND.findall(agent)]

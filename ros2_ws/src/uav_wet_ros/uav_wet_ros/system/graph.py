@@ -411,17 +411,25 @@ class NodeFailedError(RuntimeError):
 
 
 CONFIG_STATUS = 2  # a node's exit status when its parameters or files are refused
+# What launch reports for a child whose status asyncio's child watcher lost ("Unknown child
+# process pid N, will report returncode 255"), seen once in a Ctrl-C of a launched system; no
+# node of this package exits with it.
+LOST_STATUS = 255
 
 
 def node_exited(key: str, ends_system: bool, restart: bool, context) -> list:
     """The launch files' reaction to a node's exit: a non-zero status raises
     :class:`NodeFailedError` naming the node (launch logs it, shuts the system down and
     returns 1, so ``ros2 launch`` exits non-zero), unless the node respawns and its status is
-    not :data:`CONFIG_STATUS` (refused parameters or files: a respawn cannot mend them); a
-    clean exit of an ``ends_system`` node shuts the system down; any other exit is nothing."""
+    not :data:`CONFIG_STATUS` (refused parameters or files: a respawn cannot mend them), or the
+    system is stopping and the status is launch's :data:`LOST_STATUS`; a clean exit of an
+    ``ends_system`` node shuts the system down; any other exit is nothing."""
     from launch.actions import LogInfo, Shutdown
 
     code = getattr(getattr(context.locals, 'event', None), 'returncode', None)
+    if code == LOST_STATUS and getattr(context, 'is_shutdown', False):
+        return [LogInfo(msg=f'{key}: launch lost its exit status (it reports 255) while the '
+                            'system stops; not counted as a failure')]
     if code and (not restart or code == CONFIG_STATUS):
         raise NodeFailedError(f'{key} exited with status {code}: the system stops')
     if getattr(context, 'is_shutdown', False):
