@@ -338,7 +338,8 @@ def test_a_command_flood_keeps_the_slot_rate_and_every_uavs_commands(procs, doma
     local process floods UAV 0's command topic with forged commands as fast as it can and two
     more episodes are timed. The world ignores the flooder's process once it has refused
     FLOOD_PER_S of its samples within a second: the slot rate under the flood stays >= 80 % of
-    the clean rate and no UAV misses more than 5 % of its commands."""
+    the clean rate and no UAV misses more than 5 % of its commands beyond what it missed in the
+    clean episodes."""
     import json
     import signal
     import sys
@@ -382,6 +383,10 @@ def test_a_command_flood_keeps_the_slot_rate_and_every_uavs_commands(procs, doma
     flooded = 100 * (s2['episodes_done'] - s1['episodes_done']) / (t2 - t1)
     missing = [b - a for a, b in zip(s1['faults']['missing'], s2['faults']['missing'])]
     served = 100 * (s2['episodes_done'] - s1['episodes_done'])
+    # what a loaded machine misses without any flood (late commands) is not the flood's
+    before = [b - a for a, b in zip(s0['faults']['missing'], s1['faults']['missing'])]
+    base = 100 * (s1['episodes_done'] - s0['episodes_done'])
+    missing = [m - b * served / base for m, b in zip(missing, before)]
     assert sent['sent'] > 20000, sent  # a flood: thousands per second for seconds
     assert procs.log(world).count('ignored from now on') == 1, procs.log(world)
     assert flooded >= 0.8 * clean, (clean, flooded, procs.log(world))
