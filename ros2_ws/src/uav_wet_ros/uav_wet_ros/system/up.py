@@ -325,8 +325,9 @@ def run(args: argparse.Namespace) -> int:
     # stopped, or until its manager stops it (a lost node whose policy is stop)
     main = next((s.key for s in specs if s.ends_system), specs[0].key)
     env = ros_env(domain)
-    tmp = tempfile.TemporaryDirectory(prefix='uav-wet-up-')
-    env.update(discovery_environment(env, args.discovery, args.interface, Path(tmp.name)))
+    tmp = tempfile.TemporaryDirectory(prefix='uav-wet-up-') if args.interface else None
+    env.update(discovery_environment(env, args.discovery, args.interface,
+                                     Path(tmp.name) if tmp else None))
     # Ctrl-C, SIGTERM (docker, systemd) and SIGHUP (the terminal closed) stop the system
     # cleanly, also when started in the background of a script, where SIGINT arrives ignored;
     # SIGKILL leaves the nodes their parent-death signal (supervisor.die_with_parent).
@@ -343,7 +344,8 @@ def run(args: argparse.Namespace) -> int:
     finally:
         interrupt.stopping = True
         codes = system.stop() if system is not None else {}
-        tmp.cleanup()
+        if tmp is not None:  # the interface's Fast DDS profile
+            tmp.cleanup()
     bad = {n: c for n, c in codes.items() if c not in (0, None) and n != main}
     if bad:
         print(f'uav-wet up: exit status {bad}', file=sys.stderr)
