@@ -8,7 +8,10 @@ import os
 
 import pytest
 
+from uav_wet.paths import REPO
 from uav_wet_ros.bench import floor as floor_bench
+
+TEST = REPO / 'params' / 'paper_test.yaml'
 
 pytestmark = pytest.mark.ros
 
@@ -17,9 +20,14 @@ pytestmark = pytest.mark.ros
 def test_floor_measures_each_variant_and_derives_its_bounds(monkeypatch):
     monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     monkeypatch.setenv('ROS_DOMAIN_ID', str((os.getpid() + 71) % 100 + 1))
+    real = floor_bench.stand_ins(str(TEST), 0, n=200)
+    assert 0 < real['model_step_ms'] < 50 and 0 < real['decision_ms'] < 50
+    # The measured stand-ins (~0.2 ms) are within the run-to-run noise of the messages' own CPU
+    # on a loaded machine; busy loops of a few ms show whether the CPU they spend is counted.
+    work = {'model_step_ms': 4.0, 'decision_ms': 2.0}
+    monkeypatch.setattr(floor_bench, 'stand_ins', lambda *_a, **_k: dict(work))
     out = floor_bench.bench_floor(argparse.Namespace(params=None, seconds=0.5, seed=0))
-    work = out['stand_ins']
-    assert 0 < work['model_step_ms'] < 50 and 0 < work['decision_ms'] < 50
+    assert out['stand_ins'] == work
     v = out['variants']
     procs = ['world', 'uav0', 'uav1', 'uav2', 'uav3', 'controller']
     for name, want in (('messages', procs), ('messages_and_compute', procs),
@@ -32,8 +40,9 @@ def test_floor_measures_each_variant_and_derives_its_bounds(monkeypatch):
         assert got['cpu_ms_per_slot_by_process']['world'] > 0, name
     # The busy loops are CPU the world and the agents really spent.
     mc, bare = v['messages_and_compute'], v['messages']
-    assert mc['cpu_ms_per_slot_by_process']['world'] > (
-        bare['cpu_ms_per_slot_by_process']['world'] + 0.5 * work['model_step_ms'])
+    for proc, ms in (('world', work['model_step_ms']), ('uav0', work['decision_ms'])):
+        assert mc['cpu_ms_per_slot_by_process'][proc] > (
+            bare['cpu_ms_per_slot_by_process'][proc] + 0.8 * ms), proc
     b = out['bounds']
     assert b['cpu_ms_per_slot_at_least'] == mc['cpu_ms_per_slot']
     assert 0 < b['two_sims_speedup_at_most'] <= 2.0

@@ -54,7 +54,7 @@ from uav_wet.sim.model import initial_condition, InitialCondition, Model
 from uav_wet.sim.replay import Recorder, save_npz_atomic
 from uav_wet_ros import health, node
 from uav_wet_ros import parameters as prm
-from uav_wet_ros.recorder import own_publishers, reads_every_topic
+from uav_wet_ros.recorder import own_publishers, reads_every_topic, STREAM_DEPTH
 from uav_wet_ros.wire import arrays
 from uav_wet_ros.wire import topics as itf
 from uav_wet_ros.wire.topics import OBSERVERS, RECORDER_READER
@@ -129,7 +129,15 @@ class WorldSim(node.Managed, LifecycleNode):
         self.model = Model(self.params, np.float64)
         self.run = itf.new_run_id()
 
-        latched, stream = itf.qos_latched, itf.qos_stream
+        latched = itf.qos_latched
+        # A bag's recorder is out of the slot loop and may fall behind: a keep-last writer
+        # replaces samples not yet acknowledged, so when a bag records, the per-slot streams
+        # keep as many as the recorder's readers do.
+        depth = STREAM_DEPTH if self.wait_for_recorder else 10
+
+        def stream():
+            return itf.qos_stream(depth)
+
         self.pub_hoe = self.create_publisher(Float64MultiArray, itf.HOE, stream())
         self.pub_dev_battery = self.create_publisher(Float64MultiArray, itf.DEVICE_BATTERY,
                                                      stream())
