@@ -279,6 +279,19 @@ def test_up_sims_here_shares_the_simulators_of_a_training_run_between_hosts(tmp_
                           out=str(tmp_path / 'r'), parts=('world', 'agents'),
                           sims_here=(1,)))['manager']
     assert '__ns:=/world_agents_sim1' in cmd
+    # a simulator host ends with the learning host's run; the learning host and a split
+    # evaluation system do not watch for it
+    assert '-p end_with:="/central_controller"' in ' '.join(cmd)
+
+    def manager(parts, train):
+        whole = (graph.training_nodes(TEST_PARAMS, sims=2, out=str(tmp_path / 'r')) if train
+                 else graph.system_nodes(TEST_PARAMS, 'greedy'))
+        specs = graph.split_nodes(whole, parts)
+        return next(s for s in specs if s.executable == graph.MANAGER)
+
+    assert manager(('world', 'agents'), True).ends_system
+    for parts, train in ((('controller',), True), (('world', 'agents'), False)):
+        assert 'end_with' not in manager(parts, train).parameters, parts
     assert graph.parse_sims('2, 0', 3) == (0, 2)
     for bad in ('3', 'a', ''):
         with pytest.raises(UserError, match='allowed: comma-separated simulator numbers 0 .. 2'):

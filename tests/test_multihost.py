@@ -7,9 +7,6 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
-import shutil
-import signal
-import subprocess
 import sys
 import time
 
@@ -20,84 +17,20 @@ pytest.importorskip('rclpy')
 
 from support import TEST, wait_for  # noqa: E402
 
+from uav_wet_ros.bench.netns import Hosts, NetnsUnavailableError, SUBNET  # noqa: E402
+from uav_wet_ros.bench.netns import stop as _stop  # noqa: E402
+
 pytestmark = [pytest.mark.ros, pytest.mark.multihost]
 
-SUBNET = '10.213.7'  # a private test subnet, inside the namespaces only
 
-
-def _ip(*args: str) -> None:
-    r = subprocess.run(['ip', *args], capture_output=True, text=True)
-    if r.returncode != 0:
-        raise RuntimeError(f'ip {" ".join(args)}: {r.stderr.strip()}')
-
-
-class Hosts:
-    """``n`` network namespaces, each with ``eth0`` (``SUBNET.<k+1>/24``) on one bridge in a
-    namespace of its own (which floods no multicast unless ``multicast``); nothing reaches the
-    machine's network."""
-
-    def __init__(self, n: int, multicast: bool = True):
-        self.multicast = multicast
-        self.tag = f'uw{os.getpid() % 100000}'
-        self.hub = f'{self.tag}hub'
-        self.names = [f'{self.tag}h{k}' for k in range(n)]
-        self.made: list[str] = []
-
-    def make(self) -> None:
-        _ip('netns', 'add', self.hub)
-        self.made.append(self.hub)
-        _ip('-n', self.hub, 'link', 'add', 'br0', 'type', 'bridge', 'mcast_snooping', '0')
-        _ip('-n', self.hub, 'link', 'set', 'br0', 'up')
-        for k, ns in enumerate(self.names):
-            _ip('netns', 'add', ns)
-            self.made.append(ns)
-            a, b = f'{self.tag}a{k}', f'{self.tag}b{k}'
-            _ip('link', 'add', a, 'netns', ns, 'type', 'veth', 'peer', 'name', b, 'netns',
-                self.hub)
-            _ip('-n', ns, 'link', 'set', a, 'name', 'eth0')
-            _ip('-n', ns, 'addr', 'add', f'{SUBNET}.{k + 1}/24', 'dev', 'eth0')
-            _ip('-n', ns, 'link', 'set', 'eth0', 'up')
-            _ip('-n', ns, 'link', 'set', 'lo', 'up')
-            _ip('-n', ns, 'route', 'add', 'default', 'dev', 'eth0')
-            _ip('-n', self.hub, 'link', 'set', b, 'master', 'br0')
-            _ip('-n', self.hub, 'link', 'set', b, 'up')
-            if not self.multicast:  # the bridge carries no multicast (DDS discovery's)
-                r = subprocess.run(['ip', 'netns', 'exec', self.hub, 'bridge', 'link', 'set',
-                                    'dev', b, 'mcast_flood', 'off'], capture_output=True,
-                                   text=True)
-                if r.returncode != 0:
-                    raise RuntimeError(f'bridge link set mcast_flood off: {r.stderr.strip()}')
-
-    def close(self) -> None:
-        for ns in reversed(self.made):
-            subprocess.run(['ip', 'netns', 'del', ns], capture_output=True)
-
-    def up(self, k: int, *args: str, log: Path, env: dict | None = None) -> subprocess.Popen:
-        """``uav-wet up ARGS`` on host ``k`` (its output to ``log``)."""
-        return self.run(k, sys.executable, '-m', 'uav_wet.cli', 'up', *args, log=log, env=env)
-
-    def run(self, k: int, *cmd: str, log: Path, env: dict | None = None) -> subprocess.Popen:
-        """``cmd`` on host ``k``: in its network namespace, with a host name and a /dev/shm of
-        its own (Fast DDS takes participants of one host name and shared memory for one host:
-        they would meet through /dev/shm, not the network)."""
-        return subprocess.Popen(
-            ['ip', 'netns', 'exec', self.names[k], 'unshare', '--uts', 'sh', '-c',
-             'hostname "$0" && mount -t tmpfs -o size=1g tmpfs /dev/shm && exec "$@"',
-             self.names[k], *cmd],
-            stdout=log.open('w'), stderr=subprocess.STDOUT, env={**self.env, **(env or {})})
-
-
-def _hosts(multicast: bool):
-    if os.geteuid() != 0 or shutil.which('ip') is None:
-        pytest.skip('network namespaces need root and iproute2 (ip)')
-    h = Hosts(3, multicast)
+def _hosts(multicast: bool, n: int = 3) -> Hosts:
+    env = {**os.environ, 'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST',
+           'ROS_DOMAIN_ID': str(40 + os.getpid() % 50), 'PYTHONUNBUFFERED': '1'}
+    h = Hosts(n, multicast, env)
     try:
         h.make()
-    except RuntimeError as exc:
-        h.close()
+    except NetnsUnavailableError as exc:
         pytest.skip(f'cannot make network namespaces here: {exc}')
-    h.env = {**os.environ, 'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST',
-             'ROS_DOMAIN_ID': str(40 + os.getpid() % 50), 'PYTHONUNBUFFERED': '1'}
     return h
 
 
@@ -118,16 +51,6 @@ def unicast_hosts():
         yield h
     finally:
         h.close()
-
-
-def _stop(proc: subprocess.Popen, timeout: float = 30.0) -> int:
-    if proc.poll() is None:
-        proc.send_signal(signal.SIGINT)
-    try:
-        return proc.wait(timeout)
-    except subprocess.TimeoutExpired:
-        proc.kill()
-        return proc.wait()
 
 
 def test_a_controller_on_one_host_records_every_slot_of_a_world_on_another(hosts, tmp_path):
@@ -228,7 +151,9 @@ def test_trust_by_origin_holds_across_hosts(hosts, tmp_path):
     assert world.count('ignored from now on') == 1, world
     faults = json.loads((tmp_path / 'stats' / 'world.json').read_text())['faults']
     assert faults['foreign'][0] > 0 and sent > faults['foreign'][0], (sent, faults)
-    assert faults['missing'][0] <= 15, faults  # of 300 slots: 5 %
+    # UAV 1, not flooded, misses what a loaded machine makes any realtime UAV miss; UAV 0 may
+    # miss at most 5 % of the 300 slots more
+    assert faults['missing'][0] <= faults['missing'][1] + 15, faults
     _, rec = read_experience(x)
     for e in range(3):
         np.testing.assert_array_equal(np.sort(rec['slot'][rec['episode'] == e]),
@@ -239,8 +164,9 @@ def test_trust_by_origin_holds_across_hosts(hosts, tmp_path):
 def test_training_with_the_controller_on_one_host_and_a_simulator_on_each_of_two(hosts,
                                                                                   tmp_path):
     """``--train --sims 2``: the learner on host 0, simulator 0 on host 1 and simulator 1 on
-    host 2 (``--sims-here``): the run finishes, with experience from both simulators, and the
-    agents of both hosts act with the controller's weights (version >= 2)."""
+    host 2 (``--sims-here``): the run finishes, with experience from both simulators, the
+    agents of both hosts act with the controller's weights (version >= 2), and the simulator
+    hosts end when the learning host's run does."""
     import json
 
     from uav_wet.records.experience import read_experience
@@ -260,6 +186,9 @@ def test_training_with_the_controller_on_one_host_and_a_simulator_on_each_of_two
     try:
         assert ctrl.wait(300) == 0, _text(tmp_path / 'a.log') + _text(
             tmp_path / 'a' / 'controller.log')
+        for j, p in enumerate(sims):  # the simulator hosts end with the learning host's run
+            assert p.wait(60) == 0, _text(tmp_path / f's{j}.log')
+            assert 'its training run is done' in _text(tmp_path / f's{j}' / 'manager.log')
     finally:
         for p in sims:
             _stop(p)

@@ -255,6 +255,7 @@ class _Answering(_Bringing):
     def __init__(self, names):
         super().__init__(names)
         self.refused, self.warned = 0, []
+        self.end_with = ''  # no training controller on another host
         mgr = self
 
         class Log(_Log):
@@ -303,6 +304,28 @@ def test_a_transition_whose_answer_is_lost_is_taken_as_done_from_the_nodes_beat(
     m.beat('/world_sim', 'inactive')
     assert w.request is None and w.state == 'inactive'
     assert any('without an answer to its configure' in t for t in m.warned)
+
+
+def test_a_simulator_hosts_manager_ends_with_the_remote_controllers_training_run():
+    """``end_with``: the manager of a simulator host ends (status 0, and with it that host's
+    uav-wet up) on the controller's farewell after its run, not on any other farewell."""
+    from uav_wet_ros import health
+
+    m = _Answering(['/sim0/world_sim'])
+    m.end_with = '/central_controller'
+
+    def farewell(name, why):
+        from diagnostic_msgs.msg import DiagnosticArray
+        msg = DiagnosticArray()
+        msg.status.append(health.status(health.OK, name, f'stopping ({why})', 'other',
+                                        {'pid': 7, 'state': health.FINALIZED}))
+        m._sm.SystemManager._on_beats(m, msg)
+
+    farewell('/central_controller', 'SIGINT')  # stopped, not done: may come back
+    farewell('/sim1/world_sim', health.TRAINING_DONE)  # not the one it ends with
+    assert not m.finished.done()
+    farewell('/central_controller', health.TRAINING_DONE)
+    assert m.finished.done() and m.finished.result() == 0
 
 
 def test_a_transition_request_that_never_arrived_is_asked_again_and_its_refusal_ignored():

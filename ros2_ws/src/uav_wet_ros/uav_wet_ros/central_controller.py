@@ -80,6 +80,8 @@ def train_args(node: LifecycleNode, out: str) -> Any:
 
 
 FAULT_COUNTS = ('refused', 'invalid', 'foreign', 'oversized', 'lost')  # of the slot joiners
+COUNTS = ('recorded', *FAULT_COUNTS)  # per simulator in the statistics file
+TRAINING_DONE = health.TRAINING_DONE
 
 
 class CentralController(node.Managed, LifecycleNode):
@@ -217,7 +219,7 @@ class CentralController(node.Managed, LifecycleNode):
         self.joiner_readers = set()
         for j in self.joiners:
             past = self.past.setdefault(j.sim, {})
-            for k in FAULT_COUNTS:
+            for k in COUNTS:
                 past[k] = past.get(k, 0) + getattr(j, k)
         self.joiners = []
 
@@ -292,6 +294,8 @@ class CentralController(node.Managed, LifecycleNode):
             self.get_logger().error(f'learner thread failed: {type(exc).__name__}: {exc}')
         finally:
             done = tr.finished and self.exit_when_done
+            if done and self.learner_error is None:
+                self.farewell_reason = TRAINING_DONE  # simulator hosts stop on it
             if not self.finished.done() and (done or self.learner_error is not None):
                 self.finished.set_result(0 if self.learner_error is None else 1)
 
@@ -308,7 +312,7 @@ class CentralController(node.Managed, LifecycleNode):
         st: dict[str, Any] = {'mode': self.mode, 'wall': now, 'records': self.writer.count,
                               'rotations': self.writer.rotations,
                               'write_failed': self.write_failed,
-                              **{k: self.per_sim(k) for k in FAULT_COUNTS}}
+                              **{k: self.per_sim(k) for k in COUNTS}}
         if self.trainer is not None:
             with self.lock:
                 st.update(self.trainer.stats())

@@ -131,6 +131,7 @@ class Health:
 
 
 FINALIZED = 'finalized'  # the state of a node's farewell beat
+TRAINING_DONE = 'training done'  # the training controller's farewell once its run has ended
 
 
 def status(level: int, name: str, message: str, host: str, values: dict[str, Any]):

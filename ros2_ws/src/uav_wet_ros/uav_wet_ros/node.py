@@ -406,7 +406,8 @@ def run_node(prog: str, make_node: Callable[[], Any], args: list[str] | None = N
                 node.get_logger().info(f'{stops[0]}: stopping')
             beat = getattr(node, 'health', None)
             if beat is not None:
-                beat.farewell(stops[0] if stops else f'exit status {code}')
+                beat.farewell(stops[0] if stops else getattr(node, 'farewell_reason', '')
+                              or f'exit status {code}')
             if node is not None:
                 close = getattr(node, 'close', None)
                 if close is not None and getattr(node, 'configured', True):

@@ -144,6 +144,9 @@ class SystemManager(Node):
         self.kill_after = d('kill_after', 2.0, "s from SIGTERM to SIGKILL of a lost node's "
                             'process', bounds=(0.0, 600.0))
         self.stats_path = d('stats_path', '', 'write what the manager sees (JSON) every second')
+        self.end_with = d('end_with', '', 'fully qualified name of a training controller on '
+                          "another host: this manager ends (and with it its host's uav-wet up) "
+                          'when that controller says its training run is done')
         self.manage = d('manage', False, 'bring the watched nodes up (started with autostart '
                         'false): configure every one, then activate every one; and bring a '
                         "node's new process (a restart) up again")
@@ -195,6 +198,13 @@ class SystemManager(Node):
                 continue  # its own beats, and the STALE it publishes for others
             if not name.startswith('/') or len(name) > MAX_NAME or level is None:
                 self._refuse(f'a status with name {name[:40]!r} and level {st.level!r}')
+                continue
+            if name == self.end_with and values.get('state') == health.FINALIZED and \
+                    health.TRAINING_DONE in str(st.message):
+                if not self.finished.done():
+                    self.get_logger().info(f'{name}: its training run is done: stopping the '
+                                           'nodes of this host')
+                    self.finished.set_result(0)
                 continue
             w = self.watched.get(name)
             if w is None:

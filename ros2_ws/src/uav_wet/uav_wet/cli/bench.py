@@ -59,6 +59,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help='flood: slots per second of the realtime world (default 20)')
     p.add_argument('--flood-seconds', type=float, default=20.0,
                    help='flood: the least length of each phase (default 20)')
+    p.add_argument('--hosts', type=int, default=0,
+                   help='distributed: split the system over this many hosts, network namespaces '
+                   'of this machine (root): the controller on one, a simulator on each other')
     p.add_argument('--policy', default=None,
                    help=f"ros, flood: the agents' policy, {POLICY_HELP} (default: ros an "
                         'untrained mlp actor of the paper size, flood greedy)')

@@ -245,7 +245,15 @@ def run_trial(config: dict[str, Any]) -> None:
     summary = train(args, command=config['command'],
                     on_row=lambda row: tune.report({k: v for k, v in row.items()
                                                     if isinstance(v, (int, float))}))
-    write_json(out / TRIAL_FILE, {'status': 'done', 'summary': summary})
+    write_json(out / TRIAL_FILE, {'status': 'done', 'summary': summary, **where_it_ran()})
+
+
+def where_it_ran() -> dict[str, str]:
+    """The host name and Ray node address of the process (a trial's, on a cluster node)."""
+    import socket
+
+    import ray
+    return {'host': socket.gethostname(), 'node_ip': ray.util.get_node_ip_address()}
 
 
 def start_ray(address: str, cpus: int | None) -> None:

@@ -182,7 +182,12 @@ def bench_distributed(args: argparse.Namespace | None = None) -> dict:
     ``owed_growth_per_s`` > 0 means it cannot keep up and collection runs ahead of it. The same
     three systems then run with the learner idle (``updates_per_step 0``: collection only), which
     shows what the simulators and agents alone can do on this machine's cores.
+
+    ``--hosts N``: the same system split over N hosts instead (:mod:`uav_wet_ros.bench.multihost`).
     """
+    if getattr(args, 'hosts', 0):
+        from uav_wet_ros.bench.multihost import bench_hosts
+        return bench_hosts(args)
     from uav_wet.params import load_params
 
     params_file = str(Path(getattr(args, 'params', None) or REPO / 'params' / 'paper_train.yaml')

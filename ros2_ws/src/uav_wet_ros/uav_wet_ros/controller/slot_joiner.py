@@ -42,6 +42,7 @@ class SlotJoiner:
         # run -> (episode, slot) of its latest slot handed on (shared by the joiners of a node)
         self.handed_on = {} if handed_on is None else handed_on
         self.lost = 0  # slots of this world's runs that never arrived
+        self.recorded = 0  # slots checked and handed on (to the file and the learner)
         self.params = node.params
         self.n_uavs, self.n_slots = node.params.scenario.n_uavs, node.params.scenario.n_slots
         self.n_devices = node.params.scenario.n_devices
@@ -191,6 +192,7 @@ class SlotJoiner:
                 continue
             self._check_gap(tag)
             self.emit(rec)
+            self.recorded += 1
             key = tag[:2]
             self.returns[key] = self.returns.get(key, 0.0) + float(rec['reward'].mean())
             if rec['truncated']:

@@ -102,8 +102,10 @@ def split_nodes(specs: list[NodeSpec], parts: tuple[str, ...],
     whose controller runs elsewhere waits for it before slot 0 (its ``wait_for_controller``,
     up to its ``startup_timeout``), as when both run on one host. The node that ends the
     system (the world; in training the controller) ends its host's part; a host without it
-    runs until stopped. In training ``sims`` keeps the worlds and agents of those simulators
-    only (their namespaces ``/sim<j>``), so that several hosts share the simulators."""
+    runs until stopped, but for a simulator host in training: its manager ends it when the
+    controller on the learning host says its run is done (``end_with``). In training ``sims``
+    keeps the worlds and agents of those simulators only (their namespaces ``/sim<j>``), so
+    that several hosts share the simulators."""
     if set(parts) == set(PARTS) and sims is None:
         return specs
     mine = [s for s in specs if part_of(s) in parts]
@@ -118,12 +120,16 @@ def split_nodes(specs: list[NodeSpec], parts: tuple[str, ...],
     if old is None:
         return mine
     params = {k: v for k, v in old.parameters.items() if k not in ('nodes', 'manage')}
+    learner = next((s for s in specs if s.executable == CONTROLLER
+                    and s.parameters.get('mode') == 'train'), None)
+    if learner is not None and 'controller' not in parts:  # a simulator host: it ends with
+        params['end_with'] = '/central_controller'  # the training run of the learning host
     manager = manager_node(mine, params)
     tag = '_'.join(parts) + ('_sim' + '_'.join(map(str, sims)) if sims is not None else '')
     if manager.parameters.get('stats_path'):  # hosts may share the statistics folder
         path = Path(manager.parameters['stats_path'])
         manager.parameters['stats_path'] = str(path.with_name(f'{path.stem}_{tag}{path.suffix}'))
-    return [replace(manager, namespace=tag), *mine]
+    return [replace(manager, namespace=tag, ends_system='end_with' in params), *mine]
 
 
 def _manager_stats(stats_dir: str, parameters: dict[str, Any] | None) -> dict[str, Any]:
