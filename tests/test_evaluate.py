@@ -254,3 +254,54 @@ def test_param_overrides_change_the_scenario_of_the_file(tmp_path):
                 '--policy', 'greedy', '--json', str(out) + 'x')
         _assert_one_line_error(r, word)
         assert not Path(str(out) + 'x').exists()
+
+
+def test_allow_scenario_change_names_every_parameter_that_differs_and_marks_the_results(
+        tmp_path):
+    """A study of a policy outside its scenario: refused without the switch (the error says
+    which); with it every differing parameter is named and the results are marked; what the
+    actor cannot read (another U) stays refused."""
+    policy = str(ROOT / 'policies' / 'paper_test')
+    base = ['evaluate', '--params', str(PARAMS / 'paper_test.yaml'), '--policy', policy,
+            '--episodes', '2']
+    moved = ['--param', 'scenario.n_slots=80', '--param', 'energy.device_threshold=12']
+    out = tmp_path / 'out.json'
+    r = cli(*base, *moved, '--json', str(out))
+    _assert_one_line_error(r, '--allow-scenario-change')
+    assert 'trained for a different scenario' in r.stderr and not out.exists()
+
+    r = cli(*base, *moved, '--allow-scenario-change', '--json', str(out))
+    assert r.returncode == 0, r.stderr
+    assert "OUTSIDE THE POLICY'S SCENARIO (2 parameters differ)" in r.stdout
+    got = json.loads(out.read_text())
+    assert got['scenario_changes'] == ['scenario.n_slots: 100 -> 80',
+                                       'energy.device_threshold: 10.0 -> 12.0']
+    assert got['summary']['outside_training_scenario'] is True
+
+    same = tmp_path / 'same.json'  # its own scenario: nothing to mark
+    r = cli(*base, '--allow-scenario-change', '--json', str(same))
+    assert r.returncode == 0 and 'OUTSIDE' not in r.stdout, r.stderr
+    assert 'scenario_changes' not in json.loads(same.read_text())
+
+    r = cli(*base, '--param', 'scenario.n_uavs=3', '--allow-scenario-change')
+    _assert_one_line_error(r, 'sized for n_uavs 2 (policy) vs 3 (parameters)')
+
+
+def test_a_policy_records_every_parameter_of_its_scenario(tmp_path):
+    """New policy files carry the whole scenario (``scenario_params``) that
+    ``--allow-scenario-change`` compares with; older ones are compared through their
+    ``params_file`` when it still has the recorded digest, else only U, I, area and digest."""
+    from uav_wet.act.policy_files import parameter_changes, read_policy, training_params
+
+    config, _, _ = read_policy(ROOT / 'policies' / 'paper_test')
+    assert 'scenario_params' not in config  # written before: found through params_file
+    assert training_params(config) == PAPER_TEST.to_dict()
+    config = {**config, 'params_file': str(tmp_path / 'gone.yaml')}
+    assert training_params(config) is None
+    assert parameter_changes(config, PAPER_TEST.replace(scenario={'n_slots': 80})) == [
+        f'params digest {config["scenario"]["params_digest"]} (policy) vs '
+        f'{PAPER_TEST.replace(scenario={"n_slots": 80}).digest()} (parameters) (the policy '
+        'records no parameters to compare one by one)']
+    recorded = {**config, 'scenario_params': PAPER_TEST.to_dict()}
+    assert parameter_changes(recorded, PAPER_TEST.replace(channel={'tx_power': 2.0})) == [
+        f'channel.tx_power: {PAPER_TEST.channel.tx_power!r} -> 2.0']

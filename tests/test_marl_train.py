@@ -43,6 +43,7 @@ def test_smoke_run_each_method(tmp_path, params_file, method):
     assert (rows[-1]['qg_loss'] != '') == (method in ('magrl', 'magrl-hoe'))
     cfg = json.loads((out / 'policy' / 'policy.json').read_text())
     assert cfg['method'] == method and cfg['scenario']['params_digest'] == P.digest()
+    assert cfg['scenario_params'] == P.to_dict()  # what evaluate --allow-scenario-change reads
     assert cfg['train_params_digest'] == (
         P.digest() if 'hoe' not in method else P.replace(reward={'use_hoe': False}).digest())
     policy = load_policy(out / 'best', P)  # recorded against the scenario file, any method

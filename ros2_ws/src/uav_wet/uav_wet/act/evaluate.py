@@ -23,11 +23,12 @@ RECORD_KEYS = ('uav_xy', 'uav_battery', 'device_battery', 'harvested', 'hoe', 'w
                'penalty', 'device_xy')
 
 
-def resolve_policy(spec: Any, params: Params, seed: int = 0):
+def resolve_policy(spec: Any, params: Params, seed: int = 0, allow_change: bool = False):
     """A policy object from a baseline name, a path to a trained policy, or a policy object.
 
     Paths go to ``uav_wet.act.policy_files.load_policy(path, params)`` (imported only here, so the
-    baselines work without torch). Raises :class:`UserError` for anything unusable.
+    baselines work without torch); ``allow_change`` lets it run outside its scenario (see there).
+    Raises :class:`UserError` for anything unusable.
     """
     from uav_wet.act.baselines import BASELINES, make_baseline
 
@@ -46,7 +47,7 @@ def resolve_policy(spec: Any, params: Params, seed: int = 0):
     except ImportError as exc:
         raise UserError(f'cannot load trained policy {text!r}: {exc} (the baselines '
                         f'{", ".join(BASELINES)} need no trained policy)') from None
-    return load_policy(text, params)
+    return load_policy(text, params, allow_change=allow_change)
 
 
 def stacked_initial_conditions(params: Params, episodes: int, seed: int) -> InitialCondition:

@@ -37,6 +37,7 @@ FORMAT = 'uav-wet-policy'
 VERSION = 1
 WEIGHTS = 'actor.safetensors'
 CONFIG = 'policy.json'
+SCENARIO_PARAMS = 'scenario_params'  # every parameter of the scenario (digest params_digest)
 
 
 def write_policy_files(folder: str | Path, config: dict[str, Any],
@@ -60,9 +61,9 @@ def config_of(parts: dict[str, Any], scenario: dict[str, Any],
 def agent_policy_config(agent: Any, params: Any, info: dict[str, Any]) -> dict[str, Any]:
     """The JSON config of a learner's actor for the scenario ``params``."""
     s = params.scenario
-    return config_of(agent.policy_parts(),
-                   {'n_uavs': s.n_uavs, 'n_devices': s.n_devices,
-                    'area': [float(v) for v in s.area], 'n_slots': s.n_slots}, info)
+    return config_of({**agent.policy_parts(), SCENARIO_PARAMS: params.to_dict()},
+                     {'n_uavs': s.n_uavs, 'n_devices': s.n_devices,
+                      'area': [float(v) for v in s.area], 'n_slots': s.n_slots}, info)
 
 
 def _atomic(path: Path, write: Any) -> None:
@@ -95,6 +96,7 @@ class MagrlPolicy:
         self.actor = actor
         self.config = actor.config
         self.kind = 'choice' if hasattr(actor, 'choose') else 'mlp'
+        self.scenario_changes: list[str] = []  # parameters unlike its training scenario
 
     def reset(self, n_envs: int) -> None:
         """Start ``n_envs`` episodes (the actor keeps no per-episode state)."""
@@ -131,14 +133,74 @@ def scenario_mismatch(config: dict[str, Any], params: Any) -> list[str]:
     return out
 
 
-def load_policy(path: str | Path, params: Any, strict: bool = True) -> MagrlPolicy:
+def training_params(config: dict[str, Any]) -> dict[str, Any] | None:
+    """Every parameter of the scenario a policy was trained for (``Params.to_dict()``): as its
+    config records them, or, for a policy written before it did, read from its ``params_file``
+    when that file still has the recorded digest; None when neither is there."""
+    rec = config.get('scenario', {})
+    if isinstance(config.get(SCENARIO_PARAMS), dict):
+        return config[SCENARIO_PARAMS]
+    name = config.get('params_file')
+    if not isinstance(name, str) or not name:
+        return None
+    from uav_wet.params import load_params
+    from uav_wet.paths import REPO
+    path = Path(name) if Path(name).is_absolute() else REPO / name
+    try:
+        params = load_params(str(path))
+        if actor_kind(config) == 'choice':
+            params = params.replace(scenario={'n_devices': int(rec['n_devices'])})
+    except (OSError, UserError, ValueError, KeyError, TypeError):
+        return None
+    return params.to_dict() if params.digest() == rec.get('params_digest') else None
+
+
+def parameter_changes(config: dict[str, Any], params: Any) -> list[str]:
+    """Each parameter of ``params`` that differs from the policy's scenario, as
+    ``group.key: <policy's> -> <these>`` (for a choice actor the device count is not one: it
+    serves any); where the policy records no parameters, what :func:`scenario_mismatch` can
+    tell."""
+    base = training_params(config)
+    if base is None:
+        return [f'{d} (the policy records no parameters to compare one by one)'
+                for d in scenario_mismatch(config, params)]
+    choice = actor_kind(config) == 'choice'
+    out = []
+    for group, values in params.to_dict().items():
+        for key, value in values.items():
+            if choice and (group, key) == ('scenario', 'n_devices'):
+                continue
+            old = base.get(group, {}).get(key)
+            if old != value:
+                out.append(f'{group}.{key}: {old!r} -> {value!r}')
+    return out
+
+
+def load_policy(path: str | Path, params: Any, strict: bool = True,
+                allow_change: bool = False) -> MagrlPolicy:
     """A policy for ``params``'s scenario. Refuses (``UserError``) one trained for other U, I
     (except a choice actor, which serves any I) or area; with ``strict`` (the default) also one
-    whose parameter digest differs."""
+    whose parameter digest differs. ``allow_change`` (``uav-wet evaluate
+    --allow-scenario-change``) takes any scenario whose inputs the actor can read (its U, and
+    for an mlp actor its I); the policy's ``scenario_changes`` then names each parameter that
+    differs."""
     config, arrays, w_path = read_policy(path)
     diff = scenario_mismatch(config, params)
     if not strict:
         diff = [d for d in diff if not d.startswith('params digest')]
+    if allow_change:
+        changes = parameter_changes(config, params) if diff else []
+        rec, s = config['scenario'], params.scenario
+        sized = [('n_uavs', s.n_uavs)] + ([] if actor_kind(config) == 'choice' else
+                                          [('n_devices', s.n_devices)])
+        fixed = [f'{k} {rec[k]} (policy) vs {v} (parameters)' for k, v in sized
+                 if int(rec[k]) != v]
+        if fixed:
+            raise UserError(f'policy {str(path)!r} cannot run outside its scenario here: its '
+                            f'actor\'s inputs are sized for {"; ".join(fixed)}')
+        policy = MagrlPolicy(deployed_actor(config, arrays, str(w_path)))
+        policy.scenario_changes = changes
+        return policy
     if diff:
         raise UserError(f'policy {str(path)!r} was trained for a different scenario: '
                         f'{"; ".join(diff)}')

@@ -18,6 +18,7 @@ from uav_wet.errors import UserError
 SUBCOMMANDS = {
     'demo': 'uav_wet.cli.demo',
     'evaluate': 'uav_wet.cli.evaluate',
+    'bound': 'uav_wet.cli.bound',
     'train': 'uav_wet.cli.train',
     'report': 'uav_wet.cli.report',
     'plot': 'uav_wet.cli.plot',

@@ -4,14 +4,12 @@ episode's figures written (layout: docs/interfaces.md)."""
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 
 from uav_wet.act.baselines import BASELINES
 from uav_wet.act.evaluate import episode_record, evaluate, format_summary, resolve_policy
-from uav_wet.cli.common import int_arg, POLICY_HELP
+from uav_wet.cli.common import POLICY_HELP, seeded_episodes
 from uav_wet.errors import UserError
 from uav_wet.fileio import save_json
-from uav_wet.params import load_params, override
 
 HELP = (f'Evaluate a trained policy or a baseline ({", ".join(BASELINES)}) over seeded '
         'episodes.')
@@ -29,18 +27,38 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument('--seed', default='0', help='episode k uses seed S + k (default 0)')
     p.add_argument('--json', metavar='OUT.json', help='write per-episode results and summary')
     p.add_argument('--plots', metavar='DIR', help='write PNG plots of episode 0 to DIR')
+    p.add_argument('--allow-scenario-change', action='store_true',
+                   help='evaluate a trained policy on a scenario other than its own (a study '
+                        'outside it): every parameter that differs is named, and the results '
+                        'are marked with them')
 
 
 def run(args: argparse.Namespace) -> int:
-    episodes = int_arg(args.episodes, '--episodes', 1)
-    seed = int_arg(args.seed, '--seed', 0)
-    params = override(load_params(args.params), args.param)
-    if args.json is not None and Path(args.json).is_dir():
-        raise UserError(f'--json {args.json!r} is a folder; give a file name')
-    policy = resolve_policy(args.policy, params, seed)
+    params, episodes, seed = seeded_episodes(args)
+    try:
+        policy = resolve_policy(args.policy, params, seed,
+                                allow_change=args.allow_scenario_change)
+    except UserError as exc:
+        if 'trained for a different scenario' not in str(exc):
+            raise
+        raise UserError(f'{exc} (--allow-scenario-change evaluates it there anyway, the '
+                        'results marked as outside its scenario)') from None
+    changes = list(getattr(policy, 'scenario_changes', []))
     result = evaluate(params, policy, episodes, seed, record=args.plots is not None)
     print(f'policy {args.policy} on {args.params}, seeds {seed}..{seed + episodes - 1}')
+    if changes:  # marked: these are results outside the policy's scenario
+        result = {'scenario_changes': changes, **result}
+        result['summary'] = {**result['summary'], 'outside_training_scenario': True}
+        print(f"OUTSIDE THE POLICY'S SCENARIO ({len(changes)} parameters differ): "
+              + '; '.join(changes))
     print(format_summary(result['summary'], params))
+    from uav_wet.sim.bounds import bounds
+    limits = bounds(params, episodes, seed)['summary']  # what these episodes allow at best
+    result['bounds'] = limits
+    med, T = limits['slots_to_all_satisfied_at_least_median'], params.scenario.n_slots
+    print(f'{"limits (uav-wet bound)":<28} slots to all satisfied >= '
+          f'{med:g}{" (impossible)" if med > T else ""} (med), UAV energy floor '
+          f'{limits["uav_energy_floor_ws"]:.1f} of {limits["uav_energy_available_ws"]:.1f} W*s')
     if args.plots is not None:
         from uav_wet.viz.plots import plot_episode
         paths = plot_episode(params, episode_record(result.pop('record'), 0), args.plots)
