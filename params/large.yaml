@@ -7,6 +7,10 @@
 # (2.2 mW*s per slot against the ~6.5 mW*s missing); 90 slots at the cheapest speed already
 # take 84,461 of the 120,000 W*s above B_u^min (`uav-wet bound --params params/large.yaml`):
 # a UAV may hover in at most 82 of its 90 slots (433 W*s more each), so time binds before energy.
+# Measured, 10 episodes, seed 0 (`uav-wet evaluate --params params/large.yaml --policy <p>
+# --episodes 10 --seed 0`): planner all_satisfied_rate 1.0, slots_to_all_satisfied_median 70,
+# hoe_area_mean 35623.9, uav_battery_final_min 46483.0 W*s, battery_constraint_rate 1.0; greedy
+# all_satisfied_rate 0.0, h_total_mean 14644.5, battery_constraint_rate 1.0.
 # Every key of docs/model.md, each default with its source. Units: m, m/s, rad, W,
 # UAV energy W*s, device energy mW*s. ROS 2 parameter-file format: the same file serves
 # `--ros-args --params-file` and `uav_wet.params.load_params`.

@@ -195,3 +195,19 @@ def test_planner_serves_the_paper_scenarios_no_slower_than_greedy(params):
     assert planner['all_satisfied_rate'] == 1.0
     assert planner['slots_to_all_satisfied_median'] <= greedy['slots_to_all_satisfied_median']
     assert planner['hoe_area_mean'] < greedy['hoe_area_mean']
+
+
+def test_the_planner_serves_fewer_devices_rather_than_break_the_battery_reserve():
+    """With just enough energy for T slots at the cheapest speed and a little more (500 W*s
+    above the floor of uav-wet bound), serving every device breaks B_u^min; the planner then
+    cuts its routes short and every UAV ends above B_u^min. With more energy it serves all."""
+    from uav_wet.sim.bounds import bounds
+
+    p = PAPER_TEST
+    floor = bounds(p, 1, 0)['summary']['uav_energy_floor_ws']
+    tight = p.replace(energy={'uav_battery_max': p.energy.uav_battery_min + floor + 500.0})
+    res = evaluate(tight, 'planner', 6, 0)['summary']
+    assert res['battery_constraint_rate'] == 1.0 and res['all_satisfied_rate'] < 1.0, res
+    roomy = p.replace(energy={'uav_battery_max': p.energy.uav_battery_min + floor + 3000.0})
+    res = evaluate(roomy, 'planner', 6, 0)['summary']
+    assert res['battery_constraint_rate'] == 1.0 and res['all_satisfied_rate'] == 1.0, res

@@ -25,7 +25,10 @@ Planning, per environment:
    :meth:`~uav_wet.sim.model.Model.step` from the current state to T under :func:`follow`, and the
    plan with the best simulated outcome wins, in this order: every UAV ends with B_u[T] >=
    B_u^min, fewest devices unsatisfied at T, least H_total, fewest slots until every device is
-   satisfied, least HoE area, fewest separation violations (PEN^0).
+   satisfied, least HoE area, fewest separation violations (PEN^0). When the winner still leaves
+   some UAV below B_u^min, its routes are cut short (the last devices of the UAVs that end low
+   dropped, checked with the model the same way): a plan that keeps the batteries by serving
+   fewer devices is preferred to one that serves them all and breaks B_u^min.
 3. **Re-planning**: the winning plan's simulated trajectory is kept; whenever the observed state
    departs from it (a substituted command over ROS 2, another policy in control, a different
    initial state), the planner plans again from the state it sees.
@@ -134,8 +137,45 @@ class PlannerPolicy:
             best = j + int(np.lexsort(score[sl].T[::-1])[0])
             self.routes[k] = routes[best]
             self.expected[k] = [State(*(a[best:best + 1] for a in st)) for st in trajectory]
+            if score[best, 0] > 0:  # some UAV ends below B_u^min: try serving fewer devices
+                self._keep_batteries(state, k, score[best], trajectory[-1].uav_battery[best])
             j += len(c)
         self.plans_made += len(envs)
+
+    def _keep_batteries(self, state: State, k: int, score: np.ndarray,
+                        final_battery: np.ndarray, rounds: int = 4) -> None:
+        """The plan of environment ``k`` leaves some UAV below B_u^min at T: its routes cut
+        short, the last devices of the UAVs that end low dropped (one UAV at a time, or every
+        such UAV by the same count), checked with the model; a cut plan wins when it keeps more
+        batteries (the plan's score ranks B_u^min first). Repeated while a UAV still ends low."""
+        b_min = self.params.energy.uav_battery_min
+        one = State(*(np.asarray(a)[k:k + 1].copy() for a in state))
+        for _ in range(rounds):
+            routes = self.routes[k]
+            low = [u for u in range(self.n_uavs) if final_battery[u] < b_min]
+            length = (routes >= 0).sum(axis=1)
+            variants = []
+            for cut in range(1, int(length.max()) + 1):
+                for group in [[u] for u in low] + ([low] if len(low) > 1 else []):
+                    v = routes.copy()
+                    for u in group:
+                        keep = max(int(length[u]) - cut, 0)
+                        v[u, keep:] = -1
+                    if not np.array_equal(v, routes):
+                        variants.append(v)
+            if not variants:
+                return
+            batch = np.stack(variants)
+            start = State(*(np.repeat(a, len(variants), axis=0) for a in one))
+            scores, trajectory = self.simulate(start, batch)
+            best = int(np.lexsort(scores.T[::-1])[0])
+            if tuple(scores[best]) >= tuple(score):
+                return
+            self.routes[k], score = batch[best], scores[best]
+            self.expected[k] = [State(*(a[best:best + 1] for a in st)) for st in trajectory]
+            final_battery = trajectory[-1].uav_battery[best]
+            if score[0] == 0:
+                return
 
     def simulate(self, start: State, routes: np.ndarray) -> tuple[np.ndarray, list[State]]:
         """Roll every plan out with :meth:`Model.step` to T. Returns scores (N, 6), lower is
