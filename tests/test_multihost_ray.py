@@ -89,10 +89,10 @@ def test_a_sweep_runs_on_a_two_node_ray_cluster_and_resumes_after_the_head_resta
         _stop(first)
     log = (tmp_path / 'first.log').read_text()
     assert code != 0, log[-3000:]
+    for k in (1, 2):  # the rest of the old cluster (a trial there may still be running)
+        h.kill(k)
     done_first = {n for n in NAMES if (out / n / 'trial.json').exists()}
     assert len(done_first) < len(NAMES), log[-3000:]
-    for k in (1, 2):  # the rest of the old cluster
-        h.kill(k)
 
     _start_cluster(h)
     again = h.call(2, *cmd, timeout=400)
