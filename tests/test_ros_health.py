@@ -170,6 +170,10 @@ def test_a_stopped_world_stops_the_system_naming_it(tmp_path):
             tmp_path / 'logs' / 'manager.log').read_text(), 60, 'the manager')
         wait_for(lambda: 'first command' in (tmp_path / 'logs' / 'uav1.log').read_text(), 60,
                  "UAV 1's first command")
+        # up and running: a node stopped inside a transition (its answer pending) has the
+        # manager's transition_timeout, not the heartbeat timeout
+        wait_for(lambda: 'system up' in (tmp_path / 'logs' / 'manager.log').read_text(), 60,
+                 'the system up')
         world = _pid_of(up, '', 'world_sim')
         os.kill(world, signal.SIGSTOP)
         stopped = time.monotonic()
