@@ -263,3 +263,16 @@ def alive(pid: int) -> bool:
 def numbers(text: str) -> list[float]:
     """The numbers in a CLI's output, in order."""
     return [float(v) for v in re.findall(r'-?\d+(?:\.\d*)?(?:e[-+]?\d+)?', text)]
+
+
+def xfail_flood_cost_on_jazzy(missing) -> None:
+    """A flood test's UAV missed more slots than its bound allows: on Jazzy a known gap, not
+    hidden. Jazzy's rclpy 7 gives no publisher GID with a sample, so foreign samples are sorted
+    out by the slower fallback readers (wire/subscriptions.py), and on a loaded 2-core machine
+    the flooded UAV misses 7-25 % of its realtime slots (docs/ros2.md): reported as an expected
+    failure there; elsewhere the caller's assertion fails."""
+    import pytest
+
+    from uav_wet_ros.wire.subscriptions import NATIVE
+    if not NATIVE:
+        pytest.xfail(f'flood cost on Jazzy over the bound: missing {missing}')

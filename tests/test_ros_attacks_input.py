@@ -13,7 +13,7 @@ import pytest
 
 pytest.importorskip('rclpy')
 
-from support import spin_until, TEST  # noqa: E402
+from support import spin_until, TEST, xfail_flood_cost_on_jazzy  # noqa: E402
 
 pytestmark = pytest.mark.ros
 
@@ -330,7 +330,7 @@ def test_a_flooder_is_ignored_and_the_uav_it_targets_still_acts(procs, domain, t
     assert sent['sent'] > 20000, sent  # a flood: thousands per second for seconds
     assert log.count('ignored from now on') == 1, log
     if not (missing[0] <= 21 and missing[1] <= 21):
-        _flood_cost_known_on_jazzy(missing)
+        xfail_flood_cost_on_jazzy(missing)
     assert missing[0] <= 21 and missing[1] <= 21, (missing, log)  # 5 % of the slots
 
 
@@ -393,18 +393,9 @@ def test_a_command_flood_keeps_the_slot_rate_and_every_uavs_commands(procs, doma
     assert procs.log(world).count('ignored from now on') == 1, procs.log(world)
     assert flooded >= 0.8 * clean, (clean, flooded, procs.log(world))
     if max(missing) > 0.05 * served:
-        _flood_cost_known_on_jazzy(missing)
+        xfail_flood_cost_on_jazzy(missing)
     assert max(missing) <= 0.05 * served, (missing, served, procs.log(world))
 
-
-def _flood_cost_known_on_jazzy(missing) -> None:
-    """Jazzy's rclpy 7 gives no publisher GID with a sample, so foreign samples are sorted out
-    by the slower fallback readers (wire/subscriptions.py): on a loaded 2-core machine the
-    flooded UAV misses more than 5 % there (7-25 % measured). A known gap (docs/ros2.md), not
-    hidden: reported as an expected failure on Jazzy only."""
-    from uav_wet_ros.wire.subscriptions import NATIVE
-    if not NATIVE:
-        pytest.xfail(f'flood cost on Jazzy over the 5 % bound: missing {missing}')
 
 
 def test_forged_50_mb_arrays_leave_no_memory_behind(procs, domain):

@@ -81,7 +81,6 @@ def train_args(node: LifecycleNode, out: str) -> Any:
 
 FAULT_COUNTS = ('refused', 'invalid', 'foreign', 'oversized', 'lost')  # of the slot joiners
 COUNTS = ('recorded', *FAULT_COUNTS)  # per simulator in the statistics file
-TRAINING_DONE = health.TRAINING_DONE
 
 
 class CentralController(node.Managed, LifecycleNode):
@@ -295,7 +294,7 @@ class CentralController(node.Managed, LifecycleNode):
         finally:
             done = tr.finished and self.exit_when_done
             if done and self.learner_error is None:
-                self.farewell_reason = TRAINING_DONE  # simulator hosts stop on it
+                self.farewell_reason = health.TRAINING_DONE  # simulator hosts stop on it
             if not self.finished.done() and (done or self.learner_error is not None):
                 self.finished.set_result(0 if self.learner_error is None else 1)
 

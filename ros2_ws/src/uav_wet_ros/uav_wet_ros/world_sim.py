@@ -133,11 +133,8 @@ class WorldSim(node.Managed, LifecycleNode):
         # A bag's recorder is out of the slot loop and may fall behind: a keep-last writer
         # replaces samples not yet acknowledged, so when a bag records, the per-slot streams
         # keep as many as the recorder's readers do.
-        depth = STREAM_DEPTH if self.wait_for_recorder else 10
-
-        def stream():
-            return itf.qos_stream(depth)
-
+        stream = partial(itf.qos_stream, STREAM_DEPTH) if self.wait_for_recorder else \
+            itf.qos_stream
         self.pub_hoe = self.create_publisher(Float64MultiArray, itf.HOE, stream())
         self.pub_dev_battery = self.create_publisher(Float64MultiArray, itf.DEVICE_BATTERY,
                                                      stream())

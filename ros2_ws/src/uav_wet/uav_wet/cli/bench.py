@@ -31,6 +31,7 @@ TARGETS = {
     'cli-soak': 'uav_wet_ros.bench.cli_soak:bench_cli_soak',
     'sweep': 'uav_wet.bench.sweep:bench_sweep',
 }
+HOSTS_TARGET = 'uav_wet_ros.bench.multihost:bench_hosts'  # bench distributed --hosts N
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -76,7 +77,10 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(f'--seconds must be > 0, got {args.seconds}')
     if any(n < 1 for n in args.n_envs) or args.loop_envs < 1:
         raise UserError('--n-envs and --loop-envs must be >= 1')
-    module, func = TARGETS[args.target].split(':')
+    target = TARGETS[args.target]
+    if args.target == 'distributed' and args.hosts:
+        target = HOSTS_TARGET
+    module, func = target.split(':')
     # SIGTERM as Ctrl-C, so that a bench that starts nodes stops them (its finally blocks)
     before = signal.signal(signal.SIGTERM, _interrupt)
     try:

@@ -21,22 +21,7 @@ import time
 from uav_wet.errors import UserError
 from uav_wet.paths import REPO
 from uav_wet_ros.bench.netns import address, Hosts, NetnsUnavailableError, stop
-
-WARMUP_TRANSITIONS = 1500  # learning_starts 1000 and a margin
-
-
-def _train_params(seed: int) -> list[str]:
-    """The learner of ``uav-wet bench distributed``: 128 x 3, 1/8 update per transition."""
-    return ['width:=128', 'depth:=3', 'speed_map:=cartesian', 'learning_starts:=1000',
-            'episodes:=1000000', 'eval_every:=0', f'seed:={seed}', 'updates_per_step:=1.0']
-
-
-def _read(path: Path) -> dict:
-    import json
-    try:
-        return json.loads(path.read_text())
-    except (OSError, ValueError):
-        return {}
+from uav_wet_ros.bench.system import _read_json, learner_params, WARMUP_TRANSITIONS
 
 
 def bench_hosts(args: argparse.Namespace) -> dict:
@@ -63,7 +48,7 @@ def bench_hosts(args: argparse.Namespace) -> dict:
         try:
             procs.append(hosts.up(
                 0, *common, '--nodes', 'controller', '--out', str(tmp / 'run'),
-                *(a for p in _train_params(int(getattr(args, 'seed', 0) or 0))
+                *(a for p in learner_params(int(getattr(args, 'seed', 0) or 0))
                   for a in ('--train-param', p)),
                 '--controller-param', 'checkpoint_every_s:=3600.0',
                 '--log-dir', str(tmp / 'logs' / 'h0'), log=tmp / 'h0.log'))
@@ -73,16 +58,16 @@ def bench_hosts(args: argparse.Namespace) -> dict:
                     '--log-dir', str(tmp / 'logs' / f'h{j + 1}'), log=tmp / f'h{j + 1}.log'))
             ctrl = stats / 'controller.json'
             deadline = time.monotonic() + 240
-            while _read(ctrl).get('transitions', 0) < WARMUP_TRANSITIONS:
+            while _read_json(ctrl).get('transitions', 0) < WARMUP_TRANSITIONS:
                 dead = [k for k, p in enumerate(procs) if p.poll() is not None]
                 if time.monotonic() > deadline or dead:
                     logs = (tmp / f'h{dead[0] if dead else 0}.log').read_text(errors='replace')
                     raise UserError(f'the system over {n} hosts did not start training '
                                     f'(host {dead[0] if dead else 0}): {logs[-2000:]}')
                 time.sleep(0.5)
-            a = _read(ctrl)
+            a = _read_json(ctrl)
             time.sleep(seconds)
-            b = _read(ctrl)
+            b = _read_json(ctrl)
         finally:
             for p in reversed(procs):
                 stop(p)

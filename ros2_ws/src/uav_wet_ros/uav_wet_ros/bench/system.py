@@ -169,6 +169,17 @@ def bench_ros(args: argparse.Namespace | None = None) -> dict:
     }
 
 
+WARMUP_TRANSITIONS = 1500  # the learner's learning_starts (1000) and a margin
+
+
+def learner_params(seed: int, updates_per_step: float = 1.0) -> list[str]:
+    """The training controller of ``bench distributed`` (``--train-param`` items): 128 x 3,
+    1/8 update per transition (updates_per_step over n_envs 8), no evaluations."""
+    return ['width:=128', 'depth:=3', 'speed_map:=cartesian', 'learning_starts:=1000',
+            'episodes:=1000000', 'eval_every:=0', f'seed:={seed}',
+            f'updates_per_step:={updates_per_step}']
+
+
 def bench_distributed(args: argparse.Namespace | None = None) -> dict:
     """``uav-wet bench distributed``: experience throughput (slots/s reaching the learner) and
     the learner's update rate of ``uav-wet up --train`` with N = 1, 2, 4 simulators, on the
@@ -183,11 +194,8 @@ def bench_distributed(args: argparse.Namespace | None = None) -> dict:
     three systems then run with the learner idle (``updates_per_step 0``: collection only), which
     shows what the simulators and agents alone can do on this machine's cores.
 
-    ``--hosts N``: the same system split over N hosts instead (:mod:`uav_wet_ros.bench.multihost`).
+    ``--hosts N`` runs :func:`uav_wet_ros.bench.multihost.bench_hosts` instead.
     """
-    if getattr(args, 'hosts', 0):
-        from uav_wet_ros.bench.multihost import bench_hosts
-        return bench_hosts(args)
     from uav_wet.params import load_params
 
     params_file = str(Path(getattr(args, 'params', None) or REPO / 'params' / 'paper_train.yaml')
@@ -201,10 +209,8 @@ def bench_distributed(args: argparse.Namespace | None = None) -> dict:
             tmp = Path(tmp)
             cfg = Config(params_file=params_file, policy='', experience='', train=True, sims=n,
                          out=str(tmp / 'run'), stats_dir=str(tmp / 'stats'),
-                         train_params=['width:=128', 'depth:=3', 'speed_map:=cartesian',
-                                       'learning_starts:=1000', 'episodes:=1000000',
-                                       'eval_every:=0', f'seed:={int(getattr(args, "seed", 0))}',
-                                       f'updates_per_step:={1.0 if learner else 0.0}'],
+                         train_params=learner_params(int(getattr(args, 'seed', 0)),
+                                                     1.0 if learner else 0.0),
                          controller_params=['checkpoint_every_s:=3600.0'])
             system = System(commands(cfg), env, tmp / 'logs')
             stats = tmp / 'stats' / 'controller.json'
@@ -212,7 +218,7 @@ def bench_distributed(args: argparse.Namespace | None = None) -> dict:
                 deadline = time.monotonic() + 180
                 while True:
                     st = _read_json(stats)
-                    if st.get('transitions', 0) >= 1500:
+                    if st.get('transitions', 0) >= WARMUP_TRANSITIONS:
                         break
                     if time.monotonic() > deadline or system.procs['controller'].poll() \
                             is not None:
@@ -226,7 +232,7 @@ def bench_distributed(args: argparse.Namespace | None = None) -> dict:
             finally:
                 system.stop()
         cpu_total, cpu_by = cpu_per_slot(cpu_a, cpu_b, x_b - x_a)
-        samples = [s for s in st['samples'] if s[1] >= 1500]
+        samples = [s for s in st['samples'] if s[1] >= WARMUP_TRANSITIONS]
         (t0, x0, u0), (t1, x1, u1) = samples[0], samples[-1]
         dt = t1 - t0
         results.append({'learner': 'on' if learner else 'off (collection only)', 'sims': n,
