@@ -16,7 +16,7 @@ For a scenario and an initial condition (a seed):
   at least ``T * P_min * theta`` of its ``B_u^max - B_u^min``, the team also
   ``P_u * theta`` for each slot some UAV must radiate (at least the largest device's slots of
   harvest). A floor above ``B_u^max - B_u^min`` means no policy keeps the battery constraint.
-* **An estimate with hovered charging** (not a bound): the issue's way of counting, each
+* **An estimate with hovered charging** (not a bound): the simple way of counting, each
   device charged alone by one UAV hovering over it (``P_pro(0)``) for as many slots as its
   deficit needs at that rate, every other slot at the cheapest speed. Policies that charge on
   the move or several devices at once can do better.
