@@ -1,6 +1,7 @@
 """The device-choice actor and its training levers: one arithmetic in numpy and torch, set
 structure, policy files for any number of devices, the discrete-SAC update, demonstrations,
-DAgger, the curriculum over device counts, and bit-exact resume across the imitation phase."""
+DAgger, the curricula over device counts and team sizes, and bit-exact resume across the
+imitation phase."""
 import csv
 import json
 
@@ -221,6 +222,55 @@ def test_curriculum_over_device_counts_and_init_policy(tmp_path):
     with pytest.raises(UserError, match='device-counts'):
         build_learner(args_with('smoke', params=str(path), out=str(tmp_path / 'l'),
                                 device_counts='2,x'))
+
+
+def test_curriculum_over_team_sizes_gives_a_policy_for_every_team_between(tmp_path):
+    """scenario_sizes: DAgger rounds cycle through (U, I) sizes, the evaluations pool them, the
+    policy file declares the ranges it serves; in them it loads (a UAV's decision its row of the
+    team's, also for a UAV index the training file never had), outside them it is refused with
+    the range, and everything else must still match. A resumed run is the uninterrupted one."""
+    path = tmp_path / 'p.yaml'
+    path.write_text(dump_params(SHORT))
+    common = dict(params=str(path), scenario_sizes='3x4,4x6', dagger_iterations=3,
+                  checkpoint_every=1, progress=False)
+    out, part = tmp_path / 'cur', tmp_path / 'part'
+    train(args_with('smoke', out=str(out), episodes=2, **common))
+    ck = torch.load(out / 'checkpoint.pt', weights_only=True)
+    data = ck['collector']['dagger_data']
+    assert sorted(data) == ['3', '3x4', '4x6'] and all(data[k]['obs'] is not None for k in data)
+    assert data['4x6']['obs'].shape[-2:] == (4, 2 * 6 + 3)
+    cfg = json.loads((out / 'policy' / 'policy.json').read_text())
+    assert cfg['generalises'] == {'scenario.n_uavs': [2, 4], 'scenario.n_devices': [3, 6]}
+    with (out / 'imitation.csv').open() as f:
+        assert len(list(csv.DictReader(f))) == 3
+    for u, i in ((2, 3), (3, 5), (4, 6)):
+        params = SHORT.replace(scenario={'n_uavs': u, 'n_devices': i})
+        pol = load_policy(out / 'policy', params)
+        r = evaluate(params, pol, 2, 0)
+        assert len(r['episodes'][0]['uav_battery_final']) == u
+        obs, dev, t = _state(params, n=1)
+        full = pol.actor.act(obs, dev, t)
+        team = np.concatenate([obs[0, :, 0:2], obs[0, :, -1:]], axis=1)  # [x, y, B_u]
+        for k in range(u):
+            np.testing.assert_array_equal(
+                pol.actor.act_one(k, obs[0, k], team, dev[0], int(t[0])), full[0, k])
+    with pytest.raises(UserError, match=r'n_uavs 5 \(parameters\) is outside the 2\.\.4'):
+        load_policy(out / 'policy', SHORT.replace(scenario={'n_uavs': 5}))
+    with pytest.raises(UserError, match=r'n_devices 7 \(parameters\) is outside the 3\.\.6'):
+        load_policy(out / 'policy', SHORT.replace(scenario={'n_devices': 7}))
+    with pytest.raises(UserError, match='area'):
+        load_policy(out / 'policy', SHORT.replace(scenario={'n_uavs': 3, 'area': [300.0, 300.0]}))
+    with pytest.raises(UserError, match='params digest'):
+        load_policy(out / 'policy', SHORT.replace(scenario={'n_uavs': 3}, reward={'xi0': 0.5}))
+    train(args_with('smoke', out=str(part), episodes=1, **common))
+    train(args_with('smoke', out=str(part), episodes=2, resume=True, **common))
+    b = torch.load(part / 'checkpoint.pt', weights_only=True)
+    assert sorted(b['collector']['dagger_data']) == sorted(data)
+    for k, v in ck['agent']['nets'].items():
+        assert torch.equal(v, b['agent']['nets'][k]), k
+    with pytest.raises(UserError, match='scenario-sizes'):
+        build_learner(args_with('smoke', params=str(path), out=str(tmp_path / 'l'),
+                                scenario_sizes='3x'))
 
 
 def test_actor_warmup_trains_the_critics_alone_first(tmp_path):

@@ -283,7 +283,18 @@ def test_allow_scenario_change_names_every_parameter_that_differs_and_marks_the_
     assert r.returncode == 0 and 'OUTSIDE' not in r.stdout, r.stderr
     assert 'scenario_changes' not in json.loads(same.read_text())
 
-    r = cli(*base, '--param', 'scenario.n_uavs=3', '--allow-scenario-change')
+    # A choice actor reads any team (set inputs): another U is one more change named.
+    team = tmp_path / 'team.json'
+    r = cli(*base, '--param', 'scenario.n_uavs=3', '--allow-scenario-change', '--json', str(team))
+    assert r.returncode == 0, r.stderr
+    got = json.loads(team.read_text())
+    assert got['scenario_changes'] == ['scenario.n_uavs: 2 -> 3']
+    assert len(got['episodes'][0]['uav_battery_final']) == 3
+    # What the actor cannot read stays refused: an mlp actor's inputs are sized for its U, I.
+    from support import make_actor
+    mlp = make_actor(PAPER_TEST, tmp_path / 'mlp')
+    r = cli('evaluate', '--params', str(PARAMS / 'paper_test.yaml'), '--policy', mlp,
+            '--episodes', '2', '--param', 'scenario.n_uavs=3', '--allow-scenario-change')
     _assert_one_line_error(r, 'sized for n_uavs 2 (policy) vs 3 (parameters)')
 
 

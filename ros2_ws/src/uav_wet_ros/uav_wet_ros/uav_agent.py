@@ -139,7 +139,7 @@ class ActorDecider:
             option = self.rng.integers(0, n_options(device_xy.shape[0]))
             return option_env_action(np.array([[option]]), obs_u[None, None, 0:2],
                                      device_xy[None], self.actor.cfg.options,
-                                     np.array([self.k]))[0, 0]
+                                     np.array([self.k]), team.shape[0])[0, 0]
         return self.actor.sample_one(self.k, obs_u, team, device_xy, t, self.rng)[0]
 
 

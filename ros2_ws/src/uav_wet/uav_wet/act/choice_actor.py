@@ -14,7 +14,8 @@ direction to it in slots of flight, whether it is in charging range, its deficit
 charging, HoE, how far the nearest other UAV is from it and how many other UAVs are nearer than
 u, and the nearest other unsatisfied device; per UAV a context (position, battery, time left,
 share of unsatisfied devices). Every length is in units of one slot of flight V_max theta and
-every energy in slots of charging, so one network serves any number of devices.
+every energy in slots of charging, so one network serves any number of devices and, trained
+over team sizes (``scenario_sizes``), of UAVs.
 
 **Network** (:func:`forward`, the same arithmetic in numpy for deployment and in torch for
 training, as :func:`uav_wet.act.mlp_actor.features`): a shared MLP embeds each device token, the
@@ -317,7 +318,7 @@ class ChoiceActor:
         dev = np.asarray(device_xy)[None]
         option = self.choose(obs, dev, np.array([t]))[:, k:k + 1]
         return option_env_action(option, obs[:, k:k + 1, 0:2], dev, self.cfg.options,
-                                 np.array([k]))[0, 0]
+                                 np.array([k]), obs.shape[1])[0, 0]
 
     def sample_one(self, k: int, obs_u: np.ndarray, team_xy: np.ndarray, device_xy: np.ndarray,
                    t: int, rng: np.random.Generator) -> tuple[np.ndarray, int]:
@@ -329,7 +330,8 @@ class ChoiceActor:
         p /= p.sum()
         option = int(rng.choice(len(p), p=p))
         act = option_env_action(np.array([[option]]), obs[:, k:k + 1, 0:2],
-                                np.asarray(device_xy)[None], self.cfg.options, np.array([k]))
+                                np.asarray(device_xy)[None], self.cfg.options, np.array([k]),
+                                obs.shape[1])
         return act[0, 0], option
 
 

@@ -75,10 +75,11 @@ def n_options(n_devices: int) -> int:
     return 2 * (n_devices + 1)
 
 
-def loiter_motion(uav_xy: np.ndarray, space: OptionSpace,
-                  uavs: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+def loiter_motion(uav_xy: np.ndarray, space: OptionSpace, uavs: np.ndarray | None = None,
+                  n_team: int | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Speed and heading (n, U) of the loiter option for UAV positions ``uav_xy`` (n, U, 2)
-    (or of the UAVs numbered ``uavs`` (U',) for positions (n, U', 2)).
+    (or of the UAVs numbered ``uavs`` (U',) of a team of ``n_team`` UAVs, by default the
+    option space's U, for positions (n, U', 2)).
 
     The end point lies on UAV k's orbit (radius R_k about the centre, counter-clockwise) at
     distance V* theta from the UAV where such a point exists; otherwise the UAV flies radially
@@ -88,7 +89,8 @@ def loiter_motion(uav_xy: np.ndarray, space: OptionSpace,
     xy = np.asarray(uav_xy, dtype=np.float64)
     c = 0.5 * np.asarray(space.area, dtype=np.float64)
     step = space.loiter_speed * space.slot_length
-    r0 = space.orbits(space.n_uavs)[uavs] if uavs is not None else space.orbits(xy.shape[-2])
+    team = space.n_uavs if n_team is None else int(n_team)
+    r0 = space.orbits(team)[uavs] if uavs is not None else space.orbits(xy.shape[-2])
     v = xy - c
     r = np.hypot(v[..., 0], v[..., 1])
     safe_r = np.maximum(r, 1e-9)
@@ -131,10 +133,12 @@ def target_motion(uav_xy: np.ndarray, device_xy: np.ndarray,
 
 
 def option_env_action(option: np.ndarray, uav_xy: np.ndarray, device_xy: np.ndarray,
-                      space: OptionSpace, uavs: np.ndarray | None = None) -> np.ndarray:
+                      space: OptionSpace, uavs: np.ndarray | None = None,
+                      n_team: int | None = None) -> np.ndarray:
     """Environment actions (n, U, 3) [speed, heading, wet_raw +-1] of option indices ``option``
     (n, U) in 0..2I+1 (o = 2 j + c); with ``uavs`` (U',) the UAVs' numbers for ``option``
-    (n, U') and ``uav_xy`` (n, U', 2) (one UAV's decision)."""
+    (n, U') and ``uav_xy`` (n, U', 2) (one UAV's decision) in a team of ``n_team`` UAVs (by
+    default the option space's U; a policy trained for another team size passes the team's)."""
     option = np.asarray(option, dtype=np.int64)
     xy = np.asarray(uav_xy, dtype=np.float64)
     dev = np.asarray(device_xy, dtype=np.float64)
@@ -149,7 +153,7 @@ def option_env_action(option: np.ndarray, uav_xy: np.ndarray, device_xy: np.ndar
     speed = stop_speed(dist, space.max_speed, space.slot_length)
     loiter = j >= i
     if loiter.any():
-        ls, lh = loiter_motion(xy, space, uavs)
+        ls, lh = loiter_motion(xy, space, uavs, n_team)
         speed = np.where(loiter, ls, speed)
         heading = np.where(loiter, lh, heading)
     out = np.empty(option.shape + (3,))

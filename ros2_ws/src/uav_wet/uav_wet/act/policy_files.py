@@ -12,7 +12,7 @@ method, recipe, seed, command and training time.
   (:func:`deployed_actor`: :class:`~uav_wet.act.mlp_actor.NumpyActor`, deterministic actions
   tanh(mean), or :class:`~uav_wet.act.choice_actor.ChoiceActor`, the best option); a scenario that
   differs from the recorded one is a :class:`~uav_wet.errors.UserError` naming what differs
-  (a choice actor serves any number of devices).
+  (a choice actor serves the team sizes its file declares, :func:`generalised`).
 * :func:`read_policy`: a policy's config and checked weights; :func:`write_policy_files`
   writes them (training's side, from the torch networks: :mod:`uav_wet.marl.export`).
 
@@ -109,25 +109,73 @@ class MagrlPolicy:
         return self.actor.act(obs, device_xy)
 
 
+GENERALISES = 'generalises'  # scenario parameters a policy serves beyond its own: key -> range
+SIZES = ('n_uavs', 'n_devices')  # the scenario parameters a policy may generalise over
+
+
+def generalised(config: dict[str, Any]) -> dict[str, tuple[int, int] | None]:
+    """The scenario sizes (``n_uavs``, ``n_devices``) a policy serves besides its recorded ones,
+    each with the range it was trained over (None: any). A policy file declares them under
+    ``generalises`` as ``{"scenario.n_uavs": [2, 8], ...}``; a choice actor's file without the
+    key serves any number of devices (its UAVs as trained), an mlp actor's only its own."""
+    decl = config.get(GENERALISES)
+    if decl is None:
+        return {'n_devices': None} if actor_kind(config) == 'choice' else {}
+    out: dict[str, tuple[int, int] | None] = {}
+    ok = isinstance(decl, dict) and actor_kind(config) == 'choice'
+    for name, span in (decl.items() if ok else ()):
+        group, _, key = str(name).partition('.')
+        if group != 'scenario' or key not in SIZES:
+            ok = False
+            break
+        if span is None:
+            out[key] = None
+        elif isinstance(span, list) and len(span) == 2 and \
+                all(isinstance(v, int) and not isinstance(v, bool) and v >= 1 for v in span) \
+                and span[0] <= span[1]:
+            out[key] = (span[0], span[1])
+        else:
+            ok = False
+            break
+    if not ok:
+        raise UserError(f'policy config: {GENERALISES} must map scenario.n_uavs / '
+                        f'scenario.n_devices of a choice actor to [low, high] (integers >= 1) '
+                        f'or null, got {decl!r}')
+    return out
+
+
+def generalises_entry(spans: dict[str, tuple[int, int] | None]) -> dict[str, Any]:
+    """The ``generalises`` entry of a policy config for ``{size key: range or None}``."""
+    return {GENERALISES: {f'scenario.{k}': None if v is None else [int(v[0]), int(v[1])]
+                          for k, v in spans.items()}}
+
+
+def _outside(span: tuple[int, int] | None, value: int) -> bool:
+    return span is not None and not span[0] <= value <= span[1]
+
+
 def scenario_mismatch(config: dict[str, Any], params: Any) -> list[str]:
     """What differs between a policy's recorded scenario and ``params``, one phrase per item.
 
-    A choice actor serves any number of devices: for it the device count is not compared, and
-    the digest is that of ``params`` with the recorded device count."""
+    A size the policy generalises over (:func:`generalised`) is compared with its range, not
+    with the recorded value, and the digest is that of ``params`` with the recorded sizes."""
     rec = config['scenario']
     s = params.scenario
-    choice = actor_kind(config) == 'choice'
+    spans = generalised(config)
     out = []
-    for key, mine in (('n_uavs', s.n_uavs), ('n_devices', s.n_devices)):
-        if key == 'n_devices' and choice:
-            continue
-        if int(rec[key]) != mine:
+    for key in SIZES:
+        mine = int(getattr(s, key))
+        if key in spans:
+            if _outside(spans[key], mine):
+                lo, hi = spans[key]
+                out.append(f'{key} {mine} (parameters) is outside the {lo}..{hi} the policy '
+                           f'was trained over')
+        elif int(rec[key]) != mine:
             out.append(f'{key} {rec[key]} (policy) vs {mine} (parameters)')
     if [float(v) for v in rec['area']] != [float(v) for v in s.area]:
         out.append(f'area {list(rec["area"])} (policy) vs {list(s.area)} (parameters)')
-    digest = params.digest()
-    if choice and int(rec['n_devices']) != s.n_devices:
-        digest = params.replace(scenario={'n_devices': int(rec['n_devices'])}).digest()
+    sizes = {k: int(rec[k]) for k in spans if int(rec[k]) != int(getattr(s, k))}
+    digest = (params.replace(scenario=sizes) if sizes else params).digest()
     if rec['params_digest'] != digest:
         out.append(f'params digest {rec["params_digest"]} (policy) vs {digest} (parameters)')
     return out
@@ -148,8 +196,9 @@ def training_params(config: dict[str, Any]) -> dict[str, Any] | None:
     path = Path(name) if Path(name).is_absolute() else REPO / name
     try:
         params = load_params(str(path))
-        if actor_kind(config) == 'choice':
-            params = params.replace(scenario={'n_devices': int(rec['n_devices'])})
+        spans = generalised(config)
+        if spans:
+            params = params.replace(scenario={k: int(rec[k]) for k in spans})
     except (OSError, UserError, ValueError, KeyError, TypeError):
         return None
     return params.to_dict() if params.digest() == rec.get('params_digest') else None
@@ -157,21 +206,24 @@ def training_params(config: dict[str, Any]) -> dict[str, Any] | None:
 
 def parameter_changes(config: dict[str, Any], params: Any) -> list[str]:
     """Each parameter of ``params`` that differs from the policy's scenario, as
-    ``group.key: <policy's> -> <these>`` (for a choice actor the device count is not one: it
-    serves any); where the policy records no parameters, what :func:`scenario_mismatch` can
+    ``group.key: <policy's> -> <these>`` (a size the policy generalises over is one only outside
+    its range); where the policy records no parameters, what :func:`scenario_mismatch` can
     tell."""
     base = training_params(config)
     if base is None:
         return [f'{d} (the policy records no parameters to compare one by one)'
                 for d in scenario_mismatch(config, params)]
-    choice = actor_kind(config) == 'choice'
+    spans = generalised(config)
     out = []
     for group, values in params.to_dict().items():
         for key, value in values.items():
-            if choice and (group, key) == ('scenario', 'n_devices'):
+            if group == 'scenario' and key in spans and not _outside(spans[key], value):
                 continue
             old = base.get(group, {}).get(key)
-            if old != value:
+            if group == 'scenario' and key in spans:  # outside the range trained over
+                lo, hi = spans[key]
+                out.append(f'{group}.{key}: {old!r} -> {value!r} (trained over {lo}..{hi})')
+            elif old != value:
                 out.append(f'{group}.{key}: {old!r} -> {value!r}')
     return out
 
@@ -179,11 +231,11 @@ def parameter_changes(config: dict[str, Any], params: Any) -> list[str]:
 def load_policy(path: str | Path, params: Any, strict: bool = True,
                 allow_change: bool = False) -> MagrlPolicy:
     """A policy for ``params``'s scenario. Refuses (``UserError``) one trained for other U, I
-    (except a choice actor, which serves any I) or area; with ``strict`` (the default) also one
-    whose parameter digest differs. ``allow_change`` (``uav-wet evaluate
-    --allow-scenario-change``) takes any scenario whose inputs the actor can read (its U, and
-    for an mlp actor its I); the policy's ``scenario_changes`` then names each parameter that
-    differs."""
+    (except those it generalises over, within their ranges: :func:`generalised`) or area; with
+    ``strict`` (the default) also one whose parameter digest differs. ``allow_change``
+    (``uav-wet evaluate --allow-scenario-change``) takes any scenario whose inputs the actor can
+    read (a choice actor reads any U and I, an mlp actor only its own); the policy's
+    ``scenario_changes`` then names each parameter that differs."""
     config, arrays, w_path = read_policy(path)
     diff = scenario_mismatch(config, params)
     if not strict:
@@ -191,8 +243,8 @@ def load_policy(path: str | Path, params: Any, strict: bool = True,
     if allow_change:
         changes = parameter_changes(config, params) if diff else []
         rec, s = config['scenario'], params.scenario
-        sized = [('n_uavs', s.n_uavs)] + ([] if actor_kind(config) == 'choice' else
-                                          [('n_devices', s.n_devices)])
+        sized = [] if actor_kind(config) == 'choice' else \
+            [('n_uavs', s.n_uavs), ('n_devices', s.n_devices)]
         fixed = [f'{k} {rec[k]} (policy) vs {v} (parameters)' for k, v in sized
                  if int(rec[k]) != v]
         if fixed:
@@ -267,6 +319,7 @@ def load_numpy_actor(path: str | Path) -> NumpyActor:
     return NumpyActor.from_arrays(config, arrays, str(w_path))
 
 
-__all__ = ['CONFIG', 'FORMAT', 'MagrlPolicy', 'VERSION', 'WEIGHTS', 'actor_kind',
-           'agent_policy_config', 'config_of', 'deployed_actor', 'load_numpy_actor', 'load_policy',
-           'read_policy', 'scenario_mismatch', 'write_policy_files']
+__all__ = ['CONFIG', 'FORMAT', 'GENERALISES', 'MagrlPolicy', 'SIZES', 'VERSION', 'WEIGHTS',
+           'actor_kind', 'agent_policy_config', 'config_of', 'deployed_actor', 'generalised',
+           'generalises_entry', 'load_numpy_actor', 'load_policy', 'read_policy',
+           'scenario_mismatch', 'write_policy_files']

@@ -9,8 +9,9 @@
   control, later ones with the actor's own choices), labels every visited state with the
   planner's option, and makes ``dagger_updates`` cross-entropy steps on all labels so far. The
   planner re-plans from any state the actor leads it to, so the labels say how to recover from
-  the actor's own mistakes, which plain cloning never shows it. With ``device_counts`` the
-  rounds cycle through scenarios with those device counts (a curriculum over sizes).
+  the actor's own mistakes, which plain cloning never shows it. With ``device_counts`` and
+  ``scenario_sizes`` the rounds cycle through scenarios with those device counts and team
+  sizes (a curriculum over sizes, :func:`uav_wet.marl.learner.curriculum`).
 
 Both use seeds spawned from the run's seed, and their state is part of the run's checkpoint.
 """
@@ -21,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from uav_wet.marl.learner import Learner
+from uav_wet.marl.learner import curriculum, Learner, size_params
 
 # Share of states kept once every device is satisfied (they only teach "loiter").
 _KEEP_DONE = 0.05
@@ -84,13 +85,10 @@ class Dagger:
 
         self.lr = lr
         a = lr.args
-        base = lr.params
-        self.sizes = [base.scenario.n_devices] + [c for c in a.extra_device_counts()
-                                                  if c != base.scenario.n_devices]
+        self.sizes = curriculum(a, lr.params)
         self.rounds_done = 0
-        self.data: dict[int, dict[str, list[np.ndarray]]] = {i: {'obs': [], 'dev': [], 't': [],
-                                                                  'label': []}
-                                                              for i in self.sizes}
+        self.data: dict[tuple[int, int], dict[str, list[np.ndarray]]] = {
+            size: {'obs': [], 'dev': [], 't': [], 'label': []} for size in self.sizes}
         self.rng = np.random.default_rng(np.random.SeedSequence([lr.env_seed, 7]))
         self.optimizer = torch.optim.Adam(lr.agent.actor_net.parameters(), lr=a.dagger_lr)
 
@@ -98,10 +96,16 @@ class Dagger:
     def done(self) -> bool:
         return self.rounds_done >= self.lr.args.dagger_iterations
 
-    def params_for(self, n_devices: int) -> Any:
-        p = self.lr.env_params
-        return p if n_devices == p.scenario.n_devices else \
-            p.replace(scenario={'n_devices': n_devices})
+    def params_for(self, size: tuple[int, int]) -> Any:
+        return size_params(self.lr.env_params, size)
+
+    def _key(self, size: tuple[int, int]) -> str:
+        """A size's name in checkpoints: I alone for the file's U (as before team sizes)."""
+        return str(size[1]) if size[0] == self.sizes[0][0] else f'{size[0]}x{size[1]}'
+
+    def _size(self, key: str) -> tuple[int, int]:
+        u, _, i = key.rpartition('x')
+        return (int(u) if u else self.sizes[0][0], int(i))
 
     def states(self) -> int:
         return sum(len(v) for d in self.data.values() for v in d['label'])
@@ -116,15 +120,15 @@ class Dagger:
 
         lr, a = self.lr, self.lr.args
         r = self.rounds_done
-        n_dev = self.sizes[r % len(self.sizes)]
-        params = self.params_for(n_dev)
+        size = self.sizes[r % len(self.sizes)]
+        params = self.params_for(size)
         env = VecEnv(params, a.dagger_envs, seed=int(self.rng.integers(2 ** 31)),
                      dtype=np.float64, auto_reset=False)
         obs = env.reset()
         planner = PlannerPolicy(params)
         planner.reset(a.dagger_envs)
         cfg = lr.obs_config
-        store = self.data[n_dev]
+        store = self.data[size]
         for _ in range(params.scenario.n_slots):
             st = env.state
             unsat = (st.device_battery < params.energy.device_threshold).any(axis=1)
@@ -143,7 +147,7 @@ class Dagger:
             obs, *_ = env.step(option_env_action(option, st.uav_xy, st.device_xy, cfg.options))
             if not unsat.any():
                 break
-        # Train on every label so far, the batch drawn from one device count at a time.
+        # Train on every label so far, the batch drawn from one size at a time.
         arrays = {i: {k: np.concatenate(v) for k, v in d.items()} for i, d in self.data.items()
                   if d['label']}
         counts = np.array([len(arrays[i]['label']) for i in arrays], dtype=np.float64)
@@ -158,14 +162,14 @@ class Dagger:
         self.rounds_done += 1
         return {'round': self.rounds_done, 'states': int(counts.sum()),
                 'updates': self.rounds_done * a.dagger_updates, 'loss': loss, 'accuracy': acc,
-                'devices': n_dev}
+                'devices': size[1], 'uavs': size[0]}
 
     # -- checkpoint -----------------------------------------------------------------------------
     def state(self) -> dict[str, Any]:
         import torch
 
-        data = {str(i): {k: torch.from_numpy(np.concatenate(v)) if v else None
-                         for k, v in d.items()} for i, d in self.data.items()}
+        data = {self._key(size): {k: torch.from_numpy(np.concatenate(v)) if v else None
+                                  for k, v in d.items()} for size, d in self.data.items()}
         return {'imitation_rounds': self.rounds_done, 'dagger_data': data,
                 'dagger_rng': self.rng.bit_generator.state,
                 'dagger_optimizer': self.optimizer.state_dict()}
@@ -175,7 +179,8 @@ class Dagger:
             return
         self.rounds_done = int(state['imitation_rounds'])
         for i, d in state['dagger_data'].items():
-            self.data[int(i)] = {k: [v.numpy()] if v is not None else [] for k, v in d.items()}
+            self.data[self._size(i)] = {k: [v.numpy()] if v is not None else []
+                                        for k, v in d.items()}
         self.rng.bit_generator.state = state['dagger_rng']
         self.optimizer.load_state_dict(state['dagger_optimizer'])
 

@@ -166,18 +166,37 @@ class Learner:
         config = agent_policy_config(self.agent, self.params, self.policy_info())
         return MagrlPolicy(deployed_actor(config, self.agent.policy_arrays(), 'learner'))
 
+    @property
+    def team_sizes(self) -> list[tuple[int, int]]:
+        """The (U, I) sizes of a curriculum over team sizes (``scenario_sizes``), the file's
+        first; empty without one."""
+        return curriculum(self.args, self.params) if self.args.extra_scenario_sizes() else []
+
     def evaluate(self) -> dict[str, float]:
         """Deterministic evaluation of the deployed actor on the run's evaluation seeds, by
-        :func:`uav_wet.act.evaluate.evaluate` (the one evaluator)."""
+        :func:`uav_wet.act.evaluate.evaluate` (the one evaluator); with a curriculum over team
+        sizes, every size on the same seeds and their episodes pooled (:func:`pooled`)."""
         from uav_wet.act.evaluate import evaluate
 
-        summary = evaluate(self.eval_params, self.deployed_policy(), len(self.eval_seeds),
-                           self.eval_seeds[0], returns=True)['summary']
-        return {k: float(summary[k]) for k in EVAL_KEYS}
+        policy = self.deployed_policy()
+        sizes = self.team_sizes
+        if not sizes:
+            summary = evaluate(self.eval_params, policy, len(self.eval_seeds),
+                               self.eval_seeds[0], returns=True)['summary']
+            return {k: float(summary[k]) for k in EVAL_KEYS}
+        return pooled([evaluate(size_params(self.eval_params, size), policy,
+                                len(self.eval_seeds), self.eval_seeds[0], returns=True)
+                       for size in sizes], self.params.scenario.n_slots)
 
     def policy_info(self) -> dict[str, Any]:
+        from uav_wet.act.policy_files import generalises_entry
+
         a = self.args
-        return {'params_digest': self.params.digest(),
+        sizes = self.team_sizes
+        spans = generalises_entry({'n_uavs': (min(u for u, _ in sizes), max(u for u, _ in sizes)),
+                                   'n_devices': (min(i for _, i in sizes),
+                                                 max(i for _, i in sizes))}) if sizes else {}
+        return {**spans, 'params_digest': self.params.digest(),
                 'train_params_digest': self.env_params.digest(), 'method': a.method,
                 'recipe': a.recipe, 'seed': a.seed, 'command': self.command,
                 'params_file': a.params,
@@ -202,6 +221,48 @@ class Learner:
 # The evaluation figures of progress.csv (eval_<key>) and of policy files.
 EVAL_KEYS = ('all_satisfied_rate', 'battery_constraint_rate', 'h_total_mean', 'hoe_area_mean',
              'return_mean', 'slots_to_all_satisfied_median', 'uav_battery_final_min')
+
+
+def curriculum(args: Any, params: Any) -> list[tuple[int, int]]:
+    """The (U, I) sizes of a run's DAgger rounds, in their cyclic order: the parameter file's,
+    then ``device_counts`` (the file's U), then ``scenario_sizes``, each once."""
+    s = params.scenario
+    out = [(s.n_uavs, s.n_devices)]
+    for pair in [(s.n_uavs, c) for c in args.extra_device_counts()] + \
+            args.extra_scenario_sizes():
+        if pair not in out:
+            out.append(pair)
+    return out
+
+
+def size_params(params: Any, size: tuple[int, int]) -> Any:
+    """``params`` with ``size`` (U, I) (itself when it has them)."""
+    s = params.scenario
+    if size == (s.n_uavs, s.n_devices):
+        return params
+    return params.replace(scenario={'n_uavs': size[0], 'n_devices': size[1]})
+
+
+def pooled(results: list[dict[str, Any]], n_slots: int) -> dict[str, float]:
+    """The EVAL_KEYS summary of the episodes of several evaluations (each the output of
+    :func:`uav_wet.act.evaluate.evaluate` with ``returns``) taken as one set: rates and means
+    over every episode, the median of slots to all satisfied (T + 1 for an episode that never
+    gets there), the smallest final battery."""
+    rows = [r for res in results for r in res['episodes']]
+    n = [res['summary']['episodes'] for res in results]
+
+    def mean(key: str) -> float:
+        return float(sum(res['summary'][key] * k for res, k in zip(results, n)) / sum(n))
+
+    slots = [r['slots_to_all_satisfied'] if r['slots_to_all_satisfied'] is not None
+             else n_slots + 1 for r in rows]
+    med = float(np.median(slots))
+    return {'all_satisfied_rate': mean('all_satisfied_rate'),
+            'battery_constraint_rate': mean('battery_constraint_rate'),
+            'h_total_mean': mean('h_total_mean'), 'hoe_area_mean': mean('hoe_area_mean'),
+            'return_mean': mean('return_mean'), 'slots_to_all_satisfied_median': med,
+            'uav_battery_final_min': min(res['summary']['uav_battery_final_min']
+                                         for res in results)}
 
 
 def build_learner(args: Args, command: str | None = None,
@@ -273,5 +334,5 @@ def init_actor(lr: Learner, path: str) -> None:
     lr.agent.load_actor_arrays(arrays)
 
 
-__all__ = ['EVAL_KEYS', 'Learner', 'build_learner', 'init_actor', 'shaping_potential',
-           'training_params']
+__all__ = ['EVAL_KEYS', 'Learner', 'build_learner', 'curriculum', 'init_actor', 'pooled',
+           'shaping_potential', 'size_params', 'training_params']

@@ -269,6 +269,12 @@ class ImitationSettings:
     """choice actor: comma-separated device counts whose scenarios the DAgger rounds cycle
     through besides the parameter file's (a curriculum over sizes, e.g. '2,4,8'); empty: only
     the file's"""
+    scenario_sizes: str = ''
+    """choice actor: comma-separated UAVs x devices pairs (e.g. '3x8,4x12,8x40') whose
+    scenarios the DAgger rounds cycle through besides the parameter file's and those of
+    device_counts (a curriculum over team sizes); the periodic evaluations then pool every
+    size's episodes, and the policy file serves the UAV and device counts between the smallest
+    and the largest trained (policy.json ``generalises``); empty: the file's team size only"""
     init_policy: str = ''
     """start the actor from this policy folder (same actor kind and sizes)"""
 
@@ -279,6 +285,24 @@ class ImitationSettings:
         _at_least(self, 1, 'dagger_envs', 'dagger_batch')
         _within(self, 'demo_ratio', 0.0, 1.0, '[)')
         self.extra_device_counts()
+        self.extra_scenario_sizes()
+
+    def extra_scenario_sizes(self) -> list[tuple[int, int]]:
+        """The (U, I) pairs of ``scenario_sizes`` (checked)."""
+        out = []
+        for item in (v.strip() for v in self.scenario_sizes.split(',')):
+            if not item:
+                continue
+            u, sep, i = item.lower().partition('x')
+            try:
+                pair = (int(u), int(i)) if sep else None
+            except ValueError:
+                pair = None
+            if pair is None or pair[0] < 1 or pair[1] < 1:
+                raise UserError(f'--scenario-sizes must be comma-separated UxI pairs of integers '
+                                f'>= 1 (e.g. 3x8,8x40), got {self.scenario_sizes!r}')
+            out.append(pair)
+        return out
 
     def extra_device_counts(self) -> list[int]:
         """The device counts of ``device_counts`` (checked)."""
@@ -315,6 +339,9 @@ class Args(ImitationSettings, LearnerSettings, MethodSettings, RunSettings):
         if self.extra_device_counts() and self.actor != 'choice':
             raise UserError('--device-counts needs --actor choice (only it serves any number of '
                             'devices)')
+        if self.extra_scenario_sizes() and self.actor != 'choice':
+            raise UserError('--scenario-sizes needs --actor choice (only it serves any team '
+                            'size)')
 
     @property
     def method_spec(self) -> Method:
