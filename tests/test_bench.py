@@ -1,7 +1,10 @@
 """`uav-wet bench sim --json` runs and reports its figures (smoke test; speed not asserted)."""
 import json
+from pathlib import Path
 import subprocess
 import sys
+
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def test_bench_sim_json():
@@ -27,6 +30,23 @@ def test_bench_choice_json():
                           '--seconds', '0.05'], capture_output=True, text=True, check=True)
     data = json.loads(out.stdout)
     assert data['magrl_updates_per_s'] > 0 and data['magrl-g_updates_per_s'] > 0
+
+
+def test_bench_decide_times_every_uavs_decision_of_a_learned_actor_and_a_baseline():
+    """bench decide: a choice actor is timed per UAV (U decisions a slot), a baseline per joint
+    decision (one a slot), over whole episodes; an unusable policy is one line, no nodes."""
+    base = [sys.executable, '-m', 'uav_wet.cli', 'bench', 'decide', '--json', '--seconds',
+            '0.01', '--episodes', '1', '--params', str(ROOT / 'params' / 'paper_test.yaml')]
+    learned = json.loads(subprocess.run(base + ['--policy', str(ROOT / 'policies' / 'paper_test')],
+                                        capture_output=True, text=True, check=True).stdout)
+    assert learned['decisions'] == 2 * 100 and learned['episodes'] == 1
+    assert 0 < learned['ms_median'] <= learned['ms_p95'] <= learned['ms_max']
+    assert 'act_one' in learned['decision']
+    planner = json.loads(subprocess.run(base, capture_output=True, text=True,
+                                        check=True).stdout)
+    assert planner['policy'] == 'planner' and planner['decisions'] == 100
+    p = subprocess.run(base + ['--policy', 'no_such_policy'], capture_output=True, text=True)
+    assert p.returncode == 2 and 'no_such_policy' in p.stderr and 'Traceback' not in p.stderr
 
 
 def test_bench_ros_rejects_an_unusable_policy_before_starting_nodes(tmp_path):

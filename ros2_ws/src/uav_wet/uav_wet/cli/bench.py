@@ -21,6 +21,7 @@ TARGETS = {
     'sim': 'uav_wet.bench.sim:bench_sim',
     'train': 'uav_wet.bench.train:bench_train_cli',
     'choice': 'uav_wet.bench.choice:bench_choice',
+    'decide': 'uav_wet.bench.decide:bench_decide',
     'ros': 'uav_wet_ros.bench.system:bench_ros',
     'distributed': 'uav_wet_ros.bench.system:bench_distributed',
     'floor': 'uav_wet_ros.bench.floor:bench_floor',
@@ -46,7 +47,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument('--loop-envs', type=int, default=16,
                    help='environments stepped one at a time in the loop baseline')
     p.add_argument('--episodes', type=int, default=96,
-                   help='sweep: training episodes of each of the 4 trials')
+                   help='sweep: training episodes of each of the 4 trials; decide: the most '
+                   'episodes timed')
     p.add_argument('--minutes', type=float, default=30.0,
                    help='soak, cli-soak: how long uav-wet up runs (default 30)')
     p.add_argument('--announce-s', type=float, default=None,
@@ -64,8 +66,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help='distributed: split the system over this many hosts, network namespaces '
                    'of this machine (root): the controller on one, a simulator on each other')
     p.add_argument('--policy', default=None,
-                   help=f"ros, flood: the agents' policy, {POLICY_HELP} (default: ros an "
-                        'untrained mlp actor of the paper size, flood greedy)')
+                   help=f"ros, flood, decide: the agents' policy, {POLICY_HELP} (default: ros "
+                        'an untrained mlp actor of the paper size, flood greedy, decide '
+                        'planner)')
 
 
 def _interrupt(signum, frame) -> None:
