@@ -87,8 +87,10 @@ def spin_until(ex, cond, timeout: float, what: str) -> None:
         ex.spin_once(timeout_sec=0.02)
 
 
-def make_choice_actor(params, folder: Path, seed: int = 0, decode: str = 'independent') -> str:
-    """An untrained device-choice actor (random weights choose varied devices)."""
+def make_choice_actor(params, folder: Path, seed: int = 0, decode: str = 'independent',
+                      generalises: dict | None = None) -> str:
+    """An untrained device-choice actor (random weights choose varied devices); ``generalises``
+    its policy file's entry (the team sizes it serves)."""
     import torch
 
     from uav_wet.act.choice_actor import ChoiceConfig
@@ -107,7 +109,7 @@ def make_choice_actor(params, folder: Path, seed: int = 0, decode: str = 'indepe
                            'params_digest': params.digest()},
               'actor': {'kind': 'choice', 'hidden': 32, 'n_agents': s.n_uavs},
               'choice': {**ChoiceConfig.from_params(params).to_dict(), 'decode': decode},
-              'method': 'test'}
+              'method': 'test', **({'generalises': generalises} if generalises else {})}
     write_policy_files(folder, config, net.arrays())
     return str(folder)
 

@@ -251,9 +251,14 @@ def test_curriculum_over_team_sizes_gives_a_policy_for_every_team_between(tmp_pa
         obs, dev, t = _state(params, n=1)
         full = pol.actor.act(obs, dev, t)
         team = np.concatenate([obs[0, :, 0:2], obs[0, :, -1:]], axis=1)  # [x, y, B_u]
+        loiter = np.full((1, u), 2 * i)  # every UAV on its orbit, spread over this team
+        joint = option_env_action(loiter, obs[..., 0:2], dev, pol.actor.cfg.options)
         for k in range(u):
             np.testing.assert_array_equal(
                 pol.actor.act_one(k, obs[0, k], team, dev[0], int(t[0])), full[0, k])
+            np.testing.assert_array_equal(option_env_action(
+                loiter[:, k:k + 1], obs[:, k:k + 1, 0:2], dev, pol.actor.cfg.options,
+                np.array([k]), u)[0, 0], joint[0, k])
     with pytest.raises(UserError, match=r'n_uavs 5 \(parameters\) is outside the 2\.\.4'):
         load_policy(out / 'policy', SHORT.replace(scenario={'n_uavs': 5}))
     with pytest.raises(UserError, match=r'n_devices 7 \(parameters\) is outside the 3\.\.6'):

@@ -208,6 +208,39 @@ def test_lockstep_equals_evaluate(policy, domain, tmp_path):
     assert x['truncated'][order][-1] == 1 and x['truncated'].sum() == 1
 
 
+def test_a_choice_actor_for_any_team_serves_a_team_it_was_not_written_for(domain, tmp_path):
+    """A policy file that serves 2-4 UAVs and 3-8 devices (``generalises``), written for 2 UAVs
+    and 3 devices, run by three agent processes over 5 devices: each agent decides from what
+    it receives (matching decoding from the team's state, its loiter orbit from the team's
+    size) and the episode is ``uav-wet evaluate``'s bit for bit."""
+    from uav_wet.params import dump_params
+    base = load_params(TEST).replace(scenario={'n_slots': 40})
+    spec = make_choice_actor(base, tmp_path / 'any', 3, 'matching',
+                             {'scenario.n_uavs': [2, 4], 'scenario.n_devices': [3, 8]})
+    params = base.replace(scenario={'n_uavs': 3, 'n_devices': 5})
+    path = tmp_path / 'team3.yaml'
+    path.write_text(dump_params(params))
+    seed = 5
+    cfg = Config(params_file=str(path), policy=spec, seed=seed, exit_after_episode=True,
+                 record=str(tmp_path / 'ep.npz'), stats_dir=str(tmp_path / 'stats'))
+    system = System(commands(cfg), ros_env(domain), tmp_path / 'logs')
+    try:
+        deadline = time.monotonic() + 60
+        while system.procs['world'].poll() is None and time.monotonic() < deadline:
+            time.sleep(0.05)
+    finally:
+        codes = system.stop()
+    assert codes == {'manager': 0, 'world': 0, 'uav0': 0, 'uav1': 0, 'uav2': 0}, \
+        (tmp_path / 'logs' / 'world.log').read_text()
+    ref = episode_record(evaluate(params, resolve_policy(spec, params, seed), 1, seed,
+                                  record=True)['record'], 0)
+    with np.load(tmp_path / 'ep.npz') as f:
+        ros = {k: f[k] for k in f.files}
+    for key in ('uav_xy', 'uav_battery', 'device_battery', 'hoe', 'wet', 'reward'):
+        np.testing.assert_array_equal(ros[key], ref[key], err_msg=key)
+    assert ros['uav_xy'].shape[1] == 3 and (ros['uav_xy'] != ros['uav_xy'][0]).any()
+
+
 def test_agents_follow_a_restarted_world(procs, tmp_path):
     """A world that ends and a new one (another run id, episode 0 again): the running agents
     answer the new world from its first slot on, and its episode is the in-process one."""
