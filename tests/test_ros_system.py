@@ -150,6 +150,18 @@ def test_clock_never_decreases_across_episodes(procs, probe):
 SHIPPED = REPO / 'policies' / 'paper_test'
 
 
+def _one_episode(cfg: Config, domain: int, logs: Path) -> dict[str, int]:
+    """Run the system of ``cfg`` until its world exits (at most 60 s); every process's code."""
+    system = System(commands(cfg), ros_env(domain), logs)
+    try:
+        deadline = time.monotonic() + 60
+        while system.procs['world'].poll() is None and time.monotonic() < deadline:
+            time.sleep(0.05)
+    finally:
+        codes = system.stop()
+    return codes
+
+
 @pytest.mark.parametrize('policy', ['random', 'actor', 'shipped', 'choice', 'choice_matching',
                                     'planner'])
 def test_lockstep_equals_evaluate(policy, domain, tmp_path):
@@ -168,13 +180,7 @@ def test_lockstep_equals_evaluate(policy, domain, tmp_path):
     cfg = Config(params_file=TEST, policy=spec, seed=seed, exit_after_episode=True,
                  record=str(tmp_path / 'ep.npz'), experience=str(tmp_path / 'x.uwx'),
                  stats_dir=str(tmp_path / 'stats'))
-    system = System(commands(cfg), ros_env(domain), tmp_path / 'logs')
-    try:
-        deadline = time.monotonic() + 60
-        while system.procs['world'].poll() is None and time.monotonic() < deadline:
-            time.sleep(0.05)
-    finally:
-        codes = system.stop()
+    codes = _one_episode(cfg, domain, tmp_path / 'logs')
     assert codes == {'manager': 0, 'world': 0, 'uav0': 0, 'uav1': 0, 'controller': 0}, \
         (tmp_path / 'logs' / 'world.log').read_text()
     for k in range(2):  # the agent processes ran the numpy actor without loading torch
@@ -223,13 +229,7 @@ def test_a_choice_actor_for_any_team_serves_a_team_it_was_not_written_for(domain
     seed = 5
     cfg = Config(params_file=str(path), policy=spec, seed=seed, exit_after_episode=True,
                  record=str(tmp_path / 'ep.npz'), stats_dir=str(tmp_path / 'stats'))
-    system = System(commands(cfg), ros_env(domain), tmp_path / 'logs')
-    try:
-        deadline = time.monotonic() + 60
-        while system.procs['world'].poll() is None and time.monotonic() < deadline:
-            time.sleep(0.05)
-    finally:
-        codes = system.stop()
+    codes = _one_episode(cfg, domain, tmp_path / 'logs')
     assert codes == {'manager': 0, 'world': 0, 'uav0': 0, 'uav1': 0, 'uav2': 0}, \
         (tmp_path / 'logs' / 'world.log').read_text()
     ref = episode_record(evaluate(params, resolve_policy(spec, params, seed), 1, seed,
