@@ -42,9 +42,10 @@ def test_bench_decide_times_every_uavs_decision_of_a_learned_actor_and_a_baselin
     assert learned['decisions'] == 2 * 100 and learned['episodes'] == 1
     assert 0 < learned['ms_median'] <= learned['ms_p95'] <= learned['ms_max']
     assert 'act_one' in learned['decision']
-    planner = json.loads(subprocess.run(base, capture_output=True, text=True,
-                                        check=True).stdout)
+    planner = json.loads(subprocess.run(base + ['--param', 'scenario.n_uavs=3'],
+                                        capture_output=True, text=True, check=True).stdout)
     assert planner['policy'] == 'planner' and planner['decisions'] == 100
+    assert planner['n_uavs'] == 3 and planner['param'] == ['scenario.n_uavs=3']
     p = subprocess.run(base + ['--policy', 'no_such_policy'], capture_output=True, text=True)
     assert p.returncode == 2 and 'no_such_policy' in p.stderr and 'Traceback' not in p.stderr
 

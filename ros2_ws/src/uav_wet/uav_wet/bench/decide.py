@@ -15,15 +15,15 @@ import numpy as np
 
 
 def bench_decide(args: Any) -> dict[str, Any]:
-    """``uav-wet bench decide --params P --policy X``: milliseconds per UAV decision (median,
-    95th percentile, largest) over episodes of seeds ``--seed`` + k, at least one episode and
-    then until ``--seconds`` or ``--episodes`` run out."""
+    """``uav-wet bench decide --params P [--param K=V] --policy X``: milliseconds per UAV
+    decision (median, 95th percentile, largest) over episodes of seeds ``--seed`` + k, at least
+    one episode and then until ``--seconds`` or ``--episodes`` run out."""
     from uav_wet.act.evaluate import resolve_policy, stacked_initial_conditions
     from uav_wet.act.policy_files import MagrlPolicy
-    from uav_wet.params import load_params
+    from uav_wet.params import load_params, override
     from uav_wet.sim import VecEnv
 
-    params = load_params(args.params)
+    params = override(load_params(args.params), args.param)
     spec = args.policy or 'planner'
     policy = resolve_policy(spec, params, args.seed)
     per_uav = isinstance(policy, MagrlPolicy) and policy.kind == 'choice'
@@ -53,7 +53,8 @@ def bench_decide(args: Any) -> dict[str, Any]:
             obs, *_ = env.step(action)
         episodes += 1
     ms = np.asarray(times) * 1e3
-    return {'benchmark': 'decide', 'params': str(args.params), 'policy': spec,
+    return {'benchmark': 'decide', 'params': str(args.params), 'param': list(args.param),
+            'policy': spec,
             'n_uavs': s.n_uavs, 'n_devices': s.n_devices, 'episodes': episodes,
             'seeds': [args.seed, args.seed + episodes - 1], 'decisions': int(ms.size),
             'decision': "one UAV's own option (act_one)" if per_uav else

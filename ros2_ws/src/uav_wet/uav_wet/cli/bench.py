@@ -40,6 +40,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument('--json', action='store_true', help='print the figures as JSON only')
     p.add_argument('--params', default=str(REPO / 'params' / 'paper_train.yaml'),
                    help='scenario (default: the training scenario)')
+    p.add_argument('--param', action='append', default=[], metavar='GROUP.KEY=VALUE',
+                   help='decide: change one parameter of --params, e.g. scenario.n_uavs=6 '
+                   '(repeatable)')
     p.add_argument('--seed', type=int, default=0, help='seed of the initial conditions/actions')
     p.add_argument('--seconds', type=float, default=2.0, help='minimum timing per figure')
     p.add_argument('--n-envs', type=int, nargs='+', default=[1, 64, 1024, 4096],
