@@ -309,6 +309,23 @@ def test_shipped_device_agnostic_actor_serves_any_device_count(n_devices):
     assert r['all_satisfied_rate'] == 1.0 and r['battery_constraint_rate'] == 1.0
 
 
+@pytest.mark.parametrize('team', [(2, 3), (3, 8), (6, 20), (8, 40)])
+def test_shipped_any_team_actor_serves_teams_of_every_size(team):
+    """policies/any_team on paper_test with other (U, I): every device and battery, and the
+    ranges it declares refuse what lies beyond them."""
+    from pathlib import Path
+
+    from uav_wet.params import load_params
+    root = Path(__file__).resolve().parents[1]
+    params = load_params(root / 'params' / 'paper_test.yaml').replace(
+        scenario={'n_uavs': team[0], 'n_devices': team[1]})
+    policy = load_policy(root / 'policies' / 'any_team', params)
+    r = evaluate(params, policy, 4, 7_000_000)['summary']
+    assert r['all_satisfied_rate'] == 1.0 and r['battery_constraint_rate'] == 1.0
+    with pytest.raises(UserError, match='outside the 2..8'):
+        load_policy(root / 'policies' / 'any_team', params.replace(scenario={'n_uavs': 9}))
+
+
 def test_matching_decode_gives_each_device_to_one_uav():
     from uav_wet.act.choice_actor import decode
     rng = np.random.default_rng(0)
