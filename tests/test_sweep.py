@@ -58,6 +58,7 @@ def test_shipped_sweep_files_load():
     sizes = {p.stem: len(Sweep.from_dict(load_sweep(str(p)), p.name).trials())
              for p in (REPO / 'sweeps').glob('*.yaml')}
     assert sizes['fig2'] == 12 and sizes['hard'] == 18 and sizes['smoke'] == 4
+    assert sizes['fig2_10'] == 40
 
 
 def _descendants(pid: int) -> set[int]:

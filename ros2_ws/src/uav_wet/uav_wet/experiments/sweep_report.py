@@ -9,6 +9,12 @@ run from ``progress.csv``: the mean training H_total, the last and the best trai
 evaluation, the training time and the updates. The figures of each trial are cached in
 ``DIR/report.json`` next to the trial's ``progress.csv`` modification time, so a report of a
 sweep that is still running recomputes only what changed.
+
+With several groups, each is compared with the first (the sweep's first method, MAGRL in
+``sweeps/fig2*.yaml``) on the quantities of :data:`COMPARED`: the difference of means with its
+95 % Welch interval, Hedges' g, and the smallest difference the seeds could have detected (5 %
+level, 80 % power; :func:`uav_wet.experiments.stats.compare`), so that overlapping intervals
+are read as "not shown" with the size of what could have been shown.
 """
 from __future__ import annotations
 
@@ -20,7 +26,7 @@ from typing import Any
 import numpy as np
 
 from uav_wet.errors import UserError
-from uav_wet.experiments.stats import bootstrap_ci95, t_ci95
+from uav_wet.experiments.stats import bootstrap_ci95, compare, t_ci95
 
 CACHE = 'report.json'
 COLUMNS = [  # (key, header, format)
@@ -35,6 +41,10 @@ COLUMNS = [  # (key, header, format)
     ('updates', 'updates', '.0f'),
 ]
 SHARES = ('all_satisfied', 'last_eval_all_satisfied', 'best_eval_all_satisfied')  # in [0, 1]
+# Compared between groups (lower is better for each): the paper's Fig. 2 quantity during
+# training, and the evaluation of each trial's best/.
+COMPARED = (('train_h_total', 'training H_total (mean over the run)', '.0f'),
+            ('h_total', 'best/: H_total', '.1f'), ('hoe_area', 'best/: HoE area', '.1f'))
 
 
 def _rows(path: Path) -> list[dict[str, str]]:
@@ -106,7 +116,23 @@ def sweep_table(folder: str | Path, episodes: int = 100, seed: int = 0) -> dict[
         figs = list(g['trials'].values())
         g['columns'] = {k: (bootstrap_ci95 if k in SHARES else t_ci95)([f.get(k) for f in figs])
                         for k, _, _ in COLUMNS}
-    return {'folder': str(folder), 'episodes': episodes, 'seed': seed, 'groups': groups}
+    return {'folder': str(folder), 'episodes': episodes, 'seed': seed, 'groups': groups,
+            'comparisons': comparisons(groups)}
+
+
+def comparisons(groups: dict[str, dict[str, Any]]) -> list[dict[str, Any]]:
+    """Every group after the first against the first, per quantity of :data:`COMPARED`."""
+    names = list(groups)
+    if len(names) < 2:
+        return []
+    ref = list(groups[names[0]]['trials'].values())
+    out = []
+    for name in names[1:]:
+        figs = list(groups[name]['trials'].values())
+        for key, _, _ in COMPARED:
+            out.append({'group': name, 'reference': names[0], 'quantity': key,
+                        **compare([f.get(key) for f in figs], [f.get(key) for f in ref])})
+    return out
 
 
 def _cell(figures: tuple[float, ...], fmt: str) -> str:
@@ -132,4 +158,20 @@ def markdown(table: dict[str, Any]) -> str:
         per_seed = [', '.join('-' if f.get(k) is None else f'{f[k]:{fmt}}'
                               for f in g['trials'].values()) for k, _, fmt in COLUMNS]
         lines.append('| per seed | | ' + ' | '.join(per_seed) + ' |')
+    if table.get('comparisons'):
+        ref = table['comparisons'][0]['reference']
+        lines += ['', f'Against {ref} (difference of means, group - {ref}, with its 95 % Welch '
+                  "interval; Hedges' g; the smallest difference these seeds detect at the 5 % "
+                  'level with 80 % power; "-" with fewer than 2 seeds):', '',
+                  '| group | quantity | difference [95 % CI] | g | detectable |',
+                  '|---|---|---:|---:|---:|']
+        fmts = {k: (h, f) for k, h, f in COMPARED}
+        for c in table['comparisons']:
+            head, fmt = fmts[c['quantity']]
+            if c['diff'] != c['diff']:
+                lines.append(f'| {c["group"]} | {head} | - | - | - |')
+                continue
+            g = '-' if c['g'] != c['g'] else f'{c["g"]:+.2f}'
+            lines.append(f'| {c["group"]} | {head} | {c["diff"]:+{fmt}} [{c["lo"]:{fmt}}, '
+                         f'{c["hi"]:{fmt}}] | {g} | {c["detectable"]:{fmt}} |')
     return '\n'.join(lines)
