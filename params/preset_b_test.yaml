@@ -60,3 +60,8 @@
       boundary: clip             # a move out of the area is clipped onto the border; stay
       collision_check: after_move    # PEN^0 tested on q[t+1]; before_move
       wet_position: before_move  # radiate from q[t], then fly; after_move
+    dynamics:                    # demand that changes, an extension (docs/model.md); off = the paper
+      enabled: false             # true: every device consumes energy each slot (params/on_demand.yaml)
+      consumption_range: [0.0, 0.0]  # a device's rate ~ U[lo, hi] mW*s per slot, drawn per episode
+      burst_probability: 0.0     # chance per device and slot of a burst
+      burst_energy: [0.0, 0.0]   # a burst's energy ~ U[lo, hi] mW*s

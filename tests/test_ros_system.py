@@ -388,6 +388,16 @@ def test_agent_refuses_policy_of_another_scenario(procs, tmp_path):
     assert 'n_uavs 4 (policy) vs 2 (parameters)' in procs.log(started[folder])
 
 
+def test_world_refuses_a_scenario_whose_demand_changes(procs):
+    """dynamics.enabled: the world (whose records the controller checks against the static
+    model) refuses at start with one line naming the switch and where it runs, exit 2."""
+    world = procs.start('world_sim', '--params-file', str(REPO / 'params' / 'on_demand.yaml'))
+    assert world.wait(60) == 2, procs.log(world)
+    text = procs.log(world)
+    assert 'dynamics.enabled is true' in text and 'uav-wet evaluate' in text, text
+    assert 'Traceback' not in text
+
+
 def test_agent_needs_its_index(procs):
     """No /uav<k> namespace, or k beyond the scenario's UAVs: a clear error, exit 2."""
     plain = procs.start('uav_agent', '--params-file', TEST, '-p', 'policy:=hover')

@@ -116,6 +116,19 @@ class Rules:
     wet_position: str = 'before_move'  # or after_move
 
 
+@dataclass(frozen=True)
+class Dynamics:
+    """Demand that changes, a documented extension (docs/model.md, "Demand that changes"): off,
+    the paper's model, in which a device only gains energy. On, every device consumes energy in
+    every slot at its own rate, drawn per episode and never observed, plus occasional bursts,
+    so that a satisfied device falls below B^thr again."""
+
+    enabled: bool = False  # false: the paper's static devices (every other key ignored)
+    consumption_range: tuple[float, float] = _tuple(0.0, 0.0)  # rate ~ U[lo, hi] mW*s per slot
+    burst_probability: float = 0.0  # chance per device and slot of a burst
+    burst_energy: tuple[float, float] = _tuple(0.0, 0.0)  # a burst's energy ~ U[lo, hi] mW*s
+
+
 _CHOICES = {
     ('rules', 'unsatisfied_set'): ('end_of_slot', 'start_of_slot'),
     ('rules', 'penalty'): ('team', 'self'),
@@ -136,6 +149,7 @@ class Params:
     energy: Energy = field(default_factory=Energy)
     reward: Reward = field(default_factory=Reward)
     rules: Rules = field(default_factory=Rules)
+    dynamics: Dynamics = field(default_factory=Dynamics)
 
     @property
     def obs_dim(self) -> int:
@@ -158,8 +172,13 @@ class Params:
         return out
 
     def digest(self) -> str:
-        """Stable SHA-256 (hex, 16 chars) of every value: identifies the scenario of a policy."""
-        blob = json.dumps(self.to_dict(), sort_keys=True).encode()
+        """Stable SHA-256 (hex, 16 chars) of every value: identifies the scenario of a policy.
+        The ``dynamics`` group counts only where it differs from its default (off), so that a
+        static scenario keeps the digest it had before the group existed."""
+        d = self.to_dict()
+        if self.dynamics == Dynamics():
+            del d['dynamics']
+        blob = json.dumps(d, sort_keys=True).encode()
         return hashlib.sha256(blob).hexdigest()[:16]
 
     def replace(self, **groups: dict[str, Any]) -> Params:
@@ -296,6 +315,14 @@ def _check(p: Params) -> None:
     need(r.similarity_rho2 > 0, 'reward.similarity_rho2', r.similarity_rho2, 'must be > 0 m^2')
     for k in ('xi0', 'xi1', 'xi2'):
         need(getattr(r, k) >= 0, f'reward.{k}', getattr(r, k), 'must be >= 0')
+    d = p.dynamics
+    for key in ('consumption_range', 'burst_energy'):
+        lo, hi = getattr(d, key)
+        need(0 <= lo <= hi <= e.device_battery_max, f'dynamics.{key}', [lo, hi],
+             f'needs 0 <= low <= high <= energy.device_battery_max ({e.device_battery_max}) '
+             'mW*s')
+    need(0 <= d.burst_probability <= 1, 'dynamics.burst_probability', d.burst_probability,
+         'must be in [0, 1]')
 
 
 def load_params(path: str | Path) -> Params:
@@ -358,6 +385,6 @@ def dump_params(params: Params) -> str:
     return yaml.safe_dump({'/**': {'ros__parameters': params.to_dict()}}, sort_keys=False)
 
 
-__all__ = ['Channel', 'Energy', 'Harvester', 'ParamError', 'Params', 'Propulsion', 'Reward',
-           'Rules', 'Scenario', 'dump_params', 'load_params', 'params_from_dict',
+__all__ = ['Channel', 'Dynamics', 'Energy', 'Harvester', 'ParamError', 'Params', 'Propulsion',
+           'Reward', 'Rules', 'Scenario', 'dump_params', 'load_params', 'params_from_dict',
            'params_from_yaml']

@@ -50,6 +50,7 @@ from visualization_msgs.msg import MarkerArray
 
 from uav_wet.fileio import write_json
 from uav_wet.params import dump_params
+from uav_wet.sim.dynamics import static_only
 from uav_wet.sim.model import initial_condition, InitialCondition, Model
 from uav_wet.sim.replay import Recorder, save_npz_atomic
 from uav_wet_ros import health, node
@@ -124,6 +125,7 @@ class WorldSim(node.Managed, LifecycleNode):
             self.get_logger().warning('use_sim_time is true, but world_sim is the source of '
                                       '/clock: its slots run on the steady wall clock')
 
+        static_only(self.params, 'the ROS 2 world')
         s = self.params.scenario
         self.n_uavs, self.n_devices, self.n_slots = s.n_uavs, s.n_devices, s.n_slots
         self.model = Model(self.params, np.float64)

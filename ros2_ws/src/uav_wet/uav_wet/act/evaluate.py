@@ -83,7 +83,8 @@ def evaluate(params: Params, policy: Any, episodes: int, seed: int,
     policy = resolve_policy(policy, params, seed)
     s, e = params.scenario, params.energy
     env = VecEnv(params, n_envs=episodes, dtype=np.float64, auto_reset=False)
-    obs = env.reset(init=stacked_initial_conditions(params, episodes, seed))
+    obs = env.reset(init=stacked_initial_conditions(params, episodes, seed),
+                    episode_seeds=np.arange(seed, seed + episodes))
     policy.reset(episodes)
     rec: dict[str, list[np.ndarray]] = {k: [] for k in RECORD_KEYS[:-1]}
 

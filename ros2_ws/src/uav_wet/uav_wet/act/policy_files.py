@@ -213,13 +213,16 @@ def parameter_changes(config: dict[str, Any], params: Any) -> list[str]:
     if base is None:
         return [f'{d} (the policy records no parameters to compare one by one)'
                 for d in scenario_mismatch(config, params)]
+    from uav_wet.params import Params
+
     spans = generalised(config)
+    defaults = Params().to_dict()  # a group the policy's record predates has its defaults
     out = []
     for group, values in params.to_dict().items():
         for key, value in values.items():
             if group == 'scenario' and key in spans and not _outside(spans[key], value):
                 continue
-            old = base.get(group, {}).get(key)
+            old = base.get(group, defaults[group]).get(key)
             if group == 'scenario' and key in spans:  # outside the range trained over
                 lo, hi = spans[key]
                 out.append(f'{group}.{key}: {old!r} -> {value!r} (trained over {lo}..{hi})')

@@ -33,7 +33,8 @@ def bench_decide(args: Any) -> dict[str, Any]:
     end = time.perf_counter() + args.seconds
     while episodes < max(1, args.episodes) and (episodes == 0 or time.perf_counter() < end):
         env = VecEnv(params, 1, dtype=np.float64, auto_reset=False)
-        obs = env.reset(init=stacked_initial_conditions(params, 1, args.seed + episodes))
+        obs = env.reset(init=stacked_initial_conditions(params, 1, args.seed + episodes),
+                        episode_seeds=[args.seed + episodes])
         policy.reset(1)
         for _ in range(s.n_slots):
             st = env.state

@@ -171,11 +171,14 @@ class Model:
         """Similarity matrix Z[t], (n, U, U), eq. (12)."""
         return ph.similarity(ph.pairwise_sq_dist(state.uav_xy), self.params.reward.similarity_rho2)
 
-    def step(self, state: State, action: np.ndarray) -> tuple[State, SlotResult]:
+    def step(self, state: State, action: np.ndarray,
+             drain: np.ndarray | None = None) -> tuple[State, SlotResult]:
         """Advance every environment by one slot.
 
         ``action`` (n, U, 3) = [speed m/s, heading rad, wet_raw]; it must be finite. Speed is
-        clipped to [0, V_max]; C_u = 1 iff wet_raw >= 0.
+        clipped to [0, V_max]; C_u = 1 iff wet_raw >= 0. ``drain`` (n, I) mW*s: what each
+        device consumes in the slot under ``dynamics`` (:mod:`uav_wet.sim.dynamics`); None,
+        the paper's model, consumes nothing.
         """
         p = self.params
         s, ch, e, r, rules = p.scenario, p.channel, p.energy, p.reward, p.rules
@@ -199,6 +202,10 @@ class Model:
         used = ph.slot_energy(flown, wet, p.propulsion, ch.tx_power, s.slot_length)
         uav_battery = np.maximum(state.uav_battery - used, 0.0)
         device_battery = np.minimum(state.device_battery + harvested, e.device_battery_max)
+        charged = device_battery  # what the reward counts: the energy the UAVs delivered
+        if drain is not None:
+            device_battery = np.clip(state.device_battery + harvested - drain, 0.0,
+                                     e.device_battery_max).astype(dt, copy=False)
 
         # HoE, eq. (7).
         hoe = ph.hoe_update(state.hoe, device_battery, harvested, e.device_threshold,
@@ -210,7 +217,7 @@ class Model:
         else:
             unsatisfied = state.device_battery < e.device_threshold
         n_u = ph.wet_weights(individual, harvested)
-        r0 = ph.charge_reward(n_u, device_battery - state.device_battery, state.hoe,
+        r0 = ph.charge_reward(n_u, charged - state.device_battery, state.hoe,
                               unsatisfied, r.use_hoe) + r.xi2 * (uav_battery - e.uav_battery_min)
         sq_dist = ph.pairwise_sq_dist(new_xy)
         check = sq_dist if rules.collision_check == 'after_move' else \

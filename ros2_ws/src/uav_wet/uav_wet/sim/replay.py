@@ -54,7 +54,11 @@ class Recorder:
 
 
 def replay(params: Params, init: InitialCondition, actions: np.ndarray) -> dict[str, np.ndarray]:
-    """Roll out ``actions`` (T, U, 3) from ``init`` (unbatched); returns the OUT arrays."""
+    """Roll out ``actions`` (T, U, 3) from ``init`` (unbatched); returns the OUT arrays. The
+    paper's static model only: an episode whose demand changes needs its seed, not its initial
+    condition (``uav-wet evaluate`` reproduces it)."""
+    from uav_wet.sim.dynamics import static_only
+    static_only(params, 'a replay of an initial condition and actions')
     model = Model(params, np.float64)
     state = model.initial_state(InitialCondition(*(np.asarray(a)[None] for a in init)))
     rec = Recorder(model, state)

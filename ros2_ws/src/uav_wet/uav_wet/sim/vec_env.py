@@ -7,6 +7,7 @@ import numpy as np
 
 from uav_wet.params import Params
 from uav_wet.sim import physics as ph
+from uav_wet.sim.dynamics import Demand
 from uav_wet.sim.model import InitialCondition, Model, sample_initial, State
 
 
@@ -16,6 +17,10 @@ class VecEnv:
     ``reset()`` returns observations (n_envs, U, 2I+3); ``step(action)`` with ``action``
     (n_envs, U, 3) = [speed m/s, heading rad, wet_raw] returns ``(obs, reward (n_envs, U),
     terminated (n_envs,), truncated (n_envs,), info)``.
+
+    With ``dynamics.enabled`` the devices consume energy every slot (:mod:`uav_wet.sim.dynamics`):
+    each episode's hidden demand is drawn from an episode seed, ``reset(episode_seeds=...)``'s or
+    one drawn from the generator per episode (auto-reset too).
 
     An episode lasts T = ``scenario.n_slots`` slots and ends by time limit: ``truncated`` is true
     and ``terminated`` is always false (the observation carries no clock, so learners bootstrap
@@ -50,6 +55,7 @@ class VecEnv:
         self.n_uavs, self.n_devices, self.n_slots = s.n_uavs, s.n_devices, s.n_slots
         self.obs_dim = params.obs_dim
         self.state: State | None = None
+        self.demand = Demand(params, n_envs) if params.dynamics.enabled else None
         # Per-episode accumulators (eq. 8 needs every H_i[t] of devices unsatisfied at the end).
         self._hoe_sum = np.zeros((n_envs, self.n_devices))
         self._return = np.zeros(n_envs)
@@ -58,15 +64,21 @@ class VecEnv:
         self._all_sat = np.full(n_envs, -1, dtype=np.int64)
 
     # -- resets ---------------------------------------------------------------------------------
-    def reset(self, seed: int | None = None, init: InitialCondition | None = None) -> np.ndarray:
+    def reset(self, seed: int | None = None, init: InitialCondition | None = None,
+              episode_seeds: Any = None) -> np.ndarray:
         """Start every environment anew; ``seed`` reseeds the generator, ``init`` (batched, n_envs
-        first) sets the initial conditions instead of drawing them. Returns the observations."""
+        first) sets the initial conditions instead of drawing them, ``episode_seeds`` (n_envs,)
+        seed each episode's demand under dynamics (else drawn from the generator). Returns the
+        observations."""
         if seed is not None:
             self.rng = np.random.default_rng(seed)
         if init is None:
             init = sample_initial(self.params, self.rng, self.n_envs)
         self._check_init(init)
         self.state = self.model.initial_state(init)
+        if self.demand is not None:
+            self.demand.reset(self._episode_seeds(self.n_envs) if episode_seeds is None
+                              else episode_seeds)
         self._zero_stats(np.ones(self.n_envs, dtype=bool))
         return self.observation()
 
@@ -86,7 +98,12 @@ class VecEnv:
         ic = self.model.initial_state(sample_initial(self.params, self.rng, k))
         for name, arr in zip(State._fields, ic):
             getattr(self.state, name)[mask] = arr
+        if self.demand is not None:
+            self.demand.reset(self._episode_seeds(k), mask)
         self._zero_stats(mask)
+
+    def _episode_seeds(self, k: int) -> np.ndarray:
+        return self.rng.integers(0, 2 ** 63 - 1, k)
 
     def _zero_stats(self, mask: np.ndarray) -> None:
         self._hoe_sum[mask] = 0.0
@@ -127,7 +144,8 @@ class VecEnv:
             env, uav, _ = np.argwhere(~np.isfinite(action))[0]
             raise ValueError(f'non-finite action {action[env, uav].tolist()} for environment '
                              f'{env}, UAV {uav}; actions must be finite numbers')
-        nxt, res = self.model.step(self.state, action)
+        nxt, res = self.model.step(self.state, action,
+                                   None if self.demand is None else self.demand.drain())
         self.state = nxt
         thr = self.params.energy.device_threshold
         satisfied = nxt.device_battery >= thr

@@ -108,9 +108,11 @@ def training_nodes(cfg: Config, params_file: str) -> list[NodeSpec]:
 def nodes(cfg: Config) -> list[NodeSpec]:
     """The graph that ``cfg`` starts (paths made absolute: the nodes may run elsewhere)."""
     from uav_wet.params import load_params
+    from uav_wet.sim.dynamics import static_only
 
     params_file = str(Path(cfg.params_file).resolve())
     params = load_params(params_file)  # a bad file fails here, before anything starts
+    static_only(params, 'the ROS 2 system')
     if cfg.train:
         return graph.split_nodes(training_nodes(cfg, params_file), cfg.parts, cfg.sims_here)
     u = params.scenario.n_uavs
