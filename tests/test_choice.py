@@ -326,6 +326,19 @@ def test_shipped_any_team_actor_serves_teams_of_every_size(team):
         load_policy(root / 'policies' / 'any_team', params.replace(scenario={'n_uavs': 9}))
 
 
+def test_shipped_large_actor_keeps_the_batteries_and_beats_greedy():
+    from pathlib import Path
+
+    from uav_wet.params import load_params
+    root = Path(__file__).resolve().parents[1]
+    params = load_params(root / 'params' / 'large.yaml')
+    mine = evaluate(params, load_policy(root / 'policies' / 'large' / 'magrl', params), 3,
+                    7_000_000)['summary']
+    greedy = evaluate(params, 'greedy', 3, 7_000_000)['summary']
+    assert mine['battery_constraint_rate'] == 1.0
+    assert mine['hoe_area_mean'] < 0.9 * greedy['hoe_area_mean'], (mine, greedy)
+
+
 def test_matching_decode_gives_each_device_to_one_uav():
     from uav_wet.act.choice_actor import decode
     rng = np.random.default_rng(0)
