@@ -184,7 +184,9 @@ def test_sweep_interrupted_resumes_and_reports(tmp_path):
     assert report.returncode == 0, report.stderr[-2000:]
     assert '| magrl | 2 |' in report.stdout and '| magrl-g | 2 |' in report.stdout
     shares = [line.split(' | ')[2] for line in report.stdout.splitlines()
-              if line.startswith('| magrl')]
+              if line.startswith('| magrl') and line.split(' | ')[1].isdigit()]  # group rows
+    assert len(shares) == 2
+    assert '| magrl-g | best/: HoE area |' in report.stdout  # against magrl, the first group
     for cell in shares:  # a share over seeds: mean [lo, hi] inside [0, 1]
         lo, hi = (float(v) for v in cell.split('[')[1].rstrip(']').split(','))
         assert 0.0 <= lo <= hi <= 1.0, cell
