@@ -193,9 +193,11 @@ class Learner:
 
         a = self.args
         sizes = self.team_sizes
-        spans = generalises_entry({'n_uavs': (min(u for u, _ in sizes), max(u for u, _ in sizes)),
-                                   'n_devices': (min(i for _, i in sizes),
-                                                 max(i for _, i in sizes))}) if sizes else {}
+        spans = {}
+        if sizes:  # the span trained over, per size key
+            uavs, devices = zip(*sizes)
+            spans = generalises_entry({'n_uavs': (min(uavs), max(uavs)),
+                                       'n_devices': (min(devices), max(devices))})
         return {**spans, 'params_digest': self.params.digest(),
                 'train_params_digest': self.env_params.digest(), 'method': a.method,
                 'recipe': a.recipe, 'seed': a.seed, 'command': self.command,
