@@ -103,6 +103,13 @@ def test_controller_down_10_s_loses_no_slot(domain, tmp_path):
         target = read_json(world_stats)['episodes_done'] + 3
         wait_for(lambda: read_json(world_stats).get('episodes_done', 0) >= target, 120,
                  'three more episodes')
+        # The backlog taken before the world stops (the controller's records reach the world's
+        # complete episodes while it goes on): the world's flush on SIGINT (STOP_FLUSH_S) is for
+        # the last slots, not for the thousands of an outage, which a slow machine takes longer
+        # than that to learn from.
+        wait_for(lambda: read_json(stats / 'controller.json').get('records', 0)
+                 >= read_json(world_stats)['episodes_done'] * 100, 120,
+                 'the controller to catch up with the world', poll=0.2)
         stop_process(system.procs['world0'], 'world0')
         run, done = read_json(world_stats)['run'], read_json(world_stats)['episodes_done']
         seen = [-1, 0.0]
