@@ -296,6 +296,40 @@ def test_actor_warmup_trains_the_critics_alone_first(tmp_path):
     assert any((v != before[k]).any() for k, v in lr.agent.policy_arrays().items())
 
 
+def test_cql_weight_holds_down_the_values_of_options_the_data_never_took(tmp_path):
+    """CQL(H): from the same start and batches, the conservative term keeps logsumexp Q(s, .)
+    nearer Q(s, a) of the batch than plain TD learning does, and it is off by default."""
+    from uav_wet.marl.imitation import collect_demonstrations
+
+    def gap_after(cql_weight):
+        torch.manual_seed(0)
+        args = args_with('smoke', params='unused', out=str(tmp_path), demo_episodes=2,
+                         actor_warmup=100, cql_weight=cql_weight, seed=0)
+        lr = build_learner(args, params=SHORT)
+        collect_demonstrations(lr)
+        lr.buffer = lr.demo_buffer
+        stats = [lr.agent.update(lr.sample()) for _ in range(60)]
+        return stats
+
+    assert 'cql_gap' not in gap_after(0.0)[-1] and args_with('smoke').cql_weight == 0.0
+    plain, conservative = gap_after(1e-9), gap_after(5.0)  # 1e-9: measured, without effect
+    assert plain[0]['cql_gap'] == conservative[0]['cql_gap']  # the same start
+    assert conservative[-1]['cql_gap'] < plain[-1]['cql_gap'] - 0.1
+    with pytest.raises(UserError, match='cql-weight must be >= 0'):
+        build_learner(args_with('smoke', params='unused', out=str(tmp_path), cql_weight=-1.0),
+                      params=SHORT)
+
+
+def test_best_is_chosen_by_hoe_area_when_demand_changes():
+    from uav_wet.marl.run import eval_score
+    lucky = {'all_satisfied_rate': 0.2, 'battery_constraint_rate': 1.0, 'hoe_area_mean': 900.0}
+    steady = {'all_satisfied_rate': 0.1, 'battery_constraint_rate': 1.0, 'hoe_area_mean': 700.0}
+    assert eval_score(lucky) > eval_score(steady)  # static: every device served comes first
+    assert eval_score(steady, dynamic=True) > eval_score(lucky, dynamic=True)
+    broken = {**steady, 'battery_constraint_rate': 0.9, 'hoe_area_mean': 100.0}
+    assert eval_score(lucky, dynamic=True) > eval_score(broken, dynamic=True)
+
+
 @pytest.mark.parametrize('n_devices', [3, 6, 10])
 def test_shipped_device_agnostic_actor_serves_any_device_count(n_devices):
     from pathlib import Path

@@ -193,6 +193,10 @@ class ChoiceMagrl(nn.Module):
                 y = self.epsilon * y + (1.0 - self.epsilon) * qg_sa.detach()[:, None]  # (15)
         q_sa = q_all.gather(-1, option[None, ..., None].expand(2, -1, -1, 1)).squeeze(-1)
         q_loss = 0.5 * (q_sa - y[None]).pow(2).mean(dim=(1, 2)).sum()
+        if a.cql_weight > 0:  # CQL(H): push down every option's value, up the batch's
+            gap = (torch.logsumexp(q_all, dim=-1) - q_sa).mean(dim=(1, 2)).sum()
+            q_loss = q_loss + a.cql_weight * gap
+            stats['cql_gap'] = gap.detach() / 2
 
         actor_loss = (p * (alpha_d * logp - q_min)).sum(-1).mean()  # (16)
         entropy = -(p * logp).sum(-1)

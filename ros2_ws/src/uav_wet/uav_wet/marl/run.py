@@ -46,15 +46,19 @@ CSV_COLUMNS = [
     'return', 'h_total', 'hoe_area', 'all_satisfied', 'uav_battery_min', 'collisions',
     'out_of_area', 'slots_to_all_satisfied',
     'q_loss', 'v_loss', 'actor_loss', 'alpha_loss', 'alpha', 'entropy', 'q_mean', 'qg_loss',
-    'vg_loss', *(f'eval_{k}' for k in EVAL_KEYS), 'bc_loss',
+    'vg_loss', *(f'eval_{k}' for k in EVAL_KEYS), 'bc_loss', 'cql_gap',
 ]
 IMITATION_COLUMNS = ['round', 'states', 'updates', 'time_s', 'loss', 'accuracy',
                      *(f'eval_{k}' for k in EVAL_KEYS)]
 
 
-def eval_score(summary: dict[str, float]) -> list[float]:
+def eval_score(summary: dict[str, float], dynamic: bool = False) -> list[float]:
     """Order of evaluations for ``best/``: every device and every battery constraint met, then
-    the smaller HoE area (compared as lists)."""
+    the smaller HoE area (compared as lists). With demand that changes (``dynamic``: devices
+    fall below B^thr again, so "all satisfied at T" is luck of the last slots) every battery
+    constraint met, then the smaller HoE area over the episode, the objective there."""
+    if dynamic:
+        return [round(summary['battery_constraint_rate'], 6), -summary['hoe_area_mean']]
     return [round(summary['all_satisfied_rate'] * summary['battery_constraint_rate'], 6),
             -summary['hoe_area_mean']]
 
@@ -258,7 +262,7 @@ class TrainingRun:
     def _evaluate_into(self, row: dict[str, Any], train_s: float) -> None:
         self.last_eval = self.lr.evaluate()
         row.update({f'eval_{k}': v for k, v in self.last_eval.items()})
-        score = eval_score(self.last_eval)
+        score = eval_score(self.last_eval, self.lr.params.dynamics.enabled)
         if self.best_score is None or score > self.best_score:
             self.best_score, self.best_eval = score, self.last_eval
             self.write_policy(self.out / 'best')

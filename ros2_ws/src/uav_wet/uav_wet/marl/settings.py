@@ -209,6 +209,10 @@ class LearnerSettings:
     actor_warmup: int = 0
     """choice actor: the first updates train only the critics (the actor and its temperature
     wait), so that a pretrained actor meets critics that know its values"""
+    cql_weight: float = 0.0
+    """choice actor: weight of the conservative term of CQL(H) (Kumar et al. 2020) in the local
+    critics' loss, logsumexp over the options of Q(s, .) minus Q(s, a) of the batch's option,
+    which keeps the values of options the data never took from running away (0: off)"""
     train_xi0: float = -1.0
     """training-reward weight xi0 of the charging term, eq. (9) (-1: the parameter file's)"""
     train_xi2: float = -1.0
@@ -223,7 +227,7 @@ class LearnerSettings:
     def check_learner(self) -> None:
         _at_least(self, 1, 'buffer_size', 'batch_size')
         _at_least(self, 0, 'learning_starts', 'updates_per_step', 'actor_warmup', 'shaping_k',
-                  'shaping_charge', 'lr', 'actor_lr', 'alpha_lr')
+                  'shaping_charge', 'lr', 'actor_lr', 'alpha_lr', 'cql_weight')
         _within(self, 'gamma', 0.0, 1.0, '[]')
         _within(self, 'epsilon', 0.0, 1.0, '(]')
         _within(self, 'tau', 0.0, 1.0, '[)')
