@@ -298,6 +298,26 @@ def test_allow_scenario_change_names_every_parameter_that_differs_and_marks_the_
     _assert_one_line_error(r, 'sized for n_uavs 2 (policy) vs 3 (parameters)')
 
 
+def test_a_refused_policy_names_the_parameters_behind_its_digest(tmp_path):
+    """A policy that records its parameters, loaded with others of the same sizes: the refusal
+    names each parameter that differs, not only the two digests."""
+    import shutil
+
+    from uav_wet.act.policy_files import load_policy
+    folder = tmp_path / 'p'
+    shutil.copytree(ROOT / 'policies' / 'paper_test', folder)
+    config = json.loads((folder / 'policy.json').read_text())
+    config['scenario_params'] = PAPER_TEST.to_dict()
+    (folder / 'policy.json').write_text(json.dumps(config))
+    load_policy(folder, PAPER_TEST)
+    other = PAPER_TEST.replace(channel={'tx_power': 2.0}, scenario={'n_slots': 80})
+    with pytest.raises(UserError, match='different scenario: params digest') as exc:
+        load_policy(folder, other)
+    assert str(exc.value).endswith('the parameters that differ, policy -> these: '
+                                   f'scenario.n_slots: {PAPER_TEST.scenario.n_slots!r} -> 80, '
+                                   f'channel.tx_power: {PAPER_TEST.channel.tx_power!r} -> 2.0')
+
+
 def test_a_policy_records_every_parameter_of_its_scenario(tmp_path):
     """New policy files carry the whole scenario (``scenario_params``) that
     ``--allow-scenario-change`` compares with; older ones are compared through their

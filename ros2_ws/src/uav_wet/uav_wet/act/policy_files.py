@@ -257,6 +257,11 @@ def load_policy(path: str | Path, params: Any, strict: bool = True,
         policy.scenario_changes = changes
         return policy
     if diff:
+        if any(d.startswith('params digest') for d in diff) and training_params(config):
+            named = parameter_changes(config, params)  # the digest's parameters, one by one
+            more = f' and {len(named) - 8} more' if len(named) > 8 else ''
+            diff.append(f'the parameters that differ, policy -> these: '
+                        f'{", ".join(named[:8])}{more}')
         raise UserError(f'policy {str(path)!r} was trained for a different scenario: '
                         f'{"; ".join(diff)}')
     return MagrlPolicy(deployed_actor(config, arrays, str(w_path)))
