@@ -373,6 +373,25 @@ def test_shipped_large_actor_keeps_the_batteries_and_beats_greedy():
     assert mine['hoe_area_mean'] < 0.9 * greedy['hoe_area_mean'], (mine, greedy)
 
 
+def test_shipped_on_demand_actor_keeps_the_batteries_and_beats_greedy():
+    """policies/on_demand/magrl where devices drain at hidden rates (the dynamics extension):
+    every battery kept and a HoE area well below greedy's over the 300 slots."""
+    from pathlib import Path
+
+    from uav_wet.params import load_params
+    root = Path(__file__).resolve().parents[1]
+    params = load_params(root / 'params' / 'on_demand.yaml')
+    assert params.dynamics.enabled
+    mine = evaluate(params, load_policy(root / 'policies' / 'on_demand' / 'magrl', params), 3,
+                    7_000_000)['summary']
+    greedy = evaluate(params, 'greedy', 3, 7_000_000)['summary']
+    assert mine['battery_constraint_rate'] == 1.0
+    assert mine['hoe_area_mean'] < 0.8 * greedy['hoe_area_mean'], (mine, greedy)
+    with pytest.raises(UserError, match='different scenario'):  # the static scenario's file
+        load_policy(root / 'policies' / 'on_demand' / 'magrl',
+                    load_params(root / 'params' / 'paper_test.yaml'))
+
+
 def test_matching_decode_gives_each_device_to_one_uav():
     from uav_wet.act.choice_actor import decode
     rng = np.random.default_rng(0)
