@@ -318,6 +318,9 @@ def test_cql_weight_holds_down_the_values_of_options_the_data_never_took(tmp_pat
     with pytest.raises(UserError, match='cql-weight must be >= 0'):
         build_learner(args_with('smoke', params='unused', out=str(tmp_path), cql_weight=-1.0),
                       params=SHORT)
+    with pytest.raises(UserError, match='--cql-weight needs --actor choice'):
+        build_learner(args_with('smoke', params='unused', out=str(tmp_path), cql_weight=1.0,
+                                actor='mlp', dagger_iterations=0), params=SHORT)
 
 
 def test_best_is_chosen_by_hoe_area_when_demand_changes():

@@ -346,6 +346,9 @@ class Args(ImitationSettings, LearnerSettings, MethodSettings, RunSettings):
         if self.extra_scenario_sizes() and self.actor != 'choice':
             raise UserError('--scenario-sizes needs --actor choice (only it serves any team '
                             'size)')
+        if self.cql_weight > 0 and self.actor != 'choice':
+            raise UserError('--cql-weight needs --actor choice (the conservative term is over '
+                            "its options; the mlp actor's actions are continuous)")
 
     @property
     def method_spec(self) -> Method:
