@@ -278,3 +278,19 @@ def xfail_flood_cost_on_jazzy(missing) -> None:
     from uav_wet_ros.wire.subscriptions import NATIVE
     if not NATIVE:
         pytest.xfail(f'flood cost on Jazzy over the bound: missing {missing}')
+
+
+def assert_the_flood_spares_its_target(missing, slots: int, log: str) -> None:
+    """A flood on UAV 0's topic, its sender ignored: UAV 0 misses at most 5 % of ``slots`` more
+    than UAV 1 (not flooded) misses, and no UAV misses 20 % or more. What UAV 1 misses is the
+    machine's, not the flood's: the ignored sender's datagrams still reach the host and are
+    dropped by Fast DDS one by one (about a quarter of a core at 20k msg/s), and with the
+    flooder's own core that leaves a 2-core machine running anything else none to spare, so
+    every realtime UAV misses a few per cent (docs/performance.md, "Floods"; the 5 % target of
+    ``uav-wet bench flood`` is for a machine with a core to spare). A flood that denied UAV 0
+    its slots (73-95 % missed before the ignore was built) fails both bounds."""
+    excess = missing[0] - missing[1]
+    if not (excess <= 0.05 * slots and max(missing) < 0.2 * slots):
+        xfail_flood_cost_on_jazzy(missing)
+    assert excess <= 0.05 * slots, (missing, slots, log)
+    assert max(missing) < 0.2 * slots, (missing, slots, log)

@@ -79,12 +79,16 @@ def test_graph_realtime_and_sigint(procs, probe, tmp_path):
     topics = dict(node.get_topic_names_and_types())
     for name, typ in EXPECTED_TOPICS.items():
         assert topics.get(name) == [typ], (name, topics.get(name))
-    for k in range(2):
-        # the world's volatile reader, which the agents and a default-QoS publisher match both
-        # (a latched one only while a latched publisher has not been heard on the topic)
-        assert node.count_subscribers(f'/uav{k}/command') == 1
-        assert node.count_subscribers(f'/uav{k}/observation') == 1  # the agent
-        assert node.count_subscribers(f'/uav{k}/team_state') == 0  # hover does not read it
+
+    def endpoints() -> list[tuple[int, int, int]]:
+        return [(node.count_subscribers(f'/uav{k}/command'),
+                 node.count_subscribers(f'/uav{k}/observation'),
+                 node.count_subscribers(f'/uav{k}/team_state')) for k in range(2)]
+    # Per UAV: the world's volatile reader of the command topic, which the agents and a
+    # default-QoS publisher match both (a latched one only while a latched publisher has not been
+    # heard on the topic); the agent's reader of its observation; no reader of team_state (hover
+    # does not read it). Discovery reports endpoints one by one, so the graph is waited for.
+    spin_until(ex, lambda: endpoints() == [(1, 1, 0)] * 2, 20, 'the endpoints to settle')
     # A default-QoS publisher (as `ros2 topic pub`) matches that reader at once: no new one.
     by_hand = node.create_publisher(Float64MultiArray, '/uav1/command', 10)
     spin_until(ex, lambda: by_hand.get_subscription_count() == 1, 5,

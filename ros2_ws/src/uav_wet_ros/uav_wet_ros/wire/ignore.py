@@ -6,8 +6,9 @@ of this node sees a sample; the participant also leaves this node's view of the 
 Why: a reader that takes a forged sample and refuses it by origin (:mod:`uav_wet_ros.wire.trust`)
 pays about what the flooder paid to send it (docs/performance.md, "Floods"), so one local
 process that publishes as fast as it can denies a UAV its observations or its commands, and its
-samples push the trusted publisher's out of the reader's keep-last history. Ignored, it costs
-this node nothing more.
+samples push the trusted publisher's out of the reader's keep-last history. Ignored, it reaches
+no reader of this node again; its datagrams still reach the host, where Fast DDS drops them
+(about a quarter of a core at 20k msg/s: docs/performance.md, "Floods").
 
 rclpy and rmw do not expose that call; it is reached through ``rcl_node_get_rmw_handle``,
 ``rmw_fastrtps_cpp::get_domain_participant`` and the Fast DDS symbol (Fast DDS 3 on Kilted,
