@@ -15,7 +15,7 @@ import pytest
 
 pytest.importorskip('rclpy')
 
-from support import TEST, wait_for, xfail_flood_cost_on_jazzy  # noqa: E402
+from support import assert_the_flood_spares_its_target, TEST, wait_for  # noqa: E402
 
 from uav_wet_ros.bench.netns import Hosts, NetnsUnavailableError, SUBNET  # noqa: E402
 from uav_wet_ros.bench.netns import stop as _stop  # noqa: E402
@@ -153,9 +153,7 @@ def test_trust_by_origin_holds_across_hosts(hosts, tmp_path):
     assert faults['foreign'][0] > 0 and sent > faults['foreign'][0], (sent, faults)
     # UAV 1, not flooded, misses what a loaded machine makes any realtime UAV miss; UAV 0 may
     # miss at most 5 % of the 300 slots more
-    if faults['missing'][0] > faults['missing'][1] + 15:
-        xfail_flood_cost_on_jazzy(faults['missing'])
-    assert faults['missing'][0] <= faults['missing'][1] + 15, faults
+    assert_the_flood_spares_its_target(faults['missing'], 300, str(faults))
     _, rec = read_experience(x)
     for e in range(3):
         np.testing.assert_array_equal(np.sort(rec['slot'][rec['episode'] == e]),
