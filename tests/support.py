@@ -267,19 +267,6 @@ def numbers(text: str) -> list[float]:
     return [float(v) for v in re.findall(r'-?\d+(?:\.\d*)?(?:e[-+]?\d+)?', text)]
 
 
-def xfail_flood_cost_on_jazzy(missing) -> None:
-    """A flood test's UAV missed more slots than its bound allows: on Jazzy a known gap, not
-    hidden. Jazzy's rclpy 7 gives no publisher GID with a sample, so foreign samples are sorted
-    out by the slower fallback readers (wire/subscriptions.py), and on a loaded 2-core machine
-    the flooded UAV misses 7-25 % of its realtime slots (docs/ros2.md): reported as an expected
-    failure there; elsewhere the caller's assertion fails."""
-    import pytest
-
-    from uav_wet_ros.wire.subscriptions import NATIVE
-    if not NATIVE:
-        pytest.xfail(f'flood cost on Jazzy over the bound: missing {missing}')
-
-
 def assert_the_flood_spares_its_target(missing, slots: int, log: str) -> None:
     """A flood on UAV 0's topic, its sender ignored: UAV 0 misses at most 5 % of ``slots`` more
     than UAV 1 (not flooded) misses, and no UAV misses 20 % or more. What UAV 1 misses is the
@@ -290,7 +277,5 @@ def assert_the_flood_spares_its_target(missing, slots: int, log: str) -> None:
     ``uav-wet bench flood`` is for a machine with a core to spare). A flood that denied UAV 0
     its slots (73-95 % missed before the ignore was built) fails both bounds."""
     excess = missing[0] - missing[1]
-    if not (excess <= 0.05 * slots and max(missing) < 0.2 * slots):
-        xfail_flood_cost_on_jazzy(missing)
     assert excess <= 0.05 * slots, (missing, slots, log)
     assert max(missing) < 0.2 * slots, (missing, slots, log)

@@ -299,9 +299,9 @@ def test_the_flooder_of_bench_flood_floods_and_reports(probe, domain):
 def test_a_flooder_is_ignored_and_the_uav_it_targets_still_acts(procs, domain, tmp_path):
     """A realtime world at 20 slots/s; one local process floods UAV 0's observation topic with
     forged samples as fast as it can from slot ~20 on. UAV 0's agent ignores the flooder's
-    process inside DDS once it has refused FLOOD_PER_S of its samples within a second (one log
-    line) and misses at most 5 % of the 420 slots more than UAV 1 does (a 20 s flood at 20 Hz;
-    support.assert_the_flood_spares_its_target)."""
+    process inside DDS once it has refused FLOOD_COUNT of its samples within FLOOD_WINDOW_S
+    (one log line) and misses at most 5 % of the 420 slots more than UAV 1 does (a 20 s flood
+    at 20 Hz; support.assert_the_flood_spares_its_target)."""
     import json
     import signal
     import sys
@@ -337,9 +337,9 @@ def test_a_command_flood_keeps_the_slot_rate_and_every_uavs_commands(procs, doma
     """A realtime world at 20 slots/s in 100-slot episodes: two episodes timed clean, then one
     local process floods UAV 0's command topic with forged commands as fast as it can and four
     more episodes are timed. The world ignores the flooder's process once it has refused
-    FLOOD_PER_S of its samples within a second: the slot rate under the flood stays >= 80 % of
-    the clean rate, and beyond what each missed in the clean episodes UAV 0 misses at most 5 %
-    of its commands more than UAV 1 (support.assert_the_flood_spares_its_target)."""
+    FLOOD_COUNT of its samples within FLOOD_WINDOW_S: the slot rate under the flood stays
+    >= 80 % of the clean rate, and beyond what each missed in the clean episodes UAV 0 misses
+    at most 5 % of its commands more than UAV 1 (support.assert_the_flood_spares_its_target)."""
     import json
     import signal
     import sys

@@ -198,14 +198,16 @@ def test_origin_pins_the_first_publisher_heard_until_it_leaves():
     assert not o.allows(b'forger') and o.foreign == 103
 
 
-def test_origin_shuns_a_flooder_once_per_second_of_flood():
-    """FLOOD_PER_S refusals of one publisher within a second make it a flooder: its participant
-    is ignored (here through a stand-in ignorer, once) and the log says so; a publisher refused
-    more slowly, or the pinned one however fast, is no flooder."""
+def test_origin_shuns_a_flooder_once_it_is_refused_at_the_flood_rate():
+    """FLOOD_COUNT refusals of one publisher within FLOOD_WINDOW_S (FLOOD_PER_S a second) make
+    it a flooder: its participant is ignored (here through a stand-in ignorer, once) and the log
+    says so; a publisher refused more slowly, however long, or the pinned one however fast, is
+    no flooder."""
     from types import SimpleNamespace
 
-    from uav_wet_ros.wire.trust import FLOOD_PER_S, Origin
+    from uav_wet_ros.wire.trust import FLOOD_COUNT, FLOOD_PER_S, FLOOD_WINDOW_S, Origin
 
+    assert FLOOD_COUNT == round(FLOOD_PER_S * FLOOD_WINDOW_S) and FLOOD_COUNT >= 100
     now, calls, lines = [0.0], [], []
     node = SimpleNamespace(
         get_publishers_info_by_topic=lambda t: [SimpleNamespace(endpoint_gid=list(g))
@@ -217,21 +219,28 @@ def test_origin_shuns_a_flooder_once_per_second_of_flood():
     assert o.allows(b'agent')
     for _ in range(3 * FLOOD_PER_S):
         assert o.allows(b'agent')  # the pinned publisher: never a flooder
-    for i in range(FLOOD_PER_S - 1):
-        now[0] = i * 1.5 / FLOOD_PER_S  # 1.5 s for FLOOD_PER_S - 1 samples: no flood
+    for i in range(10 * FLOOD_PER_S):  # 10 s at two thirds of the flood rate: no flood
+        now[0] = i * 1.5 / FLOOD_PER_S
         assert not o.allows(b'slow')
     assert calls == [] and o.ignored == 0
-    now[0] = 10.0
-    for _ in range(FLOOD_PER_S + 10):
+    now[0] = 100.0
+    for i in range(FLOOD_COUNT - 1):  # just under the count within one window
+        now[0] = 100.0 + i * 0.99 * FLOOD_WINDOW_S / FLOOD_COUNT
         assert not o.allows(b'forger')
+    assert calls == []
+    assert not o.allows(b'forger')  # the FLOOD_COUNT-th within the window
     assert calls == [b'forger'] and o.ignored == 1 and len(lines) == 1
     assert 'ignored from now on' in lines[0] and b'forger'.hex() in lines[0]
-    # without a usable ignorer (another RMW): said, and the samples refused one by one
-    node._uav_wet_ignorer = False
-    now[0] = 20.0
-    for _ in range(FLOOD_PER_S):
+    for i in range(3 * FLOOD_COUNT):  # what was on its way: refused, not ignored again
+        now[0] = 101.0 + i * 0.1 * FLOOD_WINDOW_S / FLOOD_COUNT
         assert not o.allows(b'forger')
-    assert o.ignored == 1 and 'could not ignore' in lines[-1]
+    assert calls == [b'forger'] and o.ignored == 1 and len(lines) == 1
+    # without a usable ignorer (another RMW): said once, and the samples refused one by one
+    node._uav_wet_ignorer = False
+    for i in range(10 * FLOOD_COUNT):
+        now[0] = 200.0 + i * 0.1 * FLOOD_WINDOW_S / FLOOD_COUNT
+        assert not o.allows(b'other forger')
+    assert o.ignored == 1 and len(lines) == 2 and 'could not ignore' in lines[-1]
 
 
 def test_deliveries_count_a_sample_once_across_readers():

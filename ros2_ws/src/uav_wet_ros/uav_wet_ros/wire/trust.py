@@ -20,10 +20,15 @@ from uav_wet_ros.wire.decode import decode_bounded
 from uav_wet_ros.wire.subscriptions import AVAILABLE, info_subscription, NOT_AVAILABLE  # noqa: F401
 
 LOOK_PERIOD = 1.0  # s: at most one graph look per second for a publisher already refused
-# Refused samples from one publisher within one second that make it a flooder, whose process
-# (DDS participant) this node then ignores (wire.ignore). Far above what a real node sends on a
-# per-slot topic (a second agent in lockstep: ~500 per second).
+# A publisher refused at FLOOD_PER_S samples a second or faster, measured over FLOOD_WINDOW_S
+# (FLOOD_COUNT refusals within one window), is a flooder, whose process (DDS participant) this
+# node then ignores (wire.ignore). The rate is far above what a real node sends on a per-slot
+# topic (a second agent in lockstep: ~500 per second; a latched history: 16 samples at once);
+# the short window keeps what the node pays before it ignores the flooder to 200 refusals
+# (on Jazzy, ~90 us each: docs/performance.md, "Floods").
 FLOOD_PER_S = 2000
+FLOOD_WINDOW_S = 0.1
+FLOOD_COUNT = round(FLOOD_PER_S * FLOOD_WINDOW_S)
 
 
 def publisher_gid(info: Any) -> bytes | None:
@@ -41,9 +46,10 @@ class Origin:
     check per sample (one comparison while the pinned publisher sends); it looks at the graph
     only for a publisher not seen before, or once per ``LOOK_PERIOD`` s for one already refused
     (so a flood costs no graph query per sample). ``foreign`` counts the samples refused. A
-    publisher refused :data:`FLOOD_PER_S` times within a second is a flooder: the node's DDS
-    participant ignores its participant from then on (:mod:`uav_wet_ros.wire.ignore`), said once
-    in the log; ``ignored`` counts those."""
+    publisher refused :data:`FLOOD_COUNT` times within :data:`FLOOD_WINDOW_S` (a rate of
+    :data:`FLOOD_PER_S` a second) is a flooder: the node's DDS participant ignores its
+    participant from then on (:mod:`uav_wet_ros.wire.ignore`), said once in the log; ``ignored``
+    counts those."""
 
     def __init__(self, node: Any, topic: str, clock: Callable[[], float] = time.monotonic):
         self.node, self.clock = node, clock
@@ -52,8 +58,9 @@ class Origin:
         self.pinned: bytes | None = None
         self.foreign = 0
         self.last_look = -float('inf')
-        self.burst_start, self.burst = -float('inf'), {}  # refused per publisher this second
+        self.burst_start, self.burst = -float('inf'), {}  # refused per publisher this window
         self.ignored = 0
+        self.shunned: set[bytes] = set()
 
     def look(self) -> None:
         self.seen = {bytes(i.endpoint_gid)
@@ -73,10 +80,11 @@ class Origin:
             return True
         self.foreign += 1
         now = self.clock()
-        if now - self.burst_start >= 1.0:
+        if now - self.burst_start >= FLOOD_WINDOW_S:
             self.burst_start, self.burst = now, {}
         n = self.burst[gid] = self.burst.get(gid, 0) + 1
-        if n == FLOOD_PER_S:
+        if n == FLOOD_COUNT and gid not in self.shunned:
+            self.shunned.add(gid)  # once: what was on its way when it was ignored is no news
             self.shun(gid)
         return False
 
@@ -94,8 +102,8 @@ class Origin:
         why = getattr(self.node, '_uav_wet_ignorer_why', '')
         done = bool(ignorer) and ignorer(gid)
         self.ignored += done
-        text = (f'{self.topic}: {FLOOD_PER_S} samples within a second from a publisher other '
-                f'than the one this node takes the topic from (GUID {gid.hex()})')
+        text = (f'{self.topic}: {FLOOD_COUNT} samples within {FLOOD_WINDOW_S:g} s from a '
+                f'publisher other than the one this node takes the topic from (GUID {gid.hex()})')
         log = getattr(self.node, 'get_logger', None)
         if log is None:
             return
