@@ -173,7 +173,15 @@ def test_ros2_lifecycle_pauses_and_resumes_the_world(sh):
              TEST, '-p', f'experience_path:={sh.tmp / "x.uwx"}', name='controller')
 
     def lifecycle(*args: str) -> str:
-        r = sh.run('ros2', 'lifecycle', *args, timeout=30)
+        # The first ros2 call starts the CLI's daemon, and a call right after can find it with
+        # its graph not yet complete ("Node not found" for a node just listed): asked again.
+        end = time.monotonic() + 30
+        while True:
+            r = sh.run('ros2', 'lifecycle', *args, timeout=30)
+            if r.returncode == 0 or 'Node not found' not in r.stderr \
+                    or time.monotonic() > end:
+                break
+            time.sleep(0.5)
         assert r.returncode == 0, r.stdout + r.stderr
         return r.stdout
 
