@@ -277,7 +277,12 @@ def test_topic_pub_wildcard_steers_a_uav_of_a_running_realtime_world(sh, tmp_pat
     # the first slot waited for UAV 1's first command; from then on about every slot has one
     assert steered[0] and steered.mean() > 0.8, missing[:, 1]
     np.testing.assert_array_equal(action[steered, 1], np.tile([7.5, 0.5, 1.0], (steered.sum(), 1)))
-    np.testing.assert_array_equal(action[:, 0], np.tile([0.0, 0.0, 1.0], (len(action), 1)))
+    # UAV 0 flies its agent's hover, never the foreign wildcard; a slot whose command came late on
+    # a loaded machine (realtime does not wait) gets the safe action and is counted missing
+    own = missing[:, 0] == 0
+    assert own.mean() > 0.8, missing[:, 0]
+    np.testing.assert_array_equal(action[own, 0], np.tile([0.0, 0.0, 1.0], (own.sum(), 1)))
+    np.testing.assert_array_equal(action[~own, 0], np.tile([0.0, 0.0, -1.0], ((~own).sum(), 1)))
     faults = json.loads(stats.read_text())['faults']
     assert faults['foreign'][0] > 0 and faults['duplicate'] == [0, 0], faults
 
