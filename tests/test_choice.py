@@ -173,11 +173,12 @@ def test_dagger_learns_to_serve_a_small_scenario(tmp_path):
     assert before['all_satisfied_rate'] <= 0.2 and best >= 0.7, (before, summary['best_eval'])
 
 
-def test_resume_across_imitation_and_rl_equals_uninterrupted(tmp_path):
+@pytest.mark.parametrize('anchor', [{}, {'kl_weight': 1.0, 'kl_half_life': 3}])
+def test_resume_across_imitation_and_rl_equals_uninterrupted(tmp_path, anchor):
     path = tmp_path / 'p.yaml'
     path.write_text(dump_params(SHORT))
     common = dict(params=str(path), dagger_iterations=2, demo_episodes=2, checkpoint_every=1,
-                  eval_every=1, progress=False)
+                  eval_every=1, progress=False, **anchor)
     full, part = tmp_path / 'full', tmp_path / 'part'
     train(args_with('smoke', out=str(full), episodes=6, **common))
     train(args_with('smoke', out=str(part), episodes=2, **common))
@@ -192,6 +193,11 @@ def test_resume_across_imitation_and_rl_equals_uninterrupted(tmp_path):
             r1, r2 = list(csv.DictReader(f1)), list(csv.DictReader(f2))
         assert [{k: v for k, v in r.items() if k != 'time_s'} for r in r1] == \
             [{k: v for k, v in r.items() if k != 'time_s'} for r in r2], name
+    if anchor:  # the anchor's weight and divergence are in progress.csv
+        assert bool(a['agent']['nets']['prior_set'])
+        with (full / 'progress.csv').open() as f:
+            rows = [r for r in csv.DictReader(f) if r['actor_loss'] != '']
+        assert rows and all(float(r['kl_beta']) <= 1.0 and r['kl_prior'] != '' for r in rows)
 
 
 def test_curriculum_over_device_counts_and_init_policy(tmp_path):
@@ -320,6 +326,48 @@ def test_cql_weight_holds_down_the_values_of_options_the_data_never_took(tmp_pat
                       params=SHORT)
     with pytest.raises(UserError, match='--cql-weight needs --actor choice'):
         build_learner(args_with('smoke', params='unused', out=str(tmp_path), cql_weight=1.0,
+                                actor='mlp', dagger_iterations=0), params=SHORT)
+
+
+def test_kl_weight_anchors_the_actor_to_itself_as_rl_starts(tmp_path):
+    """The KL anchor: pi_0 is the actor as it leaves the critics' warm-up (not before); from the
+    same start and batches, a heavy anchor keeps KL(pi || pi_0) below what a light one allows;
+    its weight halves every kl_half_life actor updates; it is off by default."""
+    from uav_wet.marl.imitation import collect_demonstrations
+
+    def run(kl_weight, n=40, half_life=0):
+        torch.manual_seed(0)
+        args = args_with('smoke', params='unused', out=str(tmp_path), demo_episodes=2,
+                         actor_warmup=3, kl_weight=kl_weight, kl_half_life=half_life, seed=0,
+                         actor_lr=3e-3)
+        lr = build_learner(args, params=SHORT)
+        collect_demonstrations(lr)
+        lr.buffer = lr.demo_buffer
+        agent = lr.agent
+        stats = []
+        for i in range(n):
+            if i == 3:
+                start = {k: v.copy() for k, v in agent.policy_arrays().items()}
+            stats.append(agent.update(lr.sample()))
+            if i < 2:
+                assert not bool(agent.prior_set)
+        prior = agent.prior_net.arrays()
+        for k, v in start.items():  # pi_0 is the actor of the 4th update, the first to move it
+            np.testing.assert_array_equal(prior[k], v)
+        return agent, stats
+
+    assert args_with('smoke').kl_weight == 0.0
+    _, light = run(1e-6)
+    _, heavy = run(10.0)
+    assert light[3]['kl_prior'] == heavy[3]['kl_prior'] == 0.0  # pi = pi_0 when it is set
+    assert heavy[-1]['kl_prior'] < 0.5 * light[-1]['kl_prior'], (heavy[-1], light[-1])
+    agent, decaying = run(2.0, n=13, half_life=5)
+    assert decaying[3]['kl_beta'] == 2.0 and agent.kl_beta() == pytest.approx(0.5)
+    with pytest.raises(UserError, match='kl-weight must be >= 0'):
+        build_learner(args_with('smoke', params='unused', out=str(tmp_path), kl_weight=-1.0),
+                      params=SHORT)
+    with pytest.raises(UserError, match='--kl-weight needs --actor choice'):
+        build_learner(args_with('smoke', params='unused', out=str(tmp_path), kl_weight=1.0,
                                 actor='mlp', dagger_iterations=0), params=SHORT)
 
 

@@ -18,7 +18,10 @@ Q_G's tokens are each UAV's pooled device embedding, its context and its action 
 normalised velocity (v / V_max cos phi, v / V_max sin phi) and WET +-1. The local networks are
 shared by all UAVs (set inputs, see :mod:`uav_wet.act.choice_actor`); each UAV's transition is a
 sample. Optional, each a setting: demonstrations in the batch (``demo`` rows, RLPD), a
-behaviour-cloning term on them (``bc_weight``), LayerNorm in the critics (``critic_norm``).
+behaviour-cloning term on them (``bc_weight``), LayerNorm in the critics (``critic_norm``), a
+KL anchor to the actor as RL starts (``kl_weight`` beta, halving every ``kl_half_life`` actor
+updates): alpha log pi becomes alpha log pi + beta (log pi - log pi_0) in (14) and (16), the
+soft value of KL-regularised RL to a behaviour prior (Tirumala et al. 2022).
 All losses are summed and minimised with one backward pass, as :class:`uav_wet.marl.magrl.Magrl`.
 """
 from __future__ import annotations
@@ -107,6 +110,9 @@ class ChoiceMagrl(nn.Module):
         self.v_target = copy.deepcopy(self.v).requires_grad_(False)
         self.log_alpha = nn.Parameter(torch.tensor(math.log(args.init_alpha)))
         self.register_buffer('n_updates', torch.zeros((), dtype=torch.long))
+        if args.kl_weight > 0:  # pi_0: the actor when it starts to learn by RL (see update)
+            self.prior_net = copy.deepcopy(self.actor_net).requires_grad_(False)
+            self.register_buffer('prior_set', torch.zeros((), dtype=torch.bool))
         self.global_training = global_training
         self.epsilon = args.epsilon if global_training else 1.0
         if global_training:
@@ -172,6 +178,7 @@ class ChoiceMagrl(nn.Module):
         stats: dict[str, torch.Tensor] = {}
         losses = []
 
+        warm = int(self.n_updates) < a.actor_warmup  # critics first (``actor_warmup``)
         logits = self.actor_net(tok, ctx)[0]  # (B, U, K)
         logp = torch.log_softmax(logits, -1)
         p = logp.exp()
@@ -179,8 +186,20 @@ class ChoiceMagrl(nn.Module):
         q_min = q_all.min(dim=0).values.detach()
         alpha = self.log_alpha.exp()
         alpha_d = alpha.detach()
+        penalty = alpha_d * logp  # per option: what the soft value charges for choosing it
+        if a.kl_weight > 0:
+            if not warm and not bool(self.prior_set):  # the actor starts to move: pi_0 is it
+                self.prior_net.load_state_dict(self.actor_net.state_dict())
+                self.prior_set.fill_(True)
+            beta = self.kl_beta()
+            if beta > 0:
+                with torch.no_grad():
+                    logp0 = torch.log_softmax(self.prior_net(tok, ctx)[0], -1)
+                penalty = penalty + beta * (logp - logp0)
+                stats['kl_prior'] = (p * (logp - logp0)).sum(-1).mean().detach()
+                stats['kl_beta'] = torch.tensor(beta)
 
-        v_target = (p * (q_min - alpha_d * logp)).sum(-1).detach()  # (14)
+        v_target = (p * (q_min - penalty)).sum(-1).detach()  # (14)
         v = self.v(tok, ctx)[0].max(dim=-1).values
         v_loss = 0.5 * (v - v_target).pow(2).mean()
 
@@ -198,12 +217,11 @@ class ChoiceMagrl(nn.Module):
             q_loss = q_loss + a.cql_weight * gap
             stats['cql_gap'] = gap.detach() / 2
 
-        actor_loss = (p * (alpha_d * logp - q_min)).sum(-1).mean()  # (16)
+        actor_loss = (p * (penalty - q_min)).sum(-1).mean()  # (16)
         entropy = -(p * logp).sum(-1)
         target = a.choice_entropy * math.log(k)
         alpha_loss = (alpha * (entropy.detach() - target)).mean()  # (17)
         losses += [v_loss, q_loss]
-        warm = int(self.n_updates) < a.actor_warmup  # critics first (``actor_warmup``)
         if not warm:
             losses += [actor_loss, alpha_loss]
         self.n_updates += 1
@@ -234,6 +252,15 @@ class ChoiceMagrl(nn.Module):
                       'alpha': alpha_d, 'entropy': entropy.detach().mean(),
                       'q_mean': q_sa.detach().mean()})
         return stats
+
+    def kl_beta(self) -> float:
+        """The anchor's weight now: ``kl_weight`` until pi_0 is set (the actor waits), then
+        halving every ``kl_half_life`` updates of the actor (0: constant)."""
+        a = self.args
+        if a.kl_half_life <= 0 or not bool(self.prior_set):
+            return float(a.kl_weight)
+        moved = max(int(self.n_updates) - max(int(a.actor_warmup), 0), 0)
+        return float(a.kl_weight) * 0.5 ** (moved / a.kl_half_life)
 
     def imitation_step(self, tok: torch.Tensor, ctx: torch.Tensor, label: torch.Tensor,
                        optimizer: torch.optim.Optimizer) -> tuple[float, float]:

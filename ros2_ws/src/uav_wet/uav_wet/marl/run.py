@@ -46,7 +46,7 @@ CSV_COLUMNS = [
     'return', 'h_total', 'hoe_area', 'all_satisfied', 'uav_battery_min', 'collisions',
     'out_of_area', 'slots_to_all_satisfied',
     'q_loss', 'v_loss', 'actor_loss', 'alpha_loss', 'alpha', 'entropy', 'q_mean', 'qg_loss',
-    'vg_loss', *(f'eval_{k}' for k in EVAL_KEYS), 'bc_loss', 'cql_gap',
+    'vg_loss', *(f'eval_{k}' for k in EVAL_KEYS), 'bc_loss', 'cql_gap', 'kl_prior', 'kl_beta',
 ]
 IMITATION_COLUMNS = ['round', 'states', 'updates', 'time_s', 'loss', 'accuracy',
                      *(f'eval_{k}' for k in EVAL_KEYS)]

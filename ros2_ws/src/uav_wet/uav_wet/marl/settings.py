@@ -281,11 +281,19 @@ class ImitationSettings:
     and the largest trained (policy.json ``generalises``); empty: the file's team size only"""
     init_policy: str = ''
     """start the actor from this policy folder (same actor kind and sizes)"""
+    kl_weight: float = 0.0
+    """choice actor: weight beta of KL(pi || pi_0) in the actor loss and in the soft value
+    target, pi_0 a frozen copy of the actor as it is when it starts to learn by RL (after
+    DAgger, init_policy and actor_warmup): KL-regularised RL towards the imitation policy, which
+    lets the critics move the actor only where they outweigh the anchor (0: off)"""
+    kl_half_life: int = 0
+    """choice actor: updates of the actor after which kl_weight has halved (a decaying anchor;
+    0: constant)"""
 
     def check_imitation(self) -> None:
         _one_of('demonstrator', self.demonstrator, DEMONSTRATORS)
         _at_least(self, 0, 'demo_episodes', 'dagger_iterations', 'dagger_updates', 'bc_weight',
-                  'dagger_lr')
+                  'dagger_lr', 'kl_weight', 'kl_half_life')
         _at_least(self, 1, 'dagger_envs', 'dagger_batch')
         _within(self, 'demo_ratio', 0.0, 1.0, '[)')
         self.extra_device_counts()
@@ -346,6 +354,9 @@ class Args(ImitationSettings, LearnerSettings, MethodSettings, RunSettings):
         if self.extra_scenario_sizes() and self.actor != 'choice':
             raise UserError('--scenario-sizes needs --actor choice (only it serves any team '
                             'size)')
+        if self.kl_weight > 0 and self.actor != 'choice':
+            raise UserError('--kl-weight needs --actor choice (the anchor is a KL divergence '
+                            'between distributions over its options)')
         if self.cql_weight > 0 and self.actor != 'choice':
             raise UserError('--cql-weight needs --actor choice (the conservative term is over '
                             "its options; the mlp actor's actions are continuous)")
