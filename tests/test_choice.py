@@ -302,6 +302,16 @@ def test_actor_warmup_trains_the_critics_alone_first(tmp_path):
     assert any((v != before[k]).any() for k, v in lr.agent.policy_arrays().items())
 
 
+def _refuses_a_negative_weight_and_the_mlp_actor(tmp_path, name):
+    flag = '--' + name.replace('_', '-')
+    with pytest.raises(UserError, match=f'{flag[2:]} must be >= 0'):
+        build_learner(args_with('smoke', params='unused', out=str(tmp_path), **{name: -1.0}),
+                      params=SHORT)
+    with pytest.raises(UserError, match=f'{flag} needs --actor choice'):
+        build_learner(args_with('smoke', params='unused', out=str(tmp_path), **{name: 1.0},
+                                actor='mlp', dagger_iterations=0), params=SHORT)
+
+
 def test_cql_weight_holds_down_the_values_of_options_the_data_never_took(tmp_path):
     """CQL(H): from the same start and batches, the conservative term keeps logsumexp Q(s, .)
     nearer Q(s, a) of the batch than plain TD learning does, and it is off by default."""
@@ -321,12 +331,7 @@ def test_cql_weight_holds_down_the_values_of_options_the_data_never_took(tmp_pat
     plain, conservative = gap_after(1e-9), gap_after(5.0)  # 1e-9: measured, without effect
     assert plain[0]['cql_gap'] == conservative[0]['cql_gap']  # the same start
     assert conservative[-1]['cql_gap'] < plain[-1]['cql_gap'] - 0.1
-    with pytest.raises(UserError, match='cql-weight must be >= 0'):
-        build_learner(args_with('smoke', params='unused', out=str(tmp_path), cql_weight=-1.0),
-                      params=SHORT)
-    with pytest.raises(UserError, match='--cql-weight needs --actor choice'):
-        build_learner(args_with('smoke', params='unused', out=str(tmp_path), cql_weight=1.0,
-                                actor='mlp', dagger_iterations=0), params=SHORT)
+    _refuses_a_negative_weight_and_the_mlp_actor(tmp_path, 'cql_weight')
 
 
 def test_kl_weight_anchors_the_actor_to_itself_as_rl_starts(tmp_path):
@@ -363,12 +368,7 @@ def test_kl_weight_anchors_the_actor_to_itself_as_rl_starts(tmp_path):
     assert heavy[-1]['kl_prior'] < 0.5 * light[-1]['kl_prior'], (heavy[-1], light[-1])
     agent, decaying = run(2.0, n=13, half_life=5)
     assert decaying[3]['kl_beta'] == 2.0 and agent.kl_beta() == pytest.approx(0.5)
-    with pytest.raises(UserError, match='kl-weight must be >= 0'):
-        build_learner(args_with('smoke', params='unused', out=str(tmp_path), kl_weight=-1.0),
-                      params=SHORT)
-    with pytest.raises(UserError, match='--kl-weight needs --actor choice'):
-        build_learner(args_with('smoke', params='unused', out=str(tmp_path), kl_weight=1.0,
-                                actor='mlp', dagger_iterations=0), params=SHORT)
+    _refuses_a_negative_weight_and_the_mlp_actor(tmp_path, 'kl_weight')
 
 
 def test_best_is_chosen_by_hoe_area_when_demand_changes():
