@@ -349,13 +349,16 @@ def test_kl_weight_anchors_the_actor_to_itself_as_rl_starts(tmp_path):
         collect_demonstrations(lr)
         lr.buffer = lr.demo_buffer
         agent = lr.agent
+        with torch.no_grad():  # as init_policy does: weights loaded after the networks are built
+            for w in agent.actor_net.parameters():
+                w.add_(0.5)
         stats = []
         for i in range(n):
             if i == 3:
                 start = {k: v.copy() for k, v in agent.policy_arrays().items()}
             stats.append(agent.update(lr.sample()))
-            if i < 2:
-                assert not bool(agent.prior_set)
+            if i < 3:  # the actor waits: no anchor yet
+                assert not bool(agent.prior_set) and 'kl_prior' not in stats[-1]
         prior = agent.prior_net.arrays()
         for k, v in start.items():  # pi_0 is the actor of the 4th update, the first to move it
             np.testing.assert_array_equal(prior[k], v)

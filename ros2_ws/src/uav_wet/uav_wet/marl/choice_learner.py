@@ -187,8 +187,8 @@ class ChoiceMagrl(nn.Module):
         alpha = self.log_alpha.exp()
         alpha_d = alpha.detach()
         penalty = alpha_d * logp  # per option: what the soft value charges for choosing it
-        if a.kl_weight > 0:
-            if not warm and not bool(self.prior_set):  # the actor starts to move: pi_0 is it
+        if a.kl_weight > 0 and not warm:  # (while the actor waits, pi is pi_0: no term)
+            if not bool(self.prior_set):  # the actor starts to move: pi_0 is it, as it is now
                 self.prior_net.load_state_dict(self.actor_net.state_dict())
                 self.prior_set.fill_(True)
             beta = self.kl_beta()
