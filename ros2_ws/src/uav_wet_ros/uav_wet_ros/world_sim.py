@@ -327,19 +327,9 @@ class WorldSim(node.Managed, LifecycleNode):
 
     # The facts the slot gate decides on. Slot 0's observations are latched: each agent gets
     # them whenever it joins, so the start-up handshake can wait for all.
-    def _controller(self) -> bool:
-        """A reader of global/observation that is no observer is in the graph, and every reader
-        has acknowledged slot 0's observation: the controller knows this writer. (The graph
-        shows a reader as soon as this participant has discovered it; the reader may discover
-        this writer seconds later on a loaded machine, and a short episode would be over and
-        the world gone before it had a slot.)"""
-        readers = self.get_subscriptions_info_by_topic(itf.GLOBAL_OBSERVATION)
-        if not any(i.node_name not in OBSERVERS for i in readers):
-            return False
-        from rclpy.duration import Duration
-        pub = self.pub_global_obs
-        return (pub.get_subscription_count() >= len(readers)
-                and pub.wait_for_all_acked(Duration(seconds=0)))
+    def _controller(self) -> bool:  # a reader of global/observation that is no observer
+        return any(i.node_name not in OBSERVERS
+                   for i in self.get_subscriptions_info_by_topic(itf.GLOBAL_OBSERVATION))
 
     def _waiting(self) -> list[int]:
         """The UAVs the slot waits for: those without a command (in the first slot, of UAVs 0
