@@ -133,6 +133,9 @@ def test_launch_respawns_an_agent_fails_on_the_world_and_leaves_none_when_killed
                         f'params_file:={TEST}', 'policy:=greedy', 'mode:=realtime',
                         name='launch')
         sh.wait_log(proc, r'uav1.uav_agent\]: first command', 90)
+        # A restart is "up again" once the system is up; an agent that dies before, during the
+        # bring-up, is brought up with the others (no "up again" line)
+        sh.wait_log(proc, r'system_manager\]: system up', 60)
         found = {}
         for p in children(proc.pid):
             cmd = Path(f'/proc/{p}/cmdline').read_text()
