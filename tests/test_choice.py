@@ -303,11 +303,11 @@ def test_actor_warmup_trains_the_critics_alone_first(tmp_path):
 
 
 def _refuses_a_negative_weight_and_the_mlp_actor(tmp_path, name):
-    flag = '--' + name.replace('_', '-')
-    with pytest.raises(UserError, match=f'{flag[2:]} must be >= 0'):
+    flag = name.replace('_', '-')
+    with pytest.raises(UserError, match=f'{flag} must be >= 0'):
         build_learner(args_with('smoke', params='unused', out=str(tmp_path), **{name: -1.0}),
                       params=SHORT)
-    with pytest.raises(UserError, match=f'{flag} needs --actor choice'):
+    with pytest.raises(UserError, match=f'--{flag} needs --actor choice'):
         build_learner(args_with('smoke', params='unused', out=str(tmp_path), **{name: 1.0},
                                 actor='mlp', dagger_iterations=0), params=SHORT)
 

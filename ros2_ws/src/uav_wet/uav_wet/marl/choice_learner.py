@@ -192,12 +192,11 @@ class ChoiceMagrl(nn.Module):
                 self.prior_net.load_state_dict(self.actor_net.state_dict())
                 self.prior_set.fill_(True)
             beta = self.kl_beta()
-            if beta > 0:
-                with torch.no_grad():
-                    logp0 = torch.log_softmax(self.prior_net(tok, ctx)[0], -1)
-                penalty = penalty + beta * (logp - logp0)
-                stats['kl_prior'] = (p * (logp - logp0)).sum(-1).mean().detach()
-                stats['kl_beta'] = torch.tensor(beta)
+            with torch.no_grad():
+                logp0 = torch.log_softmax(self.prior_net(tok, ctx)[0], -1)
+            penalty = penalty + beta * (logp - logp0)
+            stats['kl_prior'] = (p * (logp - logp0)).sum(-1).mean().detach()
+            stats['kl_beta'] = torch.tensor(beta)
 
         v_target = (p * (q_min - penalty)).sum(-1).detach()  # (14)
         v = self.v(tok, ctx)[0].max(dim=-1).values
